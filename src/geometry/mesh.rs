@@ -1,0 +1,255 @@
+//! Triangle meshes, validated on construction.
+//!
+//! Faces are counter-clockwise seen from their front side; the face normal
+//! `(v1 - v0) x (v2 - v0)` points to the front (into the water).
+
+use crate::math::Vec3;
+
+/// Why a mesh was rejected. Every variant names the source (a file path or a
+/// built-in scene name) and the offending element.
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    #[error("{source_name}: cannot read: {error}")]
+    Io {
+        source_name: String,
+        #[source]
+        error: std::io::Error,
+    },
+    #[error("{source_name}:{line}: {message}")]
+    Parse {
+        source_name: String,
+        /// 1-based line (text formats) or 0 when not applicable.
+        line: usize,
+        message: String,
+    },
+    #[error("{source_name}: unsupported mesh format {extension:?} (expected .obj, .ply or .stl)")]
+    UnsupportedFormat {
+        source_name: String,
+        extension: String,
+    },
+    #[error("{source_name}: the mesh has no faces")]
+    Empty { source_name: String },
+    #[error("{source_name}: vertex {vertex} is not finite ({value:?})")]
+    NonFiniteVertex {
+        source_name: String,
+        vertex: usize,
+        value: [f64; 3],
+    },
+    #[error("{source_name}: face {face} refers to vertex {index}, but there are only {vertex_count} vertices")]
+    IndexOutOfRange {
+        source_name: String,
+        face: usize,
+        index: i64,
+        vertex_count: usize,
+    },
+    #[error("{source_name}: face {face} is degenerate (vertices {indices:?}, area {area_m2:e} m^2)")]
+    DegenerateFace {
+        source_name: String,
+        face: usize,
+        indices: [u32; 3],
+        area_m2: f64,
+    },
+}
+
+/// A validated triangle mesh with per-face unit normals and areas.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mesh {
+    vertices: Vec<Vec3>,
+    faces: Vec<[u32; 3]>,
+    normals: Vec<Vec3>,
+    areas_m2: Vec<f64>,
+}
+
+impl Mesh {
+    /// Build and validate a mesh. `source_name` (a path or scene name) is
+    /// used in error messages. Indices are taken as `i64` so that a negative
+    /// or oversized index from a file is reported, not wrapped.
+    pub fn new(
+        vertices: Vec<Vec3>,
+        faces: Vec<[i64; 3]>,
+        source_name: &str,
+    ) -> Result<Mesh, MeshError> {
+        let name = || source_name.to_string();
+        if faces.is_empty() {
+            return Err(MeshError::Empty {
+                source_name: name(),
+            });
+        }
+        for (i, v) in vertices.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(MeshError::NonFiniteVertex {
+                    source_name: name(),
+                    vertex: i,
+                    value: v.to_array(),
+                });
+            }
+        }
+        let (lo, hi) = vertices
+            .iter()
+            .fold((Vec3::splat(f64::INFINITY), Vec3::splat(f64::NEG_INFINITY)), |(a, b), v| {
+                (a.min(*v), b.max(*v))
+            });
+        let diag2 = (hi - lo).norm2().max(f64::MIN_POSITIVE);
+        let n = vertices.len();
+        let mut out_faces = Vec::with_capacity(faces.len());
+        let mut normals = Vec::with_capacity(faces.len());
+        let mut areas = Vec::with_capacity(faces.len());
+        for (fi, f) in faces.iter().enumerate() {
+            for &idx in f {
+                if idx < 0 || idx as u64 >= n as u64 || idx > u32::MAX as i64 {
+                    return Err(MeshError::IndexOutOfRange {
+                        source_name: name(),
+                        face: fi,
+                        index: idx,
+                        vertex_count: n,
+                    });
+                }
+            }
+            let f32_ = [f[0] as u32, f[1] as u32, f[2] as u32];
+            let (a, b, c) = (
+                vertices[f32_[0] as usize],
+                vertices[f32_[1] as usize],
+                vertices[f32_[2] as usize],
+            );
+            let cr = (b - a).cross(c - a);
+            let area = 0.5 * cr.norm();
+            let repeated = f32_[0] == f32_[1] || f32_[1] == f32_[2] || f32_[0] == f32_[2];
+            if repeated || !(area > 1e-14 * diag2) {
+                return Err(MeshError::DegenerateFace {
+                    source_name: name(),
+                    face: fi,
+                    indices: f32_,
+                    area_m2: area,
+                });
+            }
+            out_faces.push(f32_);
+            normals.push(cr / (2.0 * area));
+            areas.push(area);
+        }
+        Ok(Mesh {
+            vertices,
+            faces: out_faces,
+            normals,
+            areas_m2: areas,
+        })
+    }
+
+    pub fn vertices(&self) -> &[Vec3] {
+        &self.vertices
+    }
+    pub fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+    /// Unit face normals (front side).
+    pub fn normals(&self) -> &[Vec3] {
+        &self.normals
+    }
+    /// Face areas, m^2.
+    pub fn areas_m2(&self) -> &[f64] {
+        &self.areas_m2
+    }
+    pub fn face_count(&self) -> usize {
+        self.faces.len()
+    }
+    /// The three corners of face `f`.
+    #[inline]
+    pub fn triangle(&self, f: usize) -> [Vec3; 3] {
+        let [a, b, c] = self.faces[f];
+        [
+            self.vertices[a as usize],
+            self.vertices[b as usize],
+            self.vertices[c as usize],
+        ]
+    }
+    /// Centroid of face `f`.
+    pub fn centroid(&self, f: usize) -> Vec3 {
+        let [a, b, c] = self.triangle(f);
+        (a + b + c) / 3.0
+    }
+    /// Axis-aligned bounds (min, max), metres.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        self.vertices.iter().fold(
+            (Vec3::splat(f64::INFINITY), Vec3::splat(f64::NEG_INFINITY)),
+            |(a, b), v| (a.min(*v), b.max(*v)),
+        )
+    }
+    /// Total area, m^2.
+    pub fn total_area_m2(&self) -> f64 {
+        self.areas_m2.iter().sum()
+    }
+    /// Append another mesh (its faces get ids after this mesh's).
+    pub fn merged(&self, other: &Mesh) -> Mesh {
+        let off = self.vertices.len() as u32;
+        let mut m = self.clone();
+        m.vertices.extend_from_slice(&other.vertices);
+        m.faces
+            .extend(other.faces.iter().map(|f| [f[0] + off, f[1] + off, f[2] + off]));
+        m.normals.extend_from_slice(&other.normals);
+        m.areas_m2.extend_from_slice(&other.areas_m2);
+        m
+    }
+}
+
+impl Vec3 {
+    /// A vector with all three components `v`.
+    pub const fn splat(v: f64) -> Vec3 {
+        Vec3::new(v, v, v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quad() -> (Vec<Vec3>, Vec<[i64; 3]>) {
+        (
+            vec![
+                Vec3::new(0.0, 0.0, 0.0),
+                Vec3::new(1.0, 0.0, 0.0),
+                Vec3::new(1.0, 1.0, 0.0),
+                Vec3::new(0.0, 1.0, 0.0),
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+        )
+    }
+
+    #[test]
+    fn normals_and_areas() {
+        let (v, f) = quad();
+        let m = Mesh::new(v, f, "quad").unwrap();
+        assert!((m.total_area_m2() - 1.0).abs() < 1e-12);
+        assert!((m.normals()[0] - Vec3::Z).norm() < 1e-12);
+    }
+
+    #[test]
+    fn rejects_bad_input_by_name() {
+        let (mut v, f) = quad();
+        v[2].y = f64::NAN;
+        let e = Mesh::new(v, f, "bad.obj").unwrap_err().to_string();
+        assert!(e.contains("bad.obj") && e.contains("vertex 2"), "{e}");
+
+        let (v, mut f) = quad();
+        f[1][2] = 7;
+        let e = Mesh::new(v, f, "bad.ply").unwrap_err().to_string();
+        assert!(e.contains("bad.ply") && e.contains("face 1") && e.contains('7'), "{e}");
+
+        let (mut v, f) = quad();
+        v[3] = Vec3::new(0.5, 0.5, 0.0); // face 1 collinear
+        let e = Mesh::new(v, f, "flat.stl").unwrap_err().to_string();
+        assert!(e.contains("face 1") && e.contains("degenerate"), "{e}");
+
+        let (v, mut f) = quad();
+        f[0] = [0, 0, 1];
+        assert!(matches!(
+            Mesh::new(v, f, "x").unwrap_err(),
+            MeshError::DegenerateFace { face: 0, .. }
+        ));
+        assert!(Mesh::new(vec![], vec![], "e").is_err());
+        let (v, mut f) = quad();
+        f[0][0] = -1;
+        assert!(matches!(
+            Mesh::new(v, f, "x").unwrap_err(),
+            MeshError::IndexOutOfRange { face: 0, index: -1, .. }
+        ));
+    }
+}

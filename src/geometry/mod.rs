@@ -1,0 +1,18 @@
+//! Geometry: poses, the camera, the spot light, meshes and ray casting.
+//! Metres and radians throughout.
+
+pub mod bvh;
+pub mod camera;
+pub mod light;
+pub mod mesh;
+pub mod pose;
+pub mod raycast;
+pub mod surface;
+
+pub use bvh::Bvh;
+pub use camera::{Camera, Distortion, Intrinsics};
+pub use light::SpotLight;
+pub use mesh::{Mesh, MeshError};
+pub use pose::Pose;
+pub use raycast::{Hit, Ray};
+pub use surface::{Albedo, Surface};

@@ -1,0 +1,9 @@
+//! nbuv: The Next Best Underwater View.
+//!
+//! Plans camera and light poses that maximise the information gained about a
+//! submerged surface's albedo, descatters frames with a single-scattering
+//! image model and fuses the albedo over a mesh. See `README.md` and
+//! `../shared/DESIGN.md`.
+
+pub mod geometry;
+pub mod math;

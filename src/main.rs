@@ -1,0 +1,6 @@
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    println!("nbuv {}", env!("CARGO_PKG_VERSION"));
+    ExitCode::SUCCESS
+}
