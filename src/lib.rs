@@ -7,3 +7,4 @@
 
 pub mod geometry;
 pub mod math;
+pub mod optics;

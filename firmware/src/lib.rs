@@ -23,10 +23,30 @@ pub struct AxisProfile {
 
 /// The default plotter profile: camera carriage X Y, light carriage A B.
 pub const DEFAULT_AXES: [AxisProfile; 4] = [
-    AxisProfile { steps_per_mm: 80.0, max_rate_mm_per_min: 3000.0, accel_mm_per_s2: 200.0, max_travel_mm: 600.0 },
-    AxisProfile { steps_per_mm: 80.0, max_rate_mm_per_min: 3000.0, accel_mm_per_s2: 200.0, max_travel_mm: 400.0 },
-    AxisProfile { steps_per_mm: 80.0, max_rate_mm_per_min: 3000.0, accel_mm_per_s2: 200.0, max_travel_mm: 600.0 },
-    AxisProfile { steps_per_mm: 80.0, max_rate_mm_per_min: 3000.0, accel_mm_per_s2: 200.0, max_travel_mm: 400.0 },
+    AxisProfile {
+        steps_per_mm: 80.0,
+        max_rate_mm_per_min: 3000.0,
+        accel_mm_per_s2: 200.0,
+        max_travel_mm: 600.0,
+    },
+    AxisProfile {
+        steps_per_mm: 80.0,
+        max_rate_mm_per_min: 3000.0,
+        accel_mm_per_s2: 200.0,
+        max_travel_mm: 400.0,
+    },
+    AxisProfile {
+        steps_per_mm: 80.0,
+        max_rate_mm_per_min: 3000.0,
+        accel_mm_per_s2: 200.0,
+        max_travel_mm: 600.0,
+    },
+    AxisProfile {
+        steps_per_mm: 80.0,
+        max_rate_mm_per_min: 3000.0,
+        accel_mm_per_s2: 200.0,
+        max_travel_mm: 400.0,
+    },
 ];
 
 #[cfg(test)]

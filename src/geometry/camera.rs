@@ -122,7 +122,9 @@ impl Intrinsics {
         }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be a positive number of pixels, got {v}"));
+                return Err(format!(
+                    "{name} must be a positive number of pixels, got {v}"
+                ));
             }
         }
         for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
@@ -131,7 +133,13 @@ impl Intrinsics {
             }
         }
         let d = self.distortion;
-        for (name, v) in [("k1", d.k1), ("k2", d.k2), ("p1", d.p1), ("p2", d.p2), ("k3", d.k3)] {
+        for (name, v) in [
+            ("k1", d.k1),
+            ("k2", d.k2),
+            ("p1", d.p1),
+            ("p2", d.p2),
+            ("k3", d.k3),
+        ] {
             if !v.is_finite() {
                 return Err(format!("distortion {name} must be finite, got {v}"));
             }
@@ -257,7 +265,10 @@ mod tests {
         for (u, v) in [(0.0, 0.0), (639.0, 479.0), (100.0, 400.0), (321.5, 238.2)] {
             let (x, y) = k.pixel_to_normalized(u, v).unwrap();
             let (u2, v2) = k.normalized_to_pixel(x, y);
-            assert!((u2 - u).abs() < 1e-8 && (v2 - v).abs() < 1e-8, "{u},{v} -> {u2},{v2}");
+            assert!(
+                (u2 - u).abs() < 1e-8 && (v2 - v).abs() < 1e-8,
+                "{u},{v} -> {u2},{v2}"
+            );
         }
     }
 

@@ -87,6 +87,8 @@ mod tests {
         assert!(!l.in_cone(Vec3::new(0.58, 0.0, 0.0)));
         assert!(!l.in_cone(Vec3::new(0.0, 0.0, 2.0)), "behind the light");
         assert!(l.validate().is_ok());
-        assert!(SpotLight::new(Vec3::ZERO, Vec3::Z, 1.5, 1.0).validate().is_err());
+        assert!(SpotLight::new(Vec3::ZERO, Vec3::Z, 1.5, 1.0)
+            .validate()
+            .is_err());
     }
 }

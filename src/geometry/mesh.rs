@@ -42,7 +42,9 @@ pub enum MeshError {
         index: i64,
         vertex_count: usize,
     },
-    #[error("{source_name}: face {face} is degenerate (vertices {indices:?}, area {area_m2:e} m^2)")]
+    #[error(
+        "{source_name}: face {face} is degenerate (vertices {indices:?}, area {area_m2:e} m^2)"
+    )]
     DegenerateFace {
         source_name: String,
         face: usize,
@@ -84,11 +86,10 @@ impl Mesh {
                 });
             }
         }
-        let (lo, hi) = vertices
-            .iter()
-            .fold((Vec3::splat(f64::INFINITY), Vec3::splat(f64::NEG_INFINITY)), |(a, b), v| {
-                (a.min(*v), b.max(*v))
-            });
+        let (lo, hi) = vertices.iter().fold(
+            (Vec3::splat(f64::INFINITY), Vec3::splat(f64::NEG_INFINITY)),
+            |(a, b), v| (a.min(*v), b.max(*v)),
+        );
         let diag2 = (hi - lo).norm2().max(f64::MIN_POSITIVE);
         let n = vertices.len();
         let mut out_faces = Vec::with_capacity(faces.len());
@@ -182,8 +183,12 @@ impl Mesh {
         let off = self.vertices.len() as u32;
         let mut m = self.clone();
         m.vertices.extend_from_slice(&other.vertices);
-        m.faces
-            .extend(other.faces.iter().map(|f| [f[0] + off, f[1] + off, f[2] + off]));
+        m.faces.extend(
+            other
+                .faces
+                .iter()
+                .map(|f| [f[0] + off, f[1] + off, f[2] + off]),
+        );
         m.normals.extend_from_slice(&other.normals);
         m.areas_m2.extend_from_slice(&other.areas_m2);
         m
@@ -231,7 +236,10 @@ mod tests {
         let (v, mut f) = quad();
         f[1][2] = 7;
         let e = Mesh::new(v, f, "bad.ply").unwrap_err().to_string();
-        assert!(e.contains("bad.ply") && e.contains("face 1") && e.contains('7'), "{e}");
+        assert!(
+            e.contains("bad.ply") && e.contains("face 1") && e.contains('7'),
+            "{e}"
+        );
 
         let (mut v, f) = quad();
         v[3] = Vec3::new(0.5, 0.5, 0.0); // face 1 collinear
@@ -249,7 +257,11 @@ mod tests {
         f[0][0] = -1;
         assert!(matches!(
             Mesh::new(v, f, "x").unwrap_err(),
-            MeshError::IndexOutOfRange { face: 0, index: -1, .. }
+            MeshError::IndexOutOfRange {
+                face: 0,
+                index: -1,
+                ..
+            }
         ));
     }
 }

@@ -99,7 +99,11 @@ mod tests {
     #[test]
     fn face_mean_of_linear_albedo_is_centroid_value() {
         let m = Mesh::new(
-            vec![Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+            vec![
+                Vec3::ZERO,
+                Vec3::new(1.0, 0.0, 0.0),
+                Vec3::new(0.0, 1.0, 0.0),
+            ],
             vec![[0, 1, 2]],
             "t",
         )

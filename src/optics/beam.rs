@@ -1,0 +1,372 @@
+//! The light's beam in the water: where a ray crosses the cone, which points
+//! of water the light reaches, and the single-scattered radiance gathered
+//! along a ray (the backscatter integral, also the kernel of the ambient
+//! term).
+
+use crate::geometry::light::SpotLight;
+use crate::math::Vec3;
+use crate::optics::medium::Medium;
+use crate::optics::quadrature::unit_rule;
+
+/// Whether the light reaches a point of water directly (the volumetric
+/// shadow `vis(z, l)` of the design notes).
+pub trait LightVisibility: Sync {
+    /// True if the segment from the light to `p` is free of the mesh.
+    fn visible(&self, p: Vec3) -> bool;
+    /// False if the light is never blocked (lets integrals skip the search
+    /// for shadow boundaries).
+    fn has_occluders(&self) -> bool {
+        true
+    }
+}
+
+impl<T: LightVisibility + ?Sized> LightVisibility for &T {
+    fn visible(&self, p: Vec3) -> bool {
+        (**self).visible(p)
+    }
+    fn has_occluders(&self) -> bool {
+        (**self).has_occluders()
+    }
+}
+
+/// Nothing blocks the light (a scene without a mesh, or tests).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Unoccluded;
+
+impl LightVisibility for Unoccluded {
+    fn visible(&self, _p: Vec3) -> bool {
+        true
+    }
+    fn has_occluders(&self) -> bool {
+        false
+    }
+}
+
+/// The parameter interval `[r0, r1]` within `[0, r_max]` over which the ray
+/// `origin + r * dir` lies inside the light's one-sided cone, or `None`.
+/// The cone is convex (half-angle < 90 deg), so the set is one interval.
+pub fn cone_interval(light: &SpotLight, origin: Vec3, dir: Vec3, r_max: f64) -> Option<(f64, f64)> {
+    let o = origin - light.position;
+    let d = light.direction;
+    let c2 = light.cos_half_angle().powi(2);
+    let od = o.dot(d);
+    let wd = dir.dot(d);
+    let a = wd * wd - c2 * dir.norm2();
+    let b = 2.0 * (od * wd - c2 * o.dot(dir));
+    let k = od * od - c2 * o.norm2();
+    // Intervals of the double cone f(r) = a r^2 + b r + k >= 0.
+    let mut pieces: [(f64, f64); 2] = [(f64::NAN, f64::NAN); 2];
+    let mut np = 0;
+    let scale = a.abs().max(b.abs()).max(k.abs());
+    if a.abs() <= 1e-14 * scale.max(1e-300) {
+        // linear
+        if b.abs() <= 1e-300 {
+            if k >= 0.0 {
+                pieces[0] = (f64::NEG_INFINITY, f64::INFINITY);
+                np = 1;
+            }
+        } else {
+            let r = -k / b;
+            pieces[0] = if b > 0.0 {
+                (r, f64::INFINITY)
+            } else {
+                (f64::NEG_INFINITY, r)
+            };
+            np = 1;
+        }
+    } else {
+        let disc = b * b - 4.0 * a * k;
+        if disc < 0.0 {
+            if a > 0.0 {
+                pieces[0] = (f64::NEG_INFINITY, f64::INFINITY);
+                np = 1;
+            }
+        } else {
+            let sq = disc.sqrt();
+            let q = -0.5 * (b + b.signum() * sq);
+            let (mut r1, mut r2) = if q != 0.0 { (q / a, k / q) } else { (0.0, 0.0) };
+            if r1 > r2 {
+                std::mem::swap(&mut r1, &mut r2);
+            }
+            if a > 0.0 {
+                pieces[0] = (f64::NEG_INFINITY, r1);
+                pieces[1] = (r2, f64::INFINITY);
+                np = 2;
+            } else {
+                pieces[0] = (r1, r2);
+                np = 1;
+            }
+        }
+    }
+    // Forward nappe: (o + r w) . d >= 0.
+    let (h_lo, h_hi) = if wd.abs() < 1e-300 {
+        if od >= 0.0 {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            return None;
+        }
+    } else if wd > 0.0 {
+        (-od / wd, f64::INFINITY)
+    } else {
+        (f64::NEG_INFINITY, -od / wd)
+    };
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for &(p0, p1) in &pieces[..np] {
+        let a0 = p0.max(h_lo).max(0.0);
+        let a1 = p1.min(h_hi).min(r_max);
+        if a1 > a0 {
+            lo = lo.min(a0);
+            hi = hi.max(a1);
+        }
+    }
+    (hi > lo).then_some((lo, hi))
+}
+
+/// How the in-scatter line integral is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineQuadrature {
+    /// Gauss–Legendre nodes per lit sub-interval (in the equiangular
+    /// variable, see [`inscattered_radiance`]).
+    pub nodes: usize,
+    /// Points at which the volumetric shadow is probed along the cone
+    /// interval to find lit sub-intervals (0: assume all lit).
+    pub shadow_probes: usize,
+    /// Bisection steps to locate each shadow boundary between probes.
+    pub bisection_steps: usize,
+}
+
+impl LineQuadrature {
+    /// Accurate settings for the backscatter along camera rays.
+    pub const BACKSCATTER: LineQuadrature = LineQuadrature {
+        nodes: 24,
+        shadow_probes: 48,
+        bisection_steps: 24,
+    };
+    /// Cheaper settings for the many rays of the ambient integral.
+    pub const AMBIENT: LineQuadrature = LineQuadrature {
+        nodes: 8,
+        shadow_probes: 12,
+        bisection_steps: 10,
+    };
+}
+
+/// Single-scattered radiance arriving at `origin` from direction `-dir`,
+/// gathered along `origin + r dir` for `0 < r < r_max`, in units of the
+/// light's `c0` (e- m^2 / sr) times 1/m^2/sr... i.e. the quantity whose
+/// camera-side value is the backscatter B:
+///
+/// `beta omega  int P_HG(cos th) c0 cone(p) vis(p) exp(-beta (|p-l| + r)) / |p-l|^2 dr`
+///
+/// with `cos th = ((p - l)/|p - l|) . (-dir)`. The `1/|p-l|^2` peak near the
+/// light is taken out by the equiangular substitution
+/// `r = r* + b tan(theta)` (`r*` the closest approach to the light, `b` its
+/// distance), which turns `dr / |p-l|^2` into `dtheta / b`; the remaining
+/// integrand is smooth and integrated by Gauss–Legendre per lit
+/// sub-interval.
+pub fn inscattered_radiance(
+    light: &SpotLight,
+    medium: &Medium,
+    vis: &dyn LightVisibility,
+    origin: Vec3,
+    dir: Vec3,
+    r_max: f64,
+    q: LineQuadrature,
+) -> f64 {
+    let sigma_s = medium.scattering_per_m();
+    if sigma_s <= 0.0 || light.c0 <= 0.0 {
+        return 0.0;
+    }
+    let Some((r0, r1)) = cone_interval(light, origin, dir, r_max) else {
+        return 0.0;
+    };
+    let l = light.position;
+    let rel = origin - l;
+    let r_star = -rel.dot(dir);
+    let b = (rel + dir * r_star).norm().max(1e-12);
+    let th0 = ((r0 - r_star) / b).atan();
+    let th1 = ((r1 - r_star) / b).atan();
+    let beta = medium.beta_per_m;
+    let integrand = |th: f64| -> f64 {
+        let r = r_star + b * th.tan();
+        let p = origin + dir * r;
+        let v = p - l;
+        let dist = v.norm();
+        let cos_t = -v.dot(dir) / dist;
+        medium.phase(cos_t) * (-beta * (dist + r)).exp()
+    };
+    let rule = unit_rule(q.nodes);
+    let mut total = 0.0;
+    if q.shadow_probes == 0 || !vis.has_occluders() {
+        total += rule.integrate(th0, th1, integrand);
+    } else {
+        let at = |th: f64| origin + dir * (r_star + b * th.tan());
+        let n = q.shadow_probes.max(2);
+        let step = (th1 - th0) / n as f64;
+        // probe at sub-interval midpoints; boundaries between probes found
+        // by bisection
+        let mut seg_start = th0;
+        let mut prev_th = th0 + 0.5 * step;
+        let mut prev_lit = vis.visible(at(prev_th));
+        for i in 1..n {
+            let th = th0 + (i as f64 + 0.5) * step;
+            let lit = vis.visible(at(th));
+            if lit != prev_lit {
+                let (mut lo, mut hi) = (prev_th, th);
+                for _ in 0..q.bisection_steps {
+                    let mid = 0.5 * (lo + hi);
+                    if vis.visible(at(mid)) == prev_lit {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                let edge = 0.5 * (lo + hi);
+                if prev_lit {
+                    total += rule.integrate(seg_start, edge, integrand);
+                }
+                seg_start = edge;
+                prev_lit = lit;
+            }
+            prev_th = th;
+        }
+        if prev_lit {
+            total += rule.integrate(seg_start, th1, integrand);
+        }
+    }
+    sigma_s * light.c0 * total / b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn down_light() -> SpotLight {
+        SpotLight::new(Vec3::new(0.0, 0.0, 0.2), -Vec3::Z, 30f64.to_radians(), 1.0)
+    }
+
+    #[test]
+    fn cone_interval_matches_membership() {
+        let l = down_light();
+        // Walk many rays and compare with point membership on a fine grid.
+        let dirs = [
+            Vec3::new(0.3, 0.1, -1.0),
+            Vec3::new(-1.0, 0.2, 0.05),
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 0.0),
+        ];
+        let origins = [
+            Vec3::new(0.05, 0.0, 0.2),
+            Vec3::new(0.2, -0.05, 0.1),
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(-0.3, 0.0, 0.05),
+        ];
+        for o in origins {
+            for d in dirs {
+                let d = d.normalized();
+                let iv = cone_interval(&l, o, d, 1.0);
+                for k in 0..2000 {
+                    let r = (k as f64 + 0.5) / 2000.0;
+                    let inside = l.in_cone(o + d * r);
+                    let in_iv = iv.is_some_and(|(a, b)| r >= a && r <= b);
+                    // tolerate the grid point nearest a boundary
+                    let near =
+                        iv.is_some_and(|(a, b)| (r - a).abs() < 1e-3 || (r - b).abs() < 1e-3);
+                    assert!(inside == in_iv || near, "o={o:?} d={d:?} r={r} iv={iv:?}");
+                }
+            }
+        }
+    }
+
+    /// Brute force: midpoint rule on a very fine grid in r.
+    fn brute(light: &SpotLight, m: &Medium, o: Vec3, d: Vec3, r_max: f64) -> f64 {
+        let n = 400_000;
+        let h = r_max / n as f64;
+        let mut s = 0.0;
+        for i in 0..n {
+            let r = (i as f64 + 0.5) * h;
+            let p = o + d * r;
+            if !light.in_cone(p) {
+                continue;
+            }
+            let v = p - light.position;
+            let dist = v.norm();
+            s += m.phase(-v.dot(d) / dist) * (-m.beta_per_m * (dist + r)).exp() / (dist * dist);
+        }
+        m.scattering_per_m() * light.c0 * s * h
+    }
+
+    #[test]
+    fn inscatter_matches_fine_midpoint_rule() {
+        let l = down_light();
+        let m = Medium::new(5.0, 0.6);
+        let cam = Vec3::new(0.03, 0.0, 0.2);
+        for d in [
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(-0.2, 0.1, -1.0),
+            Vec3::new(0.15, -0.1, -1.0),
+        ] {
+            let d = d.normalized();
+            let fast = inscattered_radiance(
+                &l,
+                &m,
+                &Unoccluded,
+                cam,
+                d,
+                0.25,
+                LineQuadrature::BACKSCATTER,
+            );
+            let slow = brute(&l, &m, cam, d, 0.25);
+            assert!(fast > 0.0);
+            assert!(
+                (fast - slow).abs() < 2e-4 * slow,
+                "d={d:?}: {fast} vs {slow}"
+            );
+        }
+    }
+
+    struct HalfSpaceShadow;
+    impl LightVisibility for HalfSpaceShadow {
+        // water with x > 0.01 is shadowed
+        fn visible(&self, p: Vec3) -> bool {
+            p.x <= 0.01
+        }
+    }
+
+    #[test]
+    fn volumetric_shadow_removes_its_part() {
+        let l = down_light();
+        let m = Medium::new(5.0, 0.6);
+        let o = Vec3::new(0.08, 0.0, 0.2);
+        let d = Vec3::new(-1.0, 0.0, -1.0).normalized();
+        let full =
+            inscattered_radiance(&l, &m, &Unoccluded, o, d, 0.3, LineQuadrature::BACKSCATTER);
+        let part = inscattered_radiance(
+            &l,
+            &m,
+            &HalfSpaceShadow,
+            o,
+            d,
+            0.3,
+            LineQuadrature::BACKSCATTER,
+        );
+        // independent: integrate only the x <= 0.01 part by brute force
+        let n = 300_000;
+        let h = 0.3 / n as f64;
+        let mut s = 0.0;
+        for i in 0..n {
+            let r = (i as f64 + 0.5) * h;
+            let p = o + d * r;
+            if !l.in_cone(p) || p.x > 0.01 {
+                continue;
+            }
+            let v = p - l.position;
+            let dist = v.norm();
+            s += m.phase(-v.dot(d) / dist) * (-5.0 * (dist + r)).exp() / (dist * dist);
+        }
+        let expect = 5.0 * s * h;
+        assert!(part < full && part > 0.0);
+        assert!((part - expect).abs() < 1e-3 * expect, "{part} vs {expect}");
+    }
+}

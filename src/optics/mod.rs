@@ -1,0 +1,15 @@
+//! The image-formation model (design notes section 2): the medium, the HG
+//! phase function, direct and ambient irradiance, backscatter, and the
+//! sensor. Radiometric quantities are in photoelectrons (e-), with the
+//! camera constant folded into the light's `c0`.
+
+pub mod beam;
+pub mod medium;
+pub mod quadrature;
+pub mod surface_light;
+
+pub use beam::{cone_interval, inscattered_radiance, LightVisibility, LineQuadrature, Unoccluded};
+pub use medium::{hg_phase, Medium};
+pub use surface_light::{
+    ambient_irradiance, direct_irradiance, AmbientQuadrature, NoOccluder, Occluder,
+};

@@ -1,0 +1,335 @@
+//! Light arriving at a surface point: the direct irradiance D and the
+//! ambient irradiance A (single-scattered in-beam light).
+
+use std::f64::consts::PI;
+
+use crate::geometry::light::SpotLight;
+use crate::math::Vec3;
+use crate::optics::beam::{cone_interval, inscattered_radiance, LightVisibility, LineQuadrature};
+use crate::optics::medium::Medium;
+use crate::optics::quadrature::unit_rule;
+
+/// Distance a ray travels before it meets the mesh (`vis(z, s)` of the
+/// ambient integral).
+pub trait Occluder: Sync {
+    /// Distance from `origin` along unit `dir` to the first surface hit, or
+    /// `t_max` if none is closer.
+    fn free_distance(&self, origin: Vec3, dir: Vec3, t_max: f64) -> f64;
+}
+
+/// No surface blocks anything.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoOccluder;
+
+impl Occluder for NoOccluder {
+    fn free_distance(&self, _origin: Vec3, _dir: Vec3, t_max: f64) -> f64 {
+        t_max
+    }
+}
+
+/// Direct irradiance at surface point `s` with unit normal `n`:
+/// `D = C0 cone(s) vis max(0, n.w_l) exp(-beta l_LS) / l_LS^2`, in the
+/// light's units (e- m^2/sr times 1/m^2). `lit` is the mesh shadow test
+/// `vis(s, l)`, decided by the caller.
+#[inline]
+pub fn direct_irradiance(light: &SpotLight, medium: &Medium, s: Vec3, n: Vec3, lit: bool) -> f64 {
+    if !lit || !light.in_cone(s) {
+        return 0.0;
+    }
+    let v = light.position - s;
+    let d2 = v.norm2();
+    let d = d2.sqrt();
+    let cos = n.dot(v) / d;
+    if cos <= 0.0 {
+        return 0.0;
+    }
+    light.c0 * cos * (-medium.beta_per_m * d).exp() / d2
+}
+
+/// How the ambient hemisphere integral is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AmbientQuadrature {
+    /// Azimuth steps (trapezoid rule, periodic) around the direction to the
+    /// light.
+    pub n_phi: usize,
+    /// Gauss–Legendre nodes in the polar angle from the direction to the
+    /// light, up to the local horizon.
+    pub n_delta: usize,
+    /// The line integral along each direction.
+    pub line: LineQuadrature,
+}
+
+impl AmbientQuadrature {
+    /// Default used by the renderer.
+    pub const DEFAULT: AmbientQuadrature = AmbientQuadrature {
+        n_phi: 24,
+        n_delta: 16,
+        line: LineQuadrature::AMBIENT,
+    };
+    /// Fine settings for reference evaluations.
+    pub const FINE: AmbientQuadrature = AmbientQuadrature {
+        n_phi: 96,
+        n_delta: 48,
+        line: LineQuadrature::BACKSCATTER,
+    };
+}
+
+/// Ambient irradiance at surface point `s` with unit normal `n`: the light
+/// scattered once by the water of the beam onto `s`,
+///
+/// `A = int_{n.w > 0} (n.w) L(s, w) dw`,
+///
+/// where `L(s, w)` is the single-scattered radiance arriving from direction
+/// `w` ([`inscattered_radiance`] along the ray from `s`, cut where the ray
+/// meets the mesh: `vis(z, s)`). This is the design's volume integral
+/// `int beta omega P C0 cone vis exp(-beta(l_Lz + l_zS)) (n.w) vis /
+/// (l_Lz^2 l_zS^2) dV` written in spherical coordinates about `s`
+/// (`dV = r^2 dr dw`, so `1/l_zS^2` cancels).
+///
+/// Directions are parametrised by the polar angle `delta` from the
+/// direction to the light and an azimuth `phi` about it: the in-scattered
+/// radiance peaks like `1/delta` toward the source, and `sin(delta)` of the
+/// solid angle element cancels it. For each azimuth the polar angle runs
+/// from 0 to the local horizon `n.w = 0`, found analytically, so the
+/// integrand is smooth there.
+pub fn ambient_irradiance(
+    light: &SpotLight,
+    medium: &Medium,
+    vis: &dyn LightVisibility,
+    occluder: &dyn Occluder,
+    s: Vec3,
+    n: Vec3,
+    q: AmbientQuadrature,
+) -> f64 {
+    if medium.scattering_per_m() <= 0.0 || light.c0 <= 0.0 {
+        return 0.0;
+    }
+    let to_l = light.position - s;
+    let dist_l = to_l.norm();
+    let w0 = to_l / dist_l;
+    let (e1, e2) = w0.orthonormal_basis();
+    let a = n.dot(w0);
+    let (n1, n2) = (n.dot(e1), n.dot(e2));
+    // Rays leave s just above the surface.
+    let origin = s + n * 1e-7;
+    let cos_c = light.cos_half_angle();
+    let s_in_cone = (-w0).dot(light.direction) >= cos_c;
+    // Longest useful ray: far beyond the beam's extent near s.
+    let rule = unit_rule(q.n_delta);
+    let per_phi = |phi: f64| -> f64 {
+        let mut total = 0.0;
+        let (sp, cp) = phi.sin_cos();
+        let b = cp * n1 + sp * n2;
+        let u = e1 * cp + e2 * sp;
+        // n.w(delta) = a cos(delta) + b sin(delta); positive range in [0, pi]
+        let zero = a.atan2(-b); // root in (-pi, pi]
+        let (lo, hi) = if a >= 0.0 {
+            (0.0, if zero > 0.0 { zero } else { PI })
+        } else {
+            let z = zero + PI;
+            (z.clamp(0.0, PI), PI)
+        };
+        // The rays from s in this azimuth's half-plane sweep, seen from the
+        // light, the angles (delta, pi] from w0, where pi is the direction
+        // back to s. The cone's section by the half-plane is the wedge
+        // [alpha_c - h, alpha_c + h]. Unless s is inside the cone (the wedge
+        // holds pi), a ray meets the beam only for delta < alpha_c + h, and
+        // its far end goes to infinity from delta = alpha_c - h on: split
+        // the rule at both so that it integrates smooth pieces.
+        let mut breaks = [lo, hi, hi];
+        if !s_in_cone {
+            let wd = w0.dot(light.direction);
+            let ud = u.dot(light.direction);
+            let rr = (wd * wd + ud * ud).sqrt();
+            if rr < cos_c {
+                return 0.0;
+            }
+            let alpha_c = ud.atan2(wd);
+            let h = (cos_c / rr).min(1.0).acos();
+            let top = (alpha_c + h).min(hi);
+            if top <= lo {
+                return 0.0;
+            }
+            breaks = [lo, (alpha_c - h).clamp(lo, top), top];
+        }
+        let f = |delta: f64| -> f64 {
+            let (sd, cd) = delta.sin_cos();
+            let w = w0 * cd + u * sd;
+            let cosn = a * cd + b * sd;
+            if cosn <= 0.0 {
+                return 0.0;
+            }
+            let far = 4.0 * dist_l + 1.0;
+            let Some((_, r1)) = cone_interval(light, origin, w, far) else {
+                return 0.0;
+            };
+            let r_max = occluder.free_distance(origin, w, r1);
+            if r_max <= 0.0 {
+                return 0.0;
+            }
+            cosn * sd * inscattered_radiance(light, medium, vis, origin, w, r_max, q.line)
+        };
+        for w in breaks.windows(2) {
+            if w[1] > w[0] {
+                total += rule.integrate(w[0], w[1], f);
+            }
+        }
+        total
+    };
+    // Azimuths whose half-plane meets the cone: |u(phi).d| >= kappa, where
+    // u(phi).d = rho cos(phi - phi_d). Outside s's own cone section the
+    // integrand vanishes like a square root at the arc ends; Gauss–Legendre
+    // under phi = a + (b - a)(1 - cos(pi t))/2 is smooth there.
+    let (d1, d2) = (e1.dot(light.direction), e2.dot(light.direction));
+    let rho = (d1 * d1 + d2 * d2).sqrt();
+    let kk = cos_c * cos_c - w0.dot(light.direction).powi(2);
+    if s_in_cone || kk <= 0.0 || rho <= 0.0 {
+        let dphi = 2.0 * PI / q.n_phi as f64;
+        let sum: f64 = (0..q.n_phi).map(|i| per_phi((i as f64 + 0.5) * dphi)).sum();
+        return sum * dphi;
+    }
+    let kappa = kk.sqrt() / rho;
+    if kappa >= 1.0 {
+        return 0.0;
+    }
+    let phi_d = d2.atan2(d1);
+    let half = kappa.acos();
+    let arc_rule = unit_rule(q.n_phi.div_ceil(2).max(4));
+    let mut total = 0.0;
+    for centre in [phi_d, phi_d + PI] {
+        let (a0, b0) = (centre - half, centre + half);
+        total += arc_rule.integrate(0.0, 1.0, |t| {
+            let (st, ct) = (PI * t).sin_cos();
+            let phi = a0 + (b0 - a0) * 0.5 * (1.0 - ct);
+            per_phi(phi) * (b0 - a0) * 0.5 * PI * st
+        });
+    }
+    total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optics::beam::Unoccluded;
+
+    fn light() -> SpotLight {
+        SpotLight::new(Vec3::new(0.05, 0.0, 0.2), -Vec3::Z, 30f64.to_radians(), 1.0)
+    }
+
+    #[test]
+    fn direct_is_inverse_square_and_cosine_in_clear_water() {
+        let l = light();
+        let m = Medium::clear();
+        let s = Vec3::new(0.1, 0.05, 0.0);
+        let v = l.position - s;
+        let d = direct_irradiance(&l, &m, s, Vec3::Z, true);
+        let expect = l.c0 * (v.z / v.norm()) / v.norm2();
+        assert!((d - expect).abs() < 1e-14 * expect);
+        // tilted normal
+        let n = Vec3::new(0.3, 0.0, 1.0).normalized();
+        let d2 = direct_irradiance(&l, &m, s, n, true);
+        assert!((d2 - l.c0 * n.dot(v) / v.norm().powi(3)).abs() < 1e-14 * d2);
+        // shadowed, outside the cone, facing away
+        assert_eq!(direct_irradiance(&l, &m, s, Vec3::Z, false), 0.0);
+        assert_eq!(
+            direct_irradiance(&l, &m, Vec3::new(0.5, 0.0, 0.0), Vec3::Z, true),
+            0.0
+        );
+        assert_eq!(direct_irradiance(&l, &m, s, -Vec3::Z, true), 0.0);
+    }
+
+    /// Independent evaluation of the design's volume integral in spherical
+    /// coordinates about the light (`dV = t^2 dt dw`, the `1/l_Lz^2` cancels),
+    /// water being the half-space z > 0 above a plane with normal +z. For a
+    /// point outside the spot the integrand is smooth, so a tensor
+    /// Gauss rule converges.
+    fn light_centred_volume(l: &SpotLight, m: &Medium, s: Vec3, n: Vec3) -> f64 {
+        let ra = unit_rule(48);
+        let rt = unit_rule(48);
+        let (e1, e2) = l.direction.orthonormal_basis();
+        let n_psi = 256;
+        let mut total = 0.0;
+        for ip in 0..n_psi {
+            let psi = (ip as f64 + 0.5) * 2.0 * PI / n_psi as f64;
+            let (sp, cp) = psi.sin_cos();
+            total += ra.integrate(0.0, l.half_angle_rad, |alpha| {
+                let (sa, ca) = alpha.sin_cos();
+                let w = l.direction * ca + (e1 * cp + e2 * sp) * sa;
+                // water ends at z = 0
+                let t_max = if w.z < 0.0 { -l.position.z / w.z } else { 10.0 };
+                // panels graded toward the far end where the ray meets the floor
+                let mut acc = 0.0;
+                for (a, b) in [(0.0, 0.5), (0.5, 0.8), (0.8, 0.95), (0.95, 1.0)] {
+                    acc += rt.integrate(a * t_max, b * t_max, |t| {
+                        let z = l.position + w * t;
+                        let zs = s - z;
+                        let ds = zs.norm();
+                        let cosn = n.dot(-zs) / ds;
+                        if cosn <= 0.0 {
+                            return 0.0;
+                        }
+                        let cos_t = w.dot(zs) / ds;
+                        m.phase(cos_t) * (-m.beta_per_m * (t + ds)).exp() * cosn / (ds * ds)
+                    });
+                }
+                acc * sa
+            });
+        }
+        m.scattering_per_m() * l.c0 * total * 2.0 * PI / n_psi as f64
+    }
+
+    #[test]
+    fn ambient_matches_brute_force_volume_integral() {
+        let l = light();
+        let m = Medium::new(5.0, 0.6);
+        // a point outside the spot, where the light-centred integrand is smooth
+        let s = Vec3::new(-0.12, 0.03, 0.0);
+        let fast = ambient_irradiance(
+            &l,
+            &m,
+            &Unoccluded,
+            &NoOccluder,
+            s,
+            Vec3::Z,
+            AmbientQuadrature::FINE,
+        );
+        let slow = light_centred_volume(&l, &m, s, Vec3::Z);
+        assert!(fast > 0.0);
+        assert!((fast - slow).abs() < 1e-3 * slow, "{fast} vs {slow}");
+    }
+
+    #[test]
+    fn ambient_converges_under_refinement() {
+        let l = light();
+        let m = Medium::new(5.0, 0.6);
+        let s = Vec3::new(0.06, 0.01, 0.0); // lit, near the axis
+        let fine = ambient_irradiance(
+            &l,
+            &m,
+            &Unoccluded,
+            &NoOccluder,
+            s,
+            Vec3::Z,
+            AmbientQuadrature::FINE,
+        );
+        let mut prev_err = f64::INFINITY;
+        for (np, nd) in [(8, 6), (16, 10), (32, 20)] {
+            let q = AmbientQuadrature {
+                n_phi: np,
+                n_delta: nd,
+                line: LineQuadrature::BACKSCATTER,
+            };
+            let v = ambient_irradiance(&l, &m, &Unoccluded, &NoOccluder, s, Vec3::Z, q);
+            let err = (v - fine).abs() / fine;
+            assert!(
+                err < prev_err.max(1e-6),
+                "refinement {np}x{nd}: error {err} after {prev_err}"
+            );
+            prev_err = err;
+        }
+        assert!(prev_err < 2e-3, "32x20 within 0.2% of fine: {prev_err}");
+        let d = direct_irradiance(&l, &m, s, Vec3::Z, true);
+        // At beta = 5 /m, g = 0.6 the ambient term is a sizeable fraction of D.
+        assert!(fine > 0.05 * d, "A = {fine}, D = {d}");
+    }
+}
