@@ -8,3 +8,4 @@
 pub mod geometry;
 pub mod math;
 pub mod optics;
+pub mod render;

@@ -6,10 +6,12 @@
 pub mod beam;
 pub mod medium;
 pub mod quadrature;
+pub mod sensor;
 pub mod surface_light;
 
 pub use beam::{cone_interval, inscattered_radiance, LightVisibility, LineQuadrature, Unoccluded};
 pub use medium::{hg_phase, Medium};
+pub use sensor::{Exposure, Sensor};
 pub use surface_light::{
     ambient_irradiance, direct_irradiance, AmbientQuadrature, NoOccluder, Occluder,
 };

@@ -1,0 +1,208 @@
+//! Error-controlled evaluation of a smooth per-pixel quantity on a coarse
+//! grid with bilinear interpolation.
+//!
+//! The image is tiled into cells of `step` pixels. A cell is filled by
+//! interpolating its four corners only if (a) its corners are geometrically
+//! compatible (the caller's test: same surface, similar normal, continuous
+//! depth) and (b) the value computed at its centre agrees with the
+//! interpolation within `rel_tol`. Otherwise the cell is split into four and
+//! the test repeats, down to single pixels, which are evaluated exactly.
+//! Discontinuities therefore cost evaluations along their length only.
+
+use rayon::prelude::*;
+
+/// Tolerances of the adaptive fill.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveParams {
+    /// Coarse cell size, pixels (a power of two is best).
+    pub step: usize,
+    /// Relative tolerance of the centre check.
+    pub rel_tol: f64,
+    /// Absolute tolerance (same units as the values) below which
+    /// differences are ignored.
+    pub abs_tol: f64,
+}
+
+/// Evaluate `f(i, j)` over a `w` x `h` image, exactly where needed and by
+/// interpolation elsewhere. `compatible(a, b)` says whether pixels `a` and
+/// `b` (as `(i, j)`) lie on one smooth piece of the function.
+pub fn adaptive_fill<F, C>(w: usize, h: usize, p: AdaptiveParams, f: F, compatible: C) -> (Vec<f64>, usize)
+where
+    F: Fn(usize, usize) -> f64 + Sync,
+    C: Fn((usize, usize), (usize, usize)) -> bool + Sync,
+{
+    let step = p.step.max(1);
+    let mut out = vec![f64::NAN; w * h];
+    if w == 0 || h == 0 {
+        return (out, 0);
+    }
+    // Coarse nodes at multiples of `step`, plus the last row/column.
+    let xs: Vec<usize> = grid(w, step);
+    let ys: Vec<usize> = grid(h, step);
+    let nodes: Vec<f64> = ys
+        .par_iter()
+        .flat_map_iter(|&j| xs.iter().map(move |&i| (i, j)).collect::<Vec<_>>())
+        .map(|(i, j)| f(i, j))
+        .collect();
+    let nx = xs.len();
+    let evals = std::sync::atomic::AtomicUsize::new(nodes.len());
+    // Each row band of cells writes its own rows of `out`.
+    let bands: Vec<(usize, Vec<(usize, f64)>)> = (0..ys.len().saturating_sub(1).max(1))
+        .into_par_iter()
+        .map(|cy| {
+            let mut writes = Vec::new();
+            let mut count = 0usize;
+            if ys.len() == 1 {
+                for (cx, &i) in xs.iter().enumerate() {
+                    writes.push((ys[0] * w + i, nodes[cx]));
+                }
+                // single row of nodes: evaluate the rest exactly
+                for i in 0..w {
+                    if !xs.contains(&i) {
+                        writes.push((ys[0] * w + i, f(i, ys[0])));
+                        count += 1;
+                    }
+                }
+                return (count, writes);
+            }
+            for cx in 0..nx.saturating_sub(1).max(1) {
+                let (i0, i1) = (xs[cx], *xs.get(cx + 1).unwrap_or(&xs[cx]));
+                let (j0, j1) = (ys[cy], ys[cy + 1]);
+                let corner = |a: usize, b: usize| nodes[(cy + b) * nx + (cx + a).min(nx - 1)];
+                let c = [corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1)];
+                fill_cell(&f, &compatible, p, w, (i0, i1, j0, j1), c, &mut writes, &mut count);
+            }
+            (count, writes)
+        })
+        .collect();
+    for (count, writes) in bands {
+        evals.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
+        for (k, v) in writes {
+            out[k] = v;
+        }
+    }
+    (out, evals.into_inner())
+}
+
+fn grid(n: usize, step: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..n).step_by(step).collect();
+    if *v.last().unwrap() != n - 1 {
+        v.push(n - 1);
+    }
+    v
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fill_cell<F, C>(
+    f: &F,
+    compatible: &C,
+    p: AdaptiveParams,
+    w: usize,
+    (i0, i1, j0, j1): (usize, usize, usize, usize),
+    c: [f64; 4],
+    out: &mut Vec<(usize, f64)>,
+    count: &mut usize,
+) where
+    F: Fn(usize, usize) -> f64,
+    C: Fn((usize, usize), (usize, usize)) -> bool,
+{
+    let (wi, wj) = (i1 - i0, j1 - j0);
+    if wi <= 1 && wj <= 1 {
+        // corners are the only pixels
+        out.push((j0 * w + i0, c[0]));
+        out.push((j0 * w + i1, c[1]));
+        out.push((j1 * w + i0, c[2]));
+        out.push((j1 * w + i1, c[3]));
+        return;
+    }
+    let corners = [(i0, j0), (i1, j0), (i0, j1), (i1, j1)];
+    let geometric_ok = corners.iter().all(|&a| compatible(corners[0], a))
+        && compatible(corners[1], corners[2]);
+    let (im, jm) = ((i0 + i1) / 2, (j0 + j1) / 2);
+    if geometric_ok && c.iter().all(|v| v.is_finite()) {
+        let centre = f(im, jm);
+        *count += 1;
+        let interp = bilinear(c, (im - i0) as f64 / wi.max(1) as f64, (jm - j0) as f64 / wj.max(1) as f64);
+        let scale = c.iter().fold(centre.abs(), |m, v| m.max(v.abs()));
+        let centre_ok = compatible(corners[0], (im, jm));
+        if centre_ok && (centre - interp).abs() <= p.rel_tol * scale + p.abs_tol {
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    let v = bilinear(c, (i - i0) as f64 / wi.max(1) as f64, (j - j0) as f64 / wj.max(1) as f64);
+                    out.push((j * w + i, v));
+                }
+            }
+            // keep the exact centre value
+            out.push((jm * w + im, centre));
+            return;
+        }
+    }
+    // split into four sub-cells, evaluating the new nodes
+    let mut ev = |i: usize, j: usize| {
+        *count += 1;
+        f(i, j)
+    };
+    let xs: Vec<usize> = if wi >= 2 { vec![i0, im, i1] } else { vec![i0, i1] };
+    let ys: Vec<usize> = if wj >= 2 { vec![j0, jm, j1] } else { vec![j0, j1] };
+    let mut vals = vec![0.0; xs.len() * ys.len()];
+    for (b, &j) in ys.iter().enumerate() {
+        for (a, &i) in xs.iter().enumerate() {
+            let known = [(i0, j0, c[0]), (i1, j0, c[1]), (i0, j1, c[2]), (i1, j1, c[3])]
+                .iter()
+                .find(|k| k.0 == i && k.1 == j)
+                .map(|k| k.2);
+            vals[b * xs.len() + a] = known.unwrap_or_else(|| ev(i, j));
+        }
+    }
+    for b in 0..ys.len() - 1 {
+        for a in 0..xs.len() - 1 {
+            let v = |aa: usize, bb: usize| vals[(b + bb) * xs.len() + a + aa];
+            let sub = [v(0, 0), v(1, 0), v(0, 1), v(1, 1)];
+            // Pixels on a shared edge are written by both neighbours with
+            // the same values along the edge, so order does not matter.
+            fill_cell(f, compatible, p, w, (xs[a], xs[a + 1], ys[b], ys[b + 1]), sub, out, count);
+        }
+    }
+}
+
+#[inline]
+fn bilinear(c: [f64; 4], u: f64, v: f64) -> f64 {
+    let top = c[0] + (c[1] - c[0]) * u;
+    let bot = c[2] + (c[3] - c[2]) * u;
+    top + (bot - top) * v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smooth_function_is_interpolated_within_tolerance() {
+        let (w, h) = (101, 77);
+        let f = |i: usize, j: usize| 1.0 + 0.3 * ((i as f64) * 0.02).sin() * ((j as f64) * 0.03).cos();
+        let p = AdaptiveParams { step: 8, rel_tol: 1e-4, abs_tol: 0.0 };
+        let (v, evals) = adaptive_fill(w, h, p, f, |_, _| true);
+        for j in 0..h {
+            for i in 0..w {
+                let e = (v[j * w + i] - f(i, j)).abs();
+                assert!(e < 5e-4, "({i},{j}) error {e}");
+            }
+        }
+        assert!(evals < w * h / 4, "evaluations {evals} should be far fewer than {}", w * h);
+    }
+
+    #[test]
+    fn discontinuity_is_resolved_exactly() {
+        let (w, h) = (64, 48);
+        // a step at i = 21 between two smooth pieces
+        let f = |i: usize, j: usize| if i < 21 { 1.0 + 0.001 * j as f64 } else { 5.0 };
+        let compat = |a: (usize, usize), b: (usize, usize)| (a.0 < 21) == (b.0 < 21);
+        let p = AdaptiveParams { step: 8, rel_tol: 1e-3, abs_tol: 0.0 };
+        let (v, _) = adaptive_fill(w, h, p, f, compat);
+        for j in 0..h {
+            for i in 0..w {
+                assert!((v[j * w + i] - f(i, j)).abs() < 1e-9, "({i},{j})");
+            }
+        }
+    }
+}

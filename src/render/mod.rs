@@ -1,0 +1,258 @@
+//! The renderer: for one camera pose and one light state, per-pixel D, A,
+//! B, E, the noise-free image I = rho E + B, and face-id and depth buffers.
+//!
+//! Fast path: primary visibility by BVH ray casting; surface shadows from
+//! the light's distance map with exact shadow rays where it is ambiguous;
+//! the smooth terms A and B evaluated on a coarse grid and refined where the
+//! geometry or the values call for it ([`adaptive`]). The brute-force path
+//! ([`RenderSettings::brute_force`]) evaluates every pixel exactly with
+//! exact shadow rays and fine quadrature; tests compare the two.
+
+pub mod adaptive;
+pub mod light_map;
+pub mod primary;
+
+use std::f64::consts::PI;
+
+use rayon::prelude::*;
+
+use crate::geometry::{Bvh, Camera, Ray, SpotLight, Surface};
+use crate::math::Vec3;
+use crate::optics::{
+    ambient_irradiance, direct_irradiance, inscattered_radiance, AmbientQuadrature, Exposure,
+    LightVisibility, LineQuadrature, Medium, Occluder, Sensor,
+};
+pub use adaptive::AdaptiveParams;
+pub use light_map::{ExactVisibility, LightMap};
+pub use primary::{PixelHit, PrimaryVisibility};
+
+impl Occluder for Bvh {
+    fn free_distance(&self, origin: Vec3, dir: Vec3, t_max: f64) -> f64 {
+        self.cast(&Ray::new(origin, dir), t_max).map_or(t_max, |h| h.t)
+    }
+}
+
+/// How a view is rendered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderSettings {
+    /// Side of the light's distance map, texels. Default 1024.
+    pub light_map_size: usize,
+    /// Adaptive evaluation of the ambient term A.
+    pub ambient_grid: AdaptiveParams,
+    /// Adaptive evaluation of the backscatter B.
+    pub backscatter_grid: AdaptiveParams,
+    /// Quadrature of A at each evaluated point.
+    pub ambient: AmbientQuadrature,
+    /// Quadrature of B along each evaluated camera ray.
+    pub backscatter: LineQuadrature,
+    /// Evaluate everything at every pixel with exact shadow rays and fine
+    /// quadrature (slow; the reference for tests).
+    pub brute_force: bool,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            light_map_size: 1024,
+            ambient_grid: AdaptiveParams {
+                step: 16,
+                rel_tol: 1e-3,
+                abs_tol: 0.0,
+            },
+            backscatter_grid: AdaptiveParams {
+                step: 8,
+                rel_tol: 1e-3,
+                abs_tol: 0.0,
+            },
+            ambient: AmbientQuadrature {
+                n_phi: 12,
+                n_delta: 8,
+                line: LineQuadrature {
+                    nodes: 6,
+                    shadow_probes: 12,
+                    bisection_steps: 10,
+                },
+            },
+            backscatter: LineQuadrature::BACKSCATTER,
+            brute_force: false,
+        }
+    }
+}
+
+impl RenderSettings {
+    /// The brute-force reference settings.
+    pub fn reference() -> Self {
+        RenderSettings {
+            brute_force: true,
+            ambient: AmbientQuadrature::FINE,
+            light_map_size: 2048,
+            ..RenderSettings::default()
+        }
+    }
+}
+
+/// A rendered view. Images are row-major, `width` x `height`; radiometric
+/// values in e-.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub width: usize,
+    pub height: usize,
+    /// Direct irradiance at the seen surface point, before the 1/pi and the
+    /// camera-path attenuation (light units: e- per unit `c0` geometry).
+    pub direct: Vec<f64>,
+    /// Ambient irradiance (single-scattered in-beam light), same units.
+    pub ambient: Vec<f64>,
+    /// Backscatter B along the pixel's ray, e-.
+    pub backscatter: Vec<f64>,
+    /// Signal E = (D + A) exp(-beta l_SC) / pi, e- per unit albedo.
+    pub signal: Vec<f64>,
+    /// Ground-truth albedo of the seen point (0 where nothing is seen).
+    pub albedo: Vec<f64>,
+    /// Noise-free image I = rho E + B, e-.
+    pub clean: Vec<f64>,
+    /// Face seen by each pixel, -1 for none.
+    pub face_id: Vec<i32>,
+    /// Camera-frame z of the seen point, metres (NaN for none).
+    pub depth_m: Vec<f32>,
+    /// Whether the seen point is directly lit (`vis(s, l)` and in the cone).
+    pub lit: Vec<bool>,
+    /// Exact evaluations of A and B spent (a cost measure).
+    pub evaluations: usize,
+}
+
+impl Frame {
+    /// A noisy exposure of the clean image.
+    pub fn expose(&self, sensor: &Sensor, seed: u64) -> Exposure {
+        sensor.expose(&self.clean, self.width, seed)
+    }
+}
+
+/// Everything of the scene that does not change between views.
+pub struct Scene<'a> {
+    pub surface: &'a Surface,
+    pub bvh: &'a Bvh,
+    pub medium: Medium,
+}
+
+/// Render one view.
+pub fn render(scene: &Scene, camera: &Camera, light: &SpotLight, settings: &RenderSettings) -> Frame {
+    let primary = PrimaryVisibility::compute(camera, scene.bvh);
+    render_with_primary(scene, camera, &primary, light, settings)
+}
+
+/// Render one view from a precomputed geometry pass (the primary visibility
+/// depends only on the camera).
+pub fn render_with_primary(
+    scene: &Scene,
+    camera: &Camera,
+    primary: &PrimaryVisibility,
+    light: &SpotLight,
+    settings: &RenderSettings,
+) -> Frame {
+    let (w, h) = (primary.width, primary.height);
+    let medium = &scene.medium;
+    let bvh = scene.bvh;
+    let map = LightMap::build(light, bvh.mesh(), settings.light_map_size);
+    let exact_vis = ExactVisibility {
+        bvh,
+        light_pos: light.position,
+    };
+    let vis: &dyn LightVisibility = if settings.brute_force { &exact_vis } else { &map };
+
+    // Direct light and shadows, exactly per pixel.
+    let (direct, lit): (Vec<f64>, Vec<bool>) = primary
+        .hits
+        .par_iter()
+        .with_min_len(w)
+        .map(|hit| match hit {
+            Some(hp) if light.in_cone(hp.point) => {
+                let lit = if settings.brute_force {
+                    light_map::exact_surface_lit(bvh, light.position, hp.point, hp.normal)
+                } else {
+                    map.surface_lit(bvh, hp.point, hp.normal)
+                };
+                let d = direct_irradiance(light, medium, hp.point, hp.normal, lit);
+                (d, lit && d > 0.0)
+            }
+            _ => (0.0, false),
+        })
+        .unzip();
+
+    let ambient_at = |i: usize, j: usize| -> f64 {
+        match primary.hit(i, j) {
+            Some(hp) => ambient_irradiance(light, medium, vis, bvh, hp.point, hp.normal, settings.ambient),
+            None => 0.0,
+        }
+    };
+    let backscatter_at = |i: usize, j: usize| -> f64 {
+        let k = j * w + i;
+        let Some(dir) = primary.dirs[k] else {
+            return 0.0;
+        };
+        let r_max = primary.hits[k].map_or(f64::INFINITY, |hp| hp.range_m);
+        inscattered_radiance(light, medium, vis, primary.origin, dir, r_max, settings.backscatter)
+    };
+    let same_surface = |a: (usize, usize), b: (usize, usize)| -> bool {
+        match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
+            (Some(p), Some(q)) => {
+                p.normal.dot(q.normal) > 0.995 && (p.range_m - q.range_m).abs() < 0.05 * p.range_m
+            }
+            (None, None) => true,
+            _ => false,
+        }
+    };
+    let same_ray_kind = |a: (usize, usize), b: (usize, usize)| -> bool {
+        match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
+            (Some(p), Some(q)) => (p.range_m - q.range_m).abs() < 0.05 * p.range_m,
+            (None, None) => true,
+            _ => false,
+        }
+    };
+
+    let (ambient, backscatter, evaluations) = if settings.brute_force {
+        let a: Vec<f64> = (0..w * h).into_par_iter().map(|k| ambient_at(k % w, k / w)).collect();
+        let b: Vec<f64> = (0..w * h).into_par_iter().map(|k| backscatter_at(k % w, k / w)).collect();
+        (a, b, 2 * w * h)
+    } else {
+        let (a, ea) = adaptive::adaptive_fill(w, h, settings.ambient_grid, ambient_at, same_surface);
+        let (b, eb) = adaptive::adaptive_fill(w, h, settings.backscatter_grid, backscatter_at, same_ray_kind);
+        (a, b, ea + eb)
+    };
+
+    let beta = medium.beta_per_m;
+    let mut signal = vec![0.0; w * h];
+    let mut albedo = vec![0.0; w * h];
+    let mut clean = vec![0.0; w * h];
+    signal
+        .par_iter_mut()
+        .zip(albedo.par_iter_mut())
+        .zip(clean.par_iter_mut())
+        .enumerate()
+        .for_each(|(k, ((e, rho), c))| {
+            if let Some(hp) = primary.hits[k] {
+                let a = ambient[k].max(0.0);
+                *e = (direct[k] + a) * (-beta * hp.range_m).exp() / PI;
+                *rho = scene.surface.albedo.at(hp.point, hp.face);
+            }
+            *c = *rho * *e + backscatter[k];
+        });
+    // Interpolated A never goes below zero.
+    let ambient = ambient.into_iter().map(|v| v.max(0.0)).collect();
+    Frame {
+        width: w,
+        height: h,
+        direct,
+        ambient,
+        backscatter,
+        signal,
+        albedo,
+        clean,
+        face_id: primary.face_ids(),
+        depth_m: primary.depth_z(camera.pose.forward()),
+        lit,
+        evaluations,
+    }
+}
+
+#[cfg(test)]
+mod tests;

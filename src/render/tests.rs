@@ -1,0 +1,232 @@
+//! Physics tests of the renderer against analytic limits, scaling laws and
+//! the brute-force reference.
+
+use super::*;
+use crate::geometry::{Albedo, Intrinsics, Mesh, Pose};
+use crate::optics::cone_interval;
+
+/// A floor grid (size 0.4 x 0.3 m) and, optionally, a box 4 cm tall on it.
+fn floor_and_box(with_box: bool) -> Mesh {
+    let (nx, ny) = (20usize, 15usize);
+    let mut v = Vec::new();
+    let mut f = Vec::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            v.push(Vec3::new(-0.2 + 0.4 * i as f64 / nx as f64, -0.15 + 0.3 * j as f64 / ny as f64, 0.0));
+        }
+    }
+    for j in 0..ny {
+        for i in 0..nx {
+            let a = (j * (nx + 1) + i) as i64;
+            let b = a + 1;
+            let c = a + (nx + 1) as i64;
+            let d = c + 1;
+            f.push([a, b, d]);
+            f.push([a, d, c]);
+        }
+    }
+    if with_box {
+        let o = v.len() as i64;
+        let (x0, x1, y0, y1, z1) = (-0.06, -0.02, -0.02, 0.02, 0.04);
+        for &(x, y, z) in &[
+            (x0, y0, 0.0), (x1, y0, 0.0), (x1, y1, 0.0), (x0, y1, 0.0),
+            (x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1),
+        ] {
+            v.push(Vec3::new(x, y, z));
+        }
+        // top and four sides, outward
+        for q in [[4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]] {
+            f.push([o + q[0], o + q[1], o + q[2]]);
+            f.push([o + q[0], o + q[2], o + q[3]]);
+        }
+    }
+    Mesh::new(v, f, "test scene").unwrap()
+}
+
+fn camera(w: u32, h: u32) -> Camera {
+    Camera::new(
+        Intrinsics::from_hfov(w, h, 60f64.to_radians()),
+        Pose::look_at(Vec3::new(0.0, 0.0, 0.2), Vec3::ZERO, Vec3::Y),
+    )
+}
+
+fn light(c0: f64) -> SpotLight {
+    SpotLight::aimed_at(Vec3::new(0.06, 0.01, 0.2), Vec3::new(0.0, 0.0, 0.0), 35f64.to_radians(), c0)
+}
+
+fn render_simple(mesh: &Mesh, albedo: Albedo, medium: Medium, l: &SpotLight, s: &RenderSettings, w: u32, h: u32) -> Frame {
+    let surface = Surface::new(mesh.clone(), albedo);
+    let bvh = Bvh::new(mesh);
+    let scene = Scene { surface: &surface, bvh: &bvh, medium };
+    render(&scene, &camera(w, h), l, s)
+}
+
+#[test]
+fn clear_water_gives_inverse_square_and_cosine_law() {
+    let mesh = floor_and_box(false);
+    let l = light(1000.0);
+    let f = render_simple(&mesh, Albedo::Uniform(0.5), Medium::clear(), &l, &RenderSettings::default(), 64, 48);
+    let cam = camera(64, 48);
+    let mut seen = 0;
+    for j in 0..48 {
+        for i in 0..64 {
+            let k = j * 64 + i;
+            assert_eq!(f.backscatter[k], 0.0);
+            assert_eq!(f.ambient[k], 0.0);
+            // independent: intersect the pixel ray with the plane z = 0
+            let d = cam.ray_dir(i as f64, j as f64).unwrap();
+            let t = -cam.position().z / d.z;
+            let s = cam.position() + d * t;
+            let v = l.position - s;
+            let expect_d = if l.in_cone(s) { l.c0 * v.z / v.norm().powi(3) } else { 0.0 };
+            assert!((f.direct[k] - expect_d).abs() <= 1e-12 * expect_d.max(1e-300), "D at ({i},{j})");
+            assert!((f.signal[k] - expect_d / PI).abs() <= 1e-12 * expect_d.max(1e-300));
+            assert!((f.clean[k] - 0.5 * expect_d / PI).abs() <= 1e-12 * expect_d.max(1e-300));
+            if expect_d > 0.0 {
+                seen += 1;
+            }
+        }
+    }
+    assert!(seen > 500, "most of the floor lit: {seen}");
+}
+
+#[test]
+fn outside_the_cone_direct_and_backscatter_vanish() {
+    let mesh = floor_and_box(false);
+    // a narrow cone aimed away: most pixels outside
+    let l = SpotLight::aimed_at(Vec3::new(0.06, 0.0, 0.2), Vec3::new(0.12, 0.0, 0.0), 10f64.to_radians(), 1000.0);
+    let medium = Medium::new(5.0, 0.6);
+    let f = render_simple(&mesh, Albedo::Uniform(0.5), medium, &l, &RenderSettings::default(), 48, 36);
+    let cam = camera(48, 36);
+    let (mut outside_px, mut inside_px) = (0, 0);
+    for j in 0..36 {
+        for i in 0..48 {
+            let k = j * 48 + i;
+            let d = cam.ray_dir(i as f64, j as f64).unwrap();
+            let t = -cam.position().z / d.z;
+            let s = cam.position() + d * t;
+            if !l.in_cone(s) {
+                assert_eq!(f.direct[k], 0.0, "D outside cone at ({i},{j})");
+                outside_px += 1;
+            } else {
+                inside_px += 1;
+            }
+            // B is zero exactly when the camera ray misses the cone
+            match cone_interval(&l, cam.position(), d, t) {
+                None => assert_eq!(f.backscatter[k], 0.0, "B at ({i},{j})"),
+                Some(_) => assert!(f.backscatter[k] > 0.0),
+            }
+        }
+    }
+    assert!(outside_px > 100 && inside_px > 10);
+}
+
+#[test]
+fn doubling_c0_doubles_every_light_term_and_rho_scales_only_the_surface() {
+    let mesh = floor_and_box(true);
+    let medium = Medium::new(5.0, 0.6);
+    let s = RenderSettings::default();
+    let f1 = render_simple(&mesh, Albedo::Uniform(0.4), medium, &light(1000.0), &s, 48, 36);
+    let f2 = render_simple(&mesh, Albedo::Uniform(0.4), medium, &light(2000.0), &s, 48, 36);
+    let f3 = render_simple(&mesh, Albedo::Uniform(0.8), medium, &light(1000.0), &s, 48, 36);
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-300);
+    for k in 0..f1.clean.len() {
+        assert!(close(f2.direct[k], 2.0 * f1.direct[k]));
+        assert!(close(f2.ambient[k], 2.0 * f1.ambient[k]));
+        assert!(close(f2.backscatter[k], 2.0 * f1.backscatter[k]));
+        assert!(close(f3.backscatter[k], f1.backscatter[k]), "B does not depend on rho");
+        assert!(close(f3.signal[k], f1.signal[k]), "E does not depend on rho");
+        assert!(close(f3.clean[k] - f3.backscatter[k], 2.0 * (f1.clean[k] - f1.backscatter[k])));
+    }
+}
+
+#[test]
+fn ambient_lights_the_shadow_and_grows_with_beta() {
+    let mesh = floor_and_box(true);
+    let l = light(1000.0);
+    let s = RenderSettings::default();
+    let mut prev: Option<f64> = None;
+    for beta in [0.05, 0.1, 0.2, 0.4] {
+        let f = render_simple(&mesh, Albedo::Uniform(0.5), Medium::new(beta, 0.6), &l, &s, 64, 48);
+        // pixels on the floor, inside the cone, in the box's shadow
+        let shadow: Vec<usize> = (0..f.clean.len())
+            .filter(|&k| !f.lit[k] && f.face_id[k] >= 0 && f.face_id[k] < 600 && f.direct[k] == 0.0)
+            .filter(|&k| {
+                let (i, j) = (k % 64, k / 64);
+                let d = camera(64, 48).ray_dir(i as f64, j as f64).unwrap();
+                let p = Vec3::new(0.0, 0.0, 0.2) + d * (-0.2 / d.z);
+                l.in_cone(p)
+            })
+            .collect();
+        assert!(shadow.len() > 10, "the box casts a shadow in view: {}", shadow.len());
+        let mean_a = shadow.iter().map(|&k| f.ambient[k]).sum::<f64>() / shadow.len() as f64;
+        assert!(shadow.iter().all(|&k| f.ambient[k] > 0.0), "A > 0 everywhere in the shadow");
+        if let Some(p) = prev {
+            assert!(mean_a > 1.5 * p, "A grows ~linearly with beta at small beta: {mean_a} vs {p}");
+        }
+        prev = Some(mean_a);
+    }
+}
+
+#[test]
+fn backscatter_converges_under_refinement() {
+    let l = light(1000.0);
+    let medium = Medium::new(5.0, 0.6);
+    let cam = camera(64, 48);
+    let vis = crate::optics::Unoccluded;
+    for (i, j) in [(5usize, 5usize), (32, 24), (60, 40)] {
+        let d = cam.ray_dir(i as f64, j as f64).unwrap();
+        let r = -0.2 / d.z;
+        let at = |n| {
+            let q = LineQuadrature { nodes: n, shadow_probes: 0, bisection_steps: 0 };
+            inscattered_radiance(&l, &medium, &vis, cam.position(), d, r, q)
+        };
+        let reference = at(64);
+        let mut prev = f64::INFINITY;
+        for n in [2, 4, 8, 16] {
+            let e = (at(n) - reference).abs() / reference;
+            assert!(e <= prev || e < 1e-12, "pixel ({i},{j}) n={n}: {e} after {prev}");
+            prev = e;
+        }
+        assert!(prev < 1e-6, "16 nodes converged: {prev}");
+    }
+}
+
+#[test]
+fn fast_path_matches_brute_force_away_from_shadow_edges() {
+    let mesh = floor_and_box(true);
+    let l = light(5000.0);
+    let medium = Medium::new(5.0, 0.6);
+    let (w, h) = (80u32, 60u32);
+    let fast = render_simple(&mesh, Albedo::Uniform(0.5), medium, &l, &RenderSettings::default(), w, h);
+    let mut reference = RenderSettings::reference();
+    reference.ambient = AmbientQuadrature { n_phi: 24, n_delta: 16, line: LineQuadrature::BACKSCATTER };
+    let slow = render_simple(&mesh, Albedo::Uniform(0.5), medium, &l, &reference, w, h);
+    let (w, h) = (w as usize, h as usize);
+    let mut worst = 0.0f64;
+    let mut compared = 0;
+    for j in 2..h - 2 {
+        for i in 2..w - 2 {
+            // skip pixels within 2 px of a shadow edge or a depth/face jump
+            let near_edge = (j - 2..=j + 2).any(|jj| {
+                (i - 2..=i + 2).any(|ii| {
+                    let k2 = jj * w + ii;
+                    slow.lit[k2] != slow.lit[j * w + i]
+                        || (slow.depth_m[k2] - slow.depth_m[j * w + i]).abs() > 1e-3
+                })
+            });
+            if near_edge {
+                continue;
+            }
+            let k = j * w + i;
+            let e = (fast.clean[k] - slow.clean[k]).abs() / slow.clean[k];
+            worst = worst.max(e);
+            compared += 1;
+        }
+    }
+    assert!(compared > w * h / 2, "compared {compared}");
+    assert!(worst < 5e-3, "worst relative difference {worst}");
+    let sf: f64 = fast.clean.iter().sum();
+    let ss: f64 = slow.clean.iter().sum();
+    assert!((sf - ss).abs() < 1e-3 * ss, "image sums {sf} vs {ss}");
+}
