@@ -49,6 +49,32 @@ pub enum MeshError {
         indices: [u32; 3],
         area_m2: f64,
     },
+    /// A problem in a binary file, located by byte offset; the message names
+    /// the element (vertex, face, facet) concerned.
+    #[error("{source_name}: byte {offset}: {message}")]
+    Binary {
+        source_name: String,
+        offset: usize,
+        message: String,
+    },
+    /// A validation error from [`Mesh::new`] (whose face numbers count the
+    /// triangles after fan triangulation) traced back to where the face is in
+    /// the file, e.g. `line 12` or `face 3 of the PLY face element`.
+    #[error("{error} (at {location})")]
+    Located {
+        location: String,
+        error: Box<MeshError>,
+    },
+}
+
+impl MeshError {
+    /// The underlying error, looking through [`MeshError::Located`].
+    pub fn root(&self) -> &MeshError {
+        match self {
+            MeshError::Located { error, .. } => error.root(),
+            e => e,
+        }
+    }
 }
 
 /// A validated triangle mesh with per-face unit normals and areas.
