@@ -3,6 +3,7 @@
 
 pub mod bvh;
 pub mod camera;
+pub mod camera_yaml;
 pub mod light;
 pub mod mesh;
 pub mod mesh_io;
@@ -12,6 +13,7 @@ pub mod surface;
 
 pub use bvh::Bvh;
 pub use camera::{Camera, Distortion, Intrinsics};
+pub use camera_yaml::{load_intrinsics, CameraFileError};
 pub use light::SpotLight;
 pub use mesh::{Mesh, MeshError};
 pub use mesh_io::{load_mesh, save_mesh};
