@@ -3,16 +3,20 @@
 
 pub mod bvh;
 pub mod camera;
+pub mod camera_yaml;
 pub mod light;
 pub mod mesh;
+pub mod mesh_io;
 pub mod pose;
 pub mod raycast;
 pub mod surface;
 
 pub use bvh::Bvh;
 pub use camera::{Camera, Distortion, Intrinsics};
+pub use camera_yaml::{load_intrinsics, CameraFileError};
 pub use light::SpotLight;
 pub use mesh::{Mesh, MeshError};
+pub use mesh_io::{load_mesh, save_mesh};
 pub use pose::Pose;
 pub use raycast::{Hit, Ray};
 pub use surface::{Albedo, Surface};
