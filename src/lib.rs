@@ -6,4 +6,5 @@
 //! `../shared/DESIGN.md`.
 
 pub mod geometry;
+pub mod io;
 pub mod math;
