@@ -8,3 +8,4 @@
 pub mod geometry;
 pub mod io;
 pub mod math;
+pub mod scenes;
