@@ -6,6 +6,8 @@
 //! `../shared/DESIGN.md`.
 
 pub mod geometry;
+pub mod io;
 pub mod math;
 pub mod optics;
 pub mod render;
+pub mod scenes;
