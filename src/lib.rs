@@ -5,9 +5,11 @@
 //! image model and fuses the albedo over a mesh. See `README.md` and
 //! `../shared/DESIGN.md`.
 
+pub mod cli;
 pub mod geometry;
 pub mod io;
 pub mod math;
 pub mod optics;
 pub mod render;
+pub mod scene_file;
 pub mod scenes;

@@ -1,6 +1,14 @@
 use std::process::ExitCode;
 
+use clap::Parser;
+
 fn main() -> ExitCode {
-    println!("nbuv {}", env!("CARGO_PKG_VERSION"));
-    ExitCode::SUCCESS
+    let cli = nbuv::cli::Cli::parse();
+    match nbuv::cli::run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -39,6 +39,9 @@ pub struct Hit {
     pub front: bool,
 }
 
+/// Tolerance on barycentric coordinates in [`intersect_triangle`].
+pub const BARY_EPS: f64 = 1e-10;
+
 /// Möller–Trumbore intersection of a ray with triangle (a, b, c), both sides.
 /// Returns (t, u, v, front) for `t_min < t < t_max`.
 #[inline]
@@ -59,13 +62,16 @@ pub fn intersect_triangle(
     }
     let inv = 1.0 / det;
     let s = ray.origin - a;
+    // A small tolerance on the barycentric bounds closes the cracks that
+    // rounding opens along shared edges (a closest-hit query does not mind
+    // the overlap it creates).
     let u = s.dot(p) * inv;
-    if !(0.0..=1.0).contains(&u) {
+    if !(-BARY_EPS..=1.0 + BARY_EPS).contains(&u) {
         return None;
     }
     let q = s.cross(e1);
     let v = ray.dir.dot(q) * inv;
-    if v < 0.0 || u + v > 1.0 {
+    if v < -BARY_EPS || u + v > 1.0 + BARY_EPS {
         return None;
     }
     let t = e2.dot(q) * inv;

@@ -6,6 +6,7 @@
 //! the sample at column `x`, row `y`.
 
 pub mod exr;
+pub mod frame;
 pub mod npy;
 pub mod png;
 

@@ -57,6 +57,11 @@ pub struct AmbientQuadrature {
     pub n_delta: usize,
     /// The line integral along each direction.
     pub line: LineQuadrature,
+    /// Probes per polar-angle piece that look for occluder silhouettes
+    /// (0: none; the rule then assumes a continuous integrand).
+    pub occlusion_probes: usize,
+    /// Bisection steps that locate each silhouette between probes.
+    pub occlusion_bisection: usize,
 }
 
 impl AmbientQuadrature {
@@ -65,12 +70,16 @@ impl AmbientQuadrature {
         n_phi: 24,
         n_delta: 16,
         line: LineQuadrature::AMBIENT,
+        occlusion_probes: 12,
+        occlusion_bisection: 12,
     };
     /// Fine settings for reference evaluations.
     pub const FINE: AmbientQuadrature = AmbientQuadrature {
         n_phi: 96,
         n_delta: 48,
         line: LineQuadrature::BACKSCATTER,
+        occlusion_probes: 32,
+        occlusion_bisection: 20,
     };
 }
 
@@ -169,10 +178,53 @@ pub fn ambient_irradiance(
             }
             cosn * sd * inscattered_radiance(light, medium, vis, origin, w, r_max, q.line)
         };
-        for w in breaks.windows(2) {
-            if w[1] > w[0] {
-                total += rule.integrate(w[0], w[1], f);
+        // Whether the ray toward delta meets the mesh inside the beam: where
+        // this flips, the integrand jumps (an occluder's silhouette seen from
+        // s), so the rule is split there too.
+        let blocked = |delta: f64| -> bool {
+            let (sd, cd) = delta.sin_cos();
+            let w = w0 * cd + u * sd;
+            let far = 4.0 * dist_l + 1.0;
+            match cone_interval(light, origin, w, far) {
+                Some((_, r1)) => occluder.free_distance(origin, w, r1) < r1,
+                None => false,
             }
+        };
+        for win in breaks.windows(2) {
+            let (a0, b0) = (win[0], win[1]);
+            if b0 <= a0 {
+                continue;
+            }
+            let np = q.occlusion_probes;
+            if np < 2 {
+                total += rule.integrate(a0, b0, f);
+                continue;
+            }
+            let step = (b0 - a0) / np as f64;
+            let mut start = a0;
+            let mut prev_d = a0 + 0.5 * step;
+            let mut prev_b = blocked(prev_d);
+            for k in 1..np {
+                let dk = a0 + (k as f64 + 0.5) * step;
+                let bk = blocked(dk);
+                if bk != prev_b {
+                    let (mut lo_d, mut hi_d) = (prev_d, dk);
+                    for _ in 0..q.occlusion_bisection {
+                        let mid = 0.5 * (lo_d + hi_d);
+                        if blocked(mid) == prev_b {
+                            lo_d = mid;
+                        } else {
+                            hi_d = mid;
+                        }
+                    }
+                    let edge = 0.5 * (lo_d + hi_d);
+                    total += rule.integrate(start, edge, f);
+                    start = edge;
+                    prev_b = bk;
+                }
+                prev_d = dk;
+            }
+            total += rule.integrate(start, b0, f);
         }
         total
     };

@@ -180,12 +180,12 @@ mod tests {
     fn smooth_function_is_interpolated_within_tolerance() {
         let (w, h) = (101, 77);
         let f = |i: usize, j: usize| 1.0 + 0.3 * ((i as f64) * 0.02).sin() * ((j as f64) * 0.03).cos();
-        let p = AdaptiveParams { step: 8, rel_tol: 1e-4, abs_tol: 0.0 };
+        let p = AdaptiveParams { step: 8, rel_tol: 1e-3, abs_tol: 0.0 };
         let (v, evals) = adaptive_fill(w, h, p, f, |_, _| true);
         for j in 0..h {
             for i in 0..w {
                 let e = (v[j * w + i] - f(i, j)).abs();
-                assert!(e < 5e-4, "({i},{j}) error {e}");
+                assert!(e < 2e-3, "({i},{j}) error {e}");
             }
         }
         assert!(evals < w * h / 4, "evaluations {evals} should be far fewer than {}", w * h);

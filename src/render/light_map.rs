@@ -125,13 +125,21 @@ impl LightMap {
         Some(self.at(i, j))
     }
 
-    /// Classify a surface point: `Some(true)` if every texel around its
-    /// direction sees it (or something beyond it), `Some(false)` if every
-    /// one sees an occluder well in front of it, `None` if they disagree (a
-    /// shadow edge, or a surface at grazing incidence): ask a ray.
-    pub fn classify_surface(&self, s: Vec3) -> Option<bool> {
+    /// Classify a surface point `s` with unit normal `n`: `Some(true)` if
+    /// every texel around its direction sees it (or something beyond it),
+    /// `Some(false)` if every one sees an occluder clearly in front of it,
+    /// `None` if they disagree (a shadow edge, or a surface at grazing
+    /// incidence): ask a ray. The margin allows for the same surface seen
+    /// through neighbouring texels: their distances differ from `|s - l|` by
+    /// about the texel offset times the tangent of the incidence angle.
+    pub fn classify_surface(&self, s: Vec3, n: Vec3) -> Option<bool> {
         let (x, y) = self.texel_of(s)?;
-        let d = (s - self.position).norm();
+        let v = self.position - s;
+        let d = v.norm();
+        let cos_i = (n.dot(v) / d).abs().max(1e-3);
+        let tan_i = (1.0 - cos_i * cos_i).max(0.0).sqrt() / cos_i;
+        let texel_angle = 2.0 * self.half_extent / self.size as f64;
+        let tol = (4.0 * texel_angle * tan_i + 2e-4).min(0.05);
         let (i0, j0) = (x.floor() as isize, y.floor() as isize);
         let mut lit = 0;
         let mut dark = 0;
@@ -140,9 +148,9 @@ impl LightMap {
                 let i = (i0 + di).clamp(0, self.size as isize - 1) as usize;
                 let j = (j0 + dj).clamp(0, self.size as isize - 1) as usize;
                 let t = self.at(i, j);
-                if t >= d * (1.0 - 2e-3) {
+                if t >= d * (1.0 - tol) {
                     lit += 1;
-                } else if t < d * 0.98 {
+                } else if t < d * (1.0 - 2.0 * tol) - 1e-4 {
                     dark += 1;
                 }
             }
@@ -159,7 +167,7 @@ impl LightMap {
     /// Whether surface point `s` (with unit normal `n`) sees the light:
     /// the map where it is unambiguous, an exact shadow ray otherwise.
     pub fn surface_lit(&self, bvh: &Bvh, s: Vec3, n: Vec3) -> bool {
-        match self.classify_surface(s) {
+        match self.classify_surface(s, n) {
             Some(v) => v,
             None => exact_surface_lit(bvh, self.position, s, n),
         }
@@ -330,7 +338,7 @@ mod tests {
             for j in 0..60 {
                 let s = Vec3::new(-0.2 + i as f64 * 0.007, -0.2 + j as f64 * 0.007, 0.0);
                 let exact = exact_surface_lit(&bvh, light.position, s, Vec3::Z);
-                match map.classify_surface(s) {
+                match map.classify_surface(s, Vec3::Z) {
                     Some(v) => assert_eq!(v, exact, "at {s:?}"),
                     None => ambiguous += 1,
                 }

@@ -72,6 +72,8 @@ impl Default for RenderSettings {
                     shadow_probes: 12,
                     bisection_steps: 10,
                 },
+                occlusion_probes: 8,
+                occlusion_bisection: 12,
             },
             backscatter: LineQuadrature::BACKSCATTER,
             brute_force: false,

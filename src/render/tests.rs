@@ -199,8 +199,13 @@ fn fast_path_matches_brute_force_away_from_shadow_edges() {
     let medium = Medium::new(5.0, 0.6);
     let (w, h) = (80u32, 60u32);
     let fast = render_simple(&mesh, Albedo::Uniform(0.5), medium, &l, &RenderSettings::default(), w, h);
-    let mut reference = RenderSettings::reference();
-    reference.ambient = AmbientQuadrature { n_phi: 24, n_delta: 16, line: LineQuadrature::BACKSCATTER };
+    // Same quadrature, but every pixel evaluated exactly with exact shadow
+    // rays: isolates the fast path's approximations (coarse grid,
+    // interpolation, distance map).
+    let reference = RenderSettings {
+        brute_force: true,
+        ..RenderSettings::default()
+    };
     let slow = render_simple(&mesh, Albedo::Uniform(0.5), medium, &l, &reference, w, h);
     let (w, h) = (w as usize, h as usize);
     let mut worst = 0.0f64;

@@ -1,0 +1,401 @@
+//! Scene files (TOML) for `nbuv render`: camera, light, medium, sensor and
+//! surface. Raw serde structs are checked into a [`SceneSpec`]; every error
+//! names the file and the field (and, for syntax errors, the line).
+//! Relative paths (mesh, intrinsics) resolve against the scene file's
+//! folder. Angles are in degrees in the file, radians inside.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::geometry::{load_intrinsics, load_mesh, Albedo, Camera, Distortion, Intrinsics, Pose, SpotLight, Surface};
+use crate::math::Vec3;
+use crate::optics::{Medium, Sensor};
+use crate::render::{AdaptiveParams, RenderSettings};
+use crate::scenes;
+
+/// Why a scene file was rejected.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneFileError {
+    #[error("{path}: cannot read: {error}")]
+    Io {
+        path: String,
+        #[source]
+        error: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Syntax { path: String, message: String },
+    #[error("{path}: field `{field}`: {message}")]
+    Field {
+        path: String,
+        field: String,
+        message: String,
+    },
+    #[error("{path}: field `surface.mesh`: {0}", path = .1)]
+    Mesh(#[source] crate::geometry::MeshError, String),
+    #[error("{path}: field `camera.intrinsics_file`: {0}", path = .1)]
+    Intrinsics(#[source] crate::geometry::CameraFileError, String),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScene {
+    camera: RawCamera,
+    light: RawLight,
+    medium: Medium,
+    #[serde(default)]
+    sensor: Sensor,
+    surface: RawSurface,
+    #[serde(default)]
+    render: RawRender,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    position_m: [f64; 3],
+    look_at_m: Option<[f64; 3]>,
+    direction: Option<[f64; 3]>,
+    up: Option<[f64; 3]>,
+    intrinsics_file: Option<PathBuf>,
+    width: Option<u32>,
+    height: Option<u32>,
+    hfov_deg: Option<f64>,
+    fx: Option<f64>,
+    fy: Option<f64>,
+    cx: Option<f64>,
+    cy: Option<f64>,
+    distortion: Option<Distortion>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLight {
+    position_m: [f64; 3],
+    look_at_m: Option<[f64; 3]>,
+    direction: Option<[f64; 3]>,
+    half_angle_deg: f64,
+    c0: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSurface {
+    builtin: Option<String>,
+    mesh: Option<PathBuf>,
+    plane: Option<RawPlane>,
+    #[serde(rename = "box")]
+    box_: Option<RawBox>,
+    albedo: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlane {
+    #[serde(default)]
+    center_m: [f64; 3],
+    size_m: [f64; 2],
+    #[serde(default = "default_cells")]
+    cells: [usize; 2],
+}
+
+fn default_cells() -> [usize; 2] {
+    [1, 1]
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBox {
+    center_m: [f64; 3],
+    size_m: [f64; 3],
+    #[serde(default = "one")]
+    subdivisions: usize,
+    /// Add a floor plane under the box, this many metres on a side.
+    floor_size_m: Option<f64>,
+}
+
+fn one() -> usize {
+    1
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawRender {
+    seed: Option<u64>,
+    light_map_size: Option<usize>,
+    ambient_step_px: Option<usize>,
+    backscatter_step_px: Option<usize>,
+    rel_tol: Option<f64>,
+    brute_force: Option<bool>,
+}
+
+/// A validated scene.
+#[derive(Debug, Clone)]
+pub struct SceneSpec {
+    pub camera: Camera,
+    pub light: SpotLight,
+    pub medium: Medium,
+    pub sensor: Sensor,
+    pub surface: Surface,
+    /// Where the surface came from (built-in name, mesh path, primitive).
+    pub surface_source: String,
+    pub settings: RenderSettings,
+    /// Seed of the sensor noise. Default 1.
+    pub seed: u64,
+}
+
+fn v3(a: [f64; 3]) -> Vec3 {
+    Vec3::from_array(a)
+}
+
+impl SceneSpec {
+    /// Read and validate a scene file.
+    pub fn load(path: &Path) -> Result<SceneSpec, SceneFileError> {
+        let text = std::fs::read_to_string(path).map_err(|error| SceneFileError::Io {
+            path: path.display().to_string(),
+            error,
+        })?;
+        SceneSpec::parse(&text, path)
+    }
+
+    /// Parse scene text; `path` names the file in errors and anchors
+    /// relative paths.
+    pub fn parse(text: &str, path: &Path) -> Result<SceneSpec, SceneFileError> {
+        let p = path.display().to_string();
+        let raw: RawScene = toml::from_str(text).map_err(|e| SceneFileError::Syntax {
+            path: p.clone(),
+            message: e.to_string(),
+        })?;
+        let field = |f: &str, m: String| SceneFileError::Field {
+            path: p.clone(),
+            field: f.to_string(),
+            message: m,
+        };
+        let base = path.parent().unwrap_or(Path::new("."));
+
+        // camera
+        let c = &raw.camera;
+        let cam_pos = v3(c.position_m);
+        let up = c.up.map(v3).unwrap_or(Vec3::Y);
+        let pose = match (c.look_at_m, c.direction) {
+            (Some(t), None) => Pose::look_at(cam_pos, v3(t), up),
+            (None, Some(d)) => Pose::looking(cam_pos, v3(d), up),
+            (None, None) => Pose::looking(cam_pos, -Vec3::Z, up),
+            (Some(_), Some(_)) => {
+                return Err(field("camera", "give either look_at_m or direction, not both".into()))
+            }
+        };
+        if !cam_pos.is_finite() || !pose.rotation.determinant().is_finite() {
+            return Err(field("camera.position_m", "must be finite".into()));
+        }
+        let intrinsics = if let Some(file) = &c.intrinsics_file {
+            if c.width.is_some() || c.hfov_deg.is_some() || c.fx.is_some() {
+                return Err(field(
+                    "camera.intrinsics_file",
+                    "give either an intrinsics file or inline width/height/fx.., not both".into(),
+                ));
+            }
+            let full = base.join(file);
+            load_intrinsics(&full).map_err(|e| SceneFileError::Intrinsics(e, p.clone()))?
+        } else {
+            let w = c.width.ok_or_else(|| field("camera.width", "missing (or give intrinsics_file)".into()))?;
+            let h = c.height.ok_or_else(|| field("camera.height", "missing".into()))?;
+            let mut k = match (c.hfov_deg, c.fx) {
+                (Some(fov), None) => {
+                    if !(fov > 0.0 && fov < 179.0) {
+                        return Err(field("camera.hfov_deg", format!("must be in (0, 179), got {fov}")));
+                    }
+                    Intrinsics::from_hfov(w, h, fov.to_radians())
+                }
+                (None, Some(fx)) => Intrinsics {
+                    fx,
+                    fy: c.fy.unwrap_or(fx),
+                    cx: c.cx.unwrap_or(0.5 * (w as f64 - 1.0)),
+                    cy: c.cy.unwrap_or(0.5 * (h as f64 - 1.0)),
+                    width: w,
+                    height: h,
+                    distortion: Distortion::default(),
+                },
+                _ => return Err(field("camera", "give exactly one of hfov_deg or fx".into())),
+            };
+            if let Some(d) = c.distortion {
+                k.distortion = d;
+            }
+            k
+        };
+        intrinsics.validate().map_err(|m| field("camera", m))?;
+        let camera = Camera::new(intrinsics, pose);
+
+        // light
+        let l = &raw.light;
+        let lp = v3(l.position_m);
+        let dir = match (l.look_at_m, l.direction) {
+            (Some(t), None) => v3(t) - lp,
+            (None, Some(d)) => v3(d),
+            (None, None) => -Vec3::Z,
+            _ => return Err(field("light", "give either look_at_m or direction, not both".into())),
+        };
+        if !(dir.norm() > 0.0) {
+            return Err(field("light.direction", "must be a non-zero vector".into()));
+        }
+        let light = SpotLight::new(lp, dir, l.half_angle_deg.to_radians(), l.c0);
+        light.validate().map_err(|m| field("light", m))?;
+
+        raw.medium.validate().map_err(|m| field("medium", m))?;
+        raw.sensor.validate().map_err(|m| field("sensor", m))?;
+
+        // surface
+        let s = &raw.surface;
+        let given = [s.builtin.is_some(), s.mesh.is_some(), s.plane.is_some(), s.box_.is_some()]
+            .iter()
+            .filter(|&&b| b)
+            .count();
+        if given != 1 {
+            return Err(field("surface", "give exactly one of builtin, mesh, plane or box".into()));
+        }
+        if let Some(a) = s.albedo {
+            if !(0.0..=1.0).contains(&a) {
+                return Err(field("surface.albedo", format!("must be in [0, 1], got {a}")));
+            }
+        }
+        let uniform = Albedo::Uniform(s.albedo.unwrap_or(0.5));
+        let (surface, surface_source) = if let Some(name) = &s.builtin {
+            let b = scenes::builtin(name).ok_or_else(|| {
+                field(
+                    "surface.builtin",
+                    format!("unknown scene {name:?}; built-in scenes are {}", scenes::BUILTIN_NAMES.join(", ")),
+                )
+            })?;
+            let albedo = if s.albedo.is_some() { uniform } else { b.surface.albedo.clone() };
+            (Surface::new(b.surface.mesh, albedo), format!("builtin:{name}"))
+        } else if let Some(m) = &s.mesh {
+            let full = base.join(m);
+            let mesh = load_mesh(&full).map_err(|e| SceneFileError::Mesh(e, p.clone()))?;
+            (Surface::new(mesh, uniform), full.display().to_string())
+        } else if let Some(pl) = &s.plane {
+            if !(pl.size_m[0] > 0.0 && pl.size_m[1] > 0.0) || pl.cells[0] == 0 || pl.cells[1] == 0 {
+                return Err(field("surface.plane", "size_m must be positive and cells at least 1".into()));
+            }
+            let mesh = scenes::plane(v3(pl.center_m), pl.size_m[0], pl.size_m[1], pl.cells[0], pl.cells[1]);
+            (Surface::new(mesh, uniform), "plane".into())
+        } else {
+            let bx = s.box_.as_ref().expect("one surface kind is given");
+            if !(bx.size_m.iter().all(|v| *v > 0.0 && v.is_finite())) || bx.subdivisions == 0 {
+                return Err(field("surface.box", "size_m must be positive and subdivisions at least 1".into()));
+            }
+            let mut mesh = scenes::box_mesh(v3(bx.center_m), v3(bx.size_m), bx.subdivisions);
+            if let Some(fs) = bx.floor_size_m {
+                if !(fs > 0.0) {
+                    return Err(field("surface.box.floor_size_m", "must be positive".into()));
+                }
+                let z0 = bx.center_m[2] - 0.5 * bx.size_m[2];
+                let cells = ((fs / 0.02).ceil() as usize).clamp(1, 400);
+                let floor = scenes::plane(Vec3::new(bx.center_m[0], bx.center_m[1], z0), fs, fs, cells, cells);
+                mesh = floor.merged(&mesh);
+            }
+            (Surface::new(mesh, uniform), "box".into())
+        };
+
+        // render settings
+        let r = &raw.render;
+        let mut settings = if r.brute_force.unwrap_or(false) {
+            RenderSettings::reference()
+        } else {
+            RenderSettings::default()
+        };
+        let step = |v: Option<usize>, name: &str, d: AdaptiveParams| -> Result<AdaptiveParams, SceneFileError> {
+            match v {
+                None => Ok(d),
+                Some(0) => Err(field(name, "must be at least 1".into())),
+                Some(s) => Ok(AdaptiveParams { step: s, ..d }),
+            }
+        };
+        settings.ambient_grid = step(r.ambient_step_px, "render.ambient_step_px", settings.ambient_grid)?;
+        settings.backscatter_grid = step(r.backscatter_step_px, "render.backscatter_step_px", settings.backscatter_grid)?;
+        if let Some(t) = r.rel_tol {
+            if !(t > 0.0 && t < 1.0) {
+                return Err(field("render.rel_tol", format!("must be in (0, 1), got {t}")));
+            }
+            settings.ambient_grid.rel_tol = t;
+            settings.backscatter_grid.rel_tol = t;
+        }
+        if let Some(n) = r.light_map_size {
+            if !(16..=8192).contains(&n) {
+                return Err(field("render.light_map_size", format!("must be in 16..=8192, got {n}")));
+            }
+            settings.light_map_size = n;
+        }
+        Ok(SceneSpec {
+            camera,
+            light,
+            medium: raw.medium,
+            sensor: raw.sensor,
+            surface,
+            surface_source,
+            settings,
+            seed: r.seed.unwrap_or(1),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[camera]
+position_m = [0.0, 0.0, 0.2]
+look_at_m = [0.0, 0.0, 0.0]
+width = 64
+height = 48
+hfov_deg = 60
+
+[light]
+position_m = [0.06, 0.0, 0.2]
+direction = [0.0, 0.0, -1.0]
+half_angle_deg = 30
+c0 = 10000
+
+[medium]
+beta_per_m = 5.0
+g = 0.6
+
+[surface]
+plane = { size_m = [0.5, 0.4], cells = [10, 8] }
+albedo = 0.7
+"#;
+
+    #[test]
+    fn good_scene_parses() {
+        let s = SceneSpec::parse(GOOD, Path::new("scene.toml")).unwrap();
+        assert_eq!(s.camera.intrinsics.width, 64);
+        assert!((s.light.half_angle_rad - 30f64.to_radians()).abs() < 1e-12);
+        assert_eq!(s.medium.omega, 1.0);
+        assert_eq!(s.sensor, Sensor::default());
+        assert_eq!(s.surface.mesh.face_count(), 160);
+        assert!(matches!(s.surface.albedo, Albedo::Uniform(v) if v == 0.7));
+    }
+
+    #[test]
+    fn errors_name_the_file_and_field() {
+        let bad = GOOD.replace("half_angle_deg = 30", "half_angle_deg = 95");
+        let e = SceneSpec::parse(&bad, Path::new("s.toml")).unwrap_err().to_string();
+        assert!(e.contains("s.toml") && e.contains("light") && e.contains("half_angle"), "{e}");
+
+        let bad = GOOD.replace("g = 0.6", "g = 1.5");
+        let e = SceneSpec::parse(&bad, Path::new("s.toml")).unwrap_err().to_string();
+        assert!(e.contains("medium") && e.contains("g must be"), "{e}");
+
+        let bad = GOOD.replace("beta_per_m = 5.0", "beta_per_m = 5.0\nbetta = 1");
+        let e = SceneSpec::parse(&bad, Path::new("s.toml")).unwrap_err().to_string();
+        assert!(e.contains("s.toml") && e.contains("betta") && e.contains("line"), "{e}");
+
+        let bad = GOOD.replace("plane = { size_m = [0.5, 0.4], cells = [10, 8] }", "builtin = \"moon\"");
+        let e = SceneSpec::parse(&bad, Path::new("s.toml")).unwrap_err().to_string();
+        assert!(e.contains("surface.builtin") && e.contains("hills"), "{e}");
+
+        let bad = GOOD.replace("plane = { size_m = [0.5, 0.4], cells = [10, 8] }", "mesh = \"missing.ply\"");
+        let e = SceneSpec::parse(&bad, Path::new("dir/s.toml")).unwrap_err().to_string();
+        assert!(e.contains("missing.ply") && e.contains("surface.mesh"), "{e}");
+    }
+}
