@@ -107,6 +107,11 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         100.0 * seen as f64 / frame.clean.len() as f64,
         sat
     );
-    println!("wrote {} files to {} in {:.2} s total", files.len(), a.out.display(), t0.elapsed().as_secs_f64());
+    println!(
+        "wrote {} files to {} in {:.2} s total",
+        files.len(),
+        a.out.display(),
+        t0.elapsed().as_secs_f64()
+    );
     Ok(())
 }

@@ -8,7 +8,9 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::geometry::{load_intrinsics, load_mesh, Albedo, Camera, Distortion, Intrinsics, Pose, SpotLight, Surface};
+use crate::geometry::{
+    load_intrinsics, load_mesh, Albedo, Camera, Distortion, Intrinsics, Pose, SpotLight, Surface,
+};
 use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
 use crate::render::{AdaptiveParams, RenderSettings};
@@ -182,7 +184,10 @@ impl SceneSpec {
             (None, Some(d)) => Pose::looking(cam_pos, v3(d), up),
             (None, None) => Pose::looking(cam_pos, -Vec3::Z, up),
             (Some(_), Some(_)) => {
-                return Err(field("camera", "give either look_at_m or direction, not both".into()))
+                return Err(field(
+                    "camera",
+                    "give either look_at_m or direction, not both".into(),
+                ))
             }
         };
         if !cam_pos.is_finite() || !pose.rotation.determinant().is_finite() {
@@ -198,12 +203,19 @@ impl SceneSpec {
             let full = base.join(file);
             load_intrinsics(&full).map_err(|e| SceneFileError::Intrinsics(e, p.clone()))?
         } else {
-            let w = c.width.ok_or_else(|| field("camera.width", "missing (or give intrinsics_file)".into()))?;
-            let h = c.height.ok_or_else(|| field("camera.height", "missing".into()))?;
+            let w = c
+                .width
+                .ok_or_else(|| field("camera.width", "missing (or give intrinsics_file)".into()))?;
+            let h = c
+                .height
+                .ok_or_else(|| field("camera.height", "missing".into()))?;
             let mut k = match (c.hfov_deg, c.fx) {
                 (Some(fov), None) => {
                     if !(fov > 0.0 && fov < 179.0) {
-                        return Err(field("camera.hfov_deg", format!("must be in (0, 179), got {fov}")));
+                        return Err(field(
+                            "camera.hfov_deg",
+                            format!("must be in (0, 179), got {fov}"),
+                        ));
                     }
                     Intrinsics::from_hfov(w, h, fov.to_radians())
                 }
@@ -233,7 +245,12 @@ impl SceneSpec {
             (Some(t), None) => v3(t) - lp,
             (None, Some(d)) => v3(d),
             (None, None) => -Vec3::Z,
-            _ => return Err(field("light", "give either look_at_m or direction, not both".into())),
+            _ => {
+                return Err(field(
+                    "light",
+                    "give either look_at_m or direction, not both".into(),
+                ))
+            }
         };
         if !(dir.norm() > 0.0) {
             return Err(field("light.direction", "must be a non-zero vector".into()));
@@ -246,16 +263,27 @@ impl SceneSpec {
 
         // surface
         let s = &raw.surface;
-        let given = [s.builtin.is_some(), s.mesh.is_some(), s.plane.is_some(), s.box_.is_some()]
-            .iter()
-            .filter(|&&b| b)
-            .count();
+        let given = [
+            s.builtin.is_some(),
+            s.mesh.is_some(),
+            s.plane.is_some(),
+            s.box_.is_some(),
+        ]
+        .iter()
+        .filter(|&&b| b)
+        .count();
         if given != 1 {
-            return Err(field("surface", "give exactly one of builtin, mesh, plane or box".into()));
+            return Err(field(
+                "surface",
+                "give exactly one of builtin, mesh, plane or box".into(),
+            ));
         }
         if let Some(a) = s.albedo {
             if !(0.0..=1.0).contains(&a) {
-                return Err(field("surface.albedo", format!("must be in [0, 1], got {a}")));
+                return Err(field(
+                    "surface.albedo",
+                    format!("must be in [0, 1], got {a}"),
+                ));
             }
         }
         let uniform = Albedo::Uniform(s.albedo.unwrap_or(0.5));
@@ -263,25 +291,47 @@ impl SceneSpec {
             let b = scenes::builtin(name).ok_or_else(|| {
                 field(
                     "surface.builtin",
-                    format!("unknown scene {name:?}; built-in scenes are {}", scenes::BUILTIN_NAMES.join(", ")),
+                    format!(
+                        "unknown scene {name:?}; built-in scenes are {}",
+                        scenes::BUILTIN_NAMES.join(", ")
+                    ),
                 )
             })?;
-            let albedo = if s.albedo.is_some() { uniform } else { b.surface.albedo.clone() };
-            (Surface::new(b.surface.mesh, albedo), format!("builtin:{name}"))
+            let albedo = if s.albedo.is_some() {
+                uniform
+            } else {
+                b.surface.albedo.clone()
+            };
+            (
+                Surface::new(b.surface.mesh, albedo),
+                format!("builtin:{name}"),
+            )
         } else if let Some(m) = &s.mesh {
             let full = base.join(m);
             let mesh = load_mesh(&full).map_err(|e| SceneFileError::Mesh(e, p.clone()))?;
             (Surface::new(mesh, uniform), full.display().to_string())
         } else if let Some(pl) = &s.plane {
             if !(pl.size_m[0] > 0.0 && pl.size_m[1] > 0.0) || pl.cells[0] == 0 || pl.cells[1] == 0 {
-                return Err(field("surface.plane", "size_m must be positive and cells at least 1".into()));
+                return Err(field(
+                    "surface.plane",
+                    "size_m must be positive and cells at least 1".into(),
+                ));
             }
-            let mesh = scenes::plane(v3(pl.center_m), pl.size_m[0], pl.size_m[1], pl.cells[0], pl.cells[1]);
+            let mesh = scenes::plane(
+                v3(pl.center_m),
+                pl.size_m[0],
+                pl.size_m[1],
+                pl.cells[0],
+                pl.cells[1],
+            );
             (Surface::new(mesh, uniform), "plane".into())
         } else {
             let bx = s.box_.as_ref().expect("one surface kind is given");
             if !(bx.size_m.iter().all(|v| *v > 0.0 && v.is_finite())) || bx.subdivisions == 0 {
-                return Err(field("surface.box", "size_m must be positive and subdivisions at least 1".into()));
+                return Err(field(
+                    "surface.box",
+                    "size_m must be positive and subdivisions at least 1".into(),
+                ));
             }
             let mut mesh = scenes::box_mesh(v3(bx.center_m), v3(bx.size_m), bx.subdivisions);
             if let Some(fs) = bx.floor_size_m {
@@ -290,7 +340,13 @@ impl SceneSpec {
                 }
                 let z0 = bx.center_m[2] - 0.5 * bx.size_m[2];
                 let cells = ((fs / 0.02).ceil() as usize).clamp(1, 400);
-                let floor = scenes::plane(Vec3::new(bx.center_m[0], bx.center_m[1], z0), fs, fs, cells, cells);
+                let floor = scenes::plane(
+                    Vec3::new(bx.center_m[0], bx.center_m[1], z0),
+                    fs,
+                    fs,
+                    cells,
+                    cells,
+                );
                 mesh = floor.merged(&mesh);
             }
             (Surface::new(mesh, uniform), "box".into())
@@ -303,25 +359,42 @@ impl SceneSpec {
         } else {
             RenderSettings::default()
         };
-        let step = |v: Option<usize>, name: &str, d: AdaptiveParams| -> Result<AdaptiveParams, SceneFileError> {
+        let step = |v: Option<usize>,
+                    name: &str,
+                    d: AdaptiveParams|
+         -> Result<AdaptiveParams, SceneFileError> {
             match v {
                 None => Ok(d),
                 Some(0) => Err(field(name, "must be at least 1".into())),
                 Some(s) => Ok(AdaptiveParams { step: s, ..d }),
             }
         };
-        settings.ambient_grid = step(r.ambient_step_px, "render.ambient_step_px", settings.ambient_grid)?;
-        settings.backscatter_grid = step(r.backscatter_step_px, "render.backscatter_step_px", settings.backscatter_grid)?;
+        settings.ambient_grid = step(
+            r.ambient_step_px,
+            "render.ambient_step_px",
+            settings.ambient_grid,
+        )?;
+        settings.backscatter_grid = step(
+            r.backscatter_step_px,
+            "render.backscatter_step_px",
+            settings.backscatter_grid,
+        )?;
         if let Some(t) = r.rel_tol {
             if !(t > 0.0 && t < 1.0) {
-                return Err(field("render.rel_tol", format!("must be in (0, 1), got {t}")));
+                return Err(field(
+                    "render.rel_tol",
+                    format!("must be in (0, 1), got {t}"),
+                ));
             }
             settings.ambient_grid.rel_tol = t;
             settings.backscatter_grid.rel_tol = t;
         }
         if let Some(n) = r.light_map_size {
             if !(16..=8192).contains(&n) {
-                return Err(field("render.light_map_size", format!("must be in 16..=8192, got {n}")));
+                return Err(field(
+                    "render.light_map_size",
+                    format!("must be in 16..=8192, got {n}"),
+                ));
             }
             settings.light_map_size = n;
         }
@@ -379,23 +452,48 @@ albedo = 0.7
     #[test]
     fn errors_name_the_file_and_field() {
         let bad = GOOD.replace("half_angle_deg = 30", "half_angle_deg = 95");
-        let e = SceneSpec::parse(&bad, Path::new("s.toml")).unwrap_err().to_string();
-        assert!(e.contains("s.toml") && e.contains("light") && e.contains("half_angle"), "{e}");
+        let e = SceneSpec::parse(&bad, Path::new("s.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("s.toml") && e.contains("light") && e.contains("half_angle"),
+            "{e}"
+        );
 
         let bad = GOOD.replace("g = 0.6", "g = 1.5");
-        let e = SceneSpec::parse(&bad, Path::new("s.toml")).unwrap_err().to_string();
+        let e = SceneSpec::parse(&bad, Path::new("s.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("medium") && e.contains("g must be"), "{e}");
 
         let bad = GOOD.replace("beta_per_m = 5.0", "beta_per_m = 5.0\nbetta = 1");
-        let e = SceneSpec::parse(&bad, Path::new("s.toml")).unwrap_err().to_string();
-        assert!(e.contains("s.toml") && e.contains("betta") && e.contains("line"), "{e}");
+        let e = SceneSpec::parse(&bad, Path::new("s.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("s.toml") && e.contains("betta") && e.contains("line"),
+            "{e}"
+        );
 
-        let bad = GOOD.replace("plane = { size_m = [0.5, 0.4], cells = [10, 8] }", "builtin = \"moon\"");
-        let e = SceneSpec::parse(&bad, Path::new("s.toml")).unwrap_err().to_string();
+        let bad = GOOD.replace(
+            "plane = { size_m = [0.5, 0.4], cells = [10, 8] }",
+            "builtin = \"moon\"",
+        );
+        let e = SceneSpec::parse(&bad, Path::new("s.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("surface.builtin") && e.contains("hills"), "{e}");
 
-        let bad = GOOD.replace("plane = { size_m = [0.5, 0.4], cells = [10, 8] }", "mesh = \"missing.ply\"");
-        let e = SceneSpec::parse(&bad, Path::new("dir/s.toml")).unwrap_err().to_string();
-        assert!(e.contains("missing.ply") && e.contains("surface.mesh"), "{e}");
+        let bad = GOOD.replace(
+            "plane = { size_m = [0.5, 0.4], cells = [10, 8] }",
+            "mesh = \"missing.ply\"",
+        );
+        let e = SceneSpec::parse(&bad, Path::new("dir/s.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("missing.ply") && e.contains("surface.mesh"),
+            "{e}"
+        );
     }
 }

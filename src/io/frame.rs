@@ -62,28 +62,51 @@ pub fn write_frame(
     let face_f: Vec<f32> = frame.face_id.iter().map(|&f| f as f32).collect();
     let p = dir.join("face_id.exr");
     write_exr_f32(&p, w, h, &face_f)?;
-    files.insert("face_id.exr".into(), "face index seen by each pixel, -1 for none (exact below 2^24 faces)".into());
+    files.insert(
+        "face_id.exr".into(),
+        "face index seen by each pixel, -1 for none (exact below 2^24 faces)".into(),
+    );
     written.push(p);
     let sat: Vec<u8> = exposure.saturated.iter().map(|&s| s as u8).collect();
     let sat_f: Vec<f32> = sat.iter().map(|&s| s as f32).collect();
     let p = dir.join("saturated.exr");
     write_exr_f32(&p, w, h, &sat_f)?;
-    files.insert("saturated.exr".into(), "1 where the pixel reached the full well (no information)".into());
+    files.insert(
+        "saturated.exr".into(),
+        "1 where the pixel reached the full well (no information)".into(),
+    );
     written.push(p);
     if npy {
         for (name, res) in [
-            ("face_id.npy", write_npy(dir.join("face_id.npy"), w, h, &frame.face_id)),
-            ("saturated.npy", write_npy(dir.join("saturated.npy"), w, h, &sat)),
+            (
+                "face_id.npy",
+                write_npy(dir.join("face_id.npy"), w, h, &frame.face_id),
+            ),
+            (
+                "saturated.npy",
+                write_npy(dir.join("saturated.npy"), w, h, &sat),
+            ),
             ("dn.npy", write_npy(dir.join("dn.npy"), w, h, &exposure.dn)),
         ] {
             res?;
-            files.insert(name.into(), "see the EXR of the same name; dn.npy: raw counts, DN".into());
+            files.insert(
+                name.into(),
+                "see the EXR of the same name; dn.npy: raw counts, DN".into(),
+            );
             written.push(dir.join(name));
         }
     }
     let p = dir.join("preview.png");
-    write_png_gray8(&p, w, h, &crate::io::preview_gray8(&exposure.electrons, w, h))?;
-    files.insert("preview.png".into(), "tone-mapped preview of I_noisy (99.5th percentile to white, sRGB)".into());
+    write_png_gray8(
+        &p,
+        w,
+        h,
+        &crate::io::preview_gray8(&exposure.electrons, w, h),
+    )?;
+    files.insert(
+        "preview.png".into(),
+        "tone-mapped preview of I_noisy (99.5th percentile to white, sRGB)".into(),
+    );
     written.push(p);
 
     let json = serde_json::json!({
@@ -95,10 +118,12 @@ pub fn write_frame(
         "evaluations": frame.evaluations,
     });
     let p = dir.join("render.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&json).expect("json")).map_err(|source| OutputError::Io {
-        path: p.clone(),
-        action: "write",
-        source,
+    std::fs::write(&p, serde_json::to_string_pretty(&json).expect("json")).map_err(|source| {
+        OutputError::Io {
+            path: p.clone(),
+            action: "write",
+            source,
+        }
     })?;
     written.push(p);
     Ok(written)

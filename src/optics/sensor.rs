@@ -48,19 +48,28 @@ impl Sensor {
     /// Check the parameters; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.read_noise_e.is_finite() && self.read_noise_e >= 0.0) {
-            return Err(format!("read_noise_e must be >= 0, got {}", self.read_noise_e));
+            return Err(format!(
+                "read_noise_e must be >= 0, got {}",
+                self.read_noise_e
+            ));
         }
         if !(self.full_well_e.is_finite() && self.full_well_e > 0.0) {
             return Err(format!("full_well_e must be > 0, got {}", self.full_well_e));
         }
         if !(self.gain_e_per_dn.is_finite() && self.gain_e_per_dn > 0.0) {
-            return Err(format!("gain_e_per_dn must be > 0, got {}", self.gain_e_per_dn));
+            return Err(format!(
+                "gain_e_per_dn must be > 0, got {}",
+                self.gain_e_per_dn
+            ));
         }
         if !(1..=16).contains(&self.bit_depth) {
             return Err(format!("bit_depth must be 1..=16, got {}", self.bit_depth));
         }
         let max_dn = ((1u32 << self.bit_depth) - 1) as f64;
-        if !(self.black_level_dn.is_finite() && self.black_level_dn >= 0.0 && self.black_level_dn < max_dn) {
+        if !(self.black_level_dn.is_finite()
+            && self.black_level_dn >= 0.0
+            && self.black_level_dn < max_dn)
+        {
             return Err(format!(
                 "black_level_dn must be in [0, {max_dn}), got {}",
                 self.black_level_dn
@@ -94,7 +103,9 @@ impl Sensor {
                 for ((d, s), &mean) in dn_row.iter_mut().zip(sat_row.iter_mut()).zip(clean_row) {
                     let mean = if mean.is_finite() { mean.max(0.0) } else { 0.0 };
                     let photons = if mean > 0.0 {
-                        Poisson::new(mean).map(|p| p.sample(&mut rng)).unwrap_or(mean)
+                        Poisson::new(mean)
+                            .map(|p| p.sample(&mut rng))
+                            .unwrap_or(mean)
                     } else {
                         0.0
                     };
@@ -151,11 +162,19 @@ mod tests {
         let e = s.expose(&clean, 1000, 1);
         let n = e.electrons.len() as f64;
         let m: f64 = e.electrons.iter().map(|&v| v as f64).sum::<f64>() / n;
-        let var: f64 = e.electrons.iter().map(|&v| (v as f64 - m).powi(2)).sum::<f64>() / (n - 1.0);
+        let var: f64 = e
+            .electrons
+            .iter()
+            .map(|&v| (v as f64 - m).powi(2))
+            .sum::<f64>()
+            / (n - 1.0);
         // quantisation adds gain^2/12
         let expect = s.variance_e2(mean) + s.gain_e_per_dn.powi(2) / 12.0;
         assert!((m - mean).abs() < 0.5, "mean {m}");
-        assert!((var - expect).abs() < 0.02 * expect, "var {var} vs {expect}");
+        assert!(
+            (var - expect).abs() < 0.02 * expect,
+            "var {var} vs {expect}"
+        );
     }
 
     #[test]

@@ -370,6 +370,8 @@ mod tests {
                 n_phi: np,
                 n_delta: nd,
                 line: LineQuadrature::BACKSCATTER,
+                occlusion_probes: 0,
+                occlusion_bisection: 0,
             };
             let v = ambient_irradiance(&l, &m, &Unoccluded, &NoOccluder, s, Vec3::Z, q);
             let err = (v - fine).abs() / fine;

@@ -26,7 +26,13 @@ pub struct AdaptiveParams {
 /// Evaluate `f(i, j)` over a `w` x `h` image, exactly where needed and by
 /// interpolation elsewhere. `compatible(a, b)` says whether pixels `a` and
 /// `b` (as `(i, j)`) lie on one smooth piece of the function.
-pub fn adaptive_fill<F, C>(w: usize, h: usize, p: AdaptiveParams, f: F, compatible: C) -> (Vec<f64>, usize)
+pub fn adaptive_fill<F, C>(
+    w: usize,
+    h: usize,
+    p: AdaptiveParams,
+    f: F,
+    compatible: C,
+) -> (Vec<f64>, usize)
 where
     F: Fn(usize, usize) -> f64 + Sync,
     C: Fn((usize, usize), (usize, usize)) -> bool + Sync,
@@ -70,7 +76,16 @@ where
                 let (j0, j1) = (ys[cy], ys[cy + 1]);
                 let corner = |a: usize, b: usize| nodes[(cy + b) * nx + (cx + a).min(nx - 1)];
                 let c = [corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1)];
-                fill_cell(&f, &compatible, p, w, (i0, i1, j0, j1), c, &mut writes, &mut count);
+                fill_cell(
+                    &f,
+                    &compatible,
+                    p,
+                    w,
+                    (i0, i1, j0, j1),
+                    c,
+                    &mut writes,
+                    &mut count,
+                );
             }
             (count, writes)
         })
@@ -116,19 +131,27 @@ fn fill_cell<F, C>(
         return;
     }
     let corners = [(i0, j0), (i1, j0), (i0, j1), (i1, j1)];
-    let geometric_ok = corners.iter().all(|&a| compatible(corners[0], a))
-        && compatible(corners[1], corners[2]);
+    let geometric_ok =
+        corners.iter().all(|&a| compatible(corners[0], a)) && compatible(corners[1], corners[2]);
     let (im, jm) = ((i0 + i1) / 2, (j0 + j1) / 2);
     if geometric_ok && c.iter().all(|v| v.is_finite()) {
         let centre = f(im, jm);
         *count += 1;
-        let interp = bilinear(c, (im - i0) as f64 / wi.max(1) as f64, (jm - j0) as f64 / wj.max(1) as f64);
+        let interp = bilinear(
+            c,
+            (im - i0) as f64 / wi.max(1) as f64,
+            (jm - j0) as f64 / wj.max(1) as f64,
+        );
         let scale = c.iter().fold(centre.abs(), |m, v| m.max(v.abs()));
         let centre_ok = compatible(corners[0], (im, jm));
         if centre_ok && (centre - interp).abs() <= p.rel_tol * scale + p.abs_tol {
             for j in j0..=j1 {
                 for i in i0..=i1 {
-                    let v = bilinear(c, (i - i0) as f64 / wi.max(1) as f64, (j - j0) as f64 / wj.max(1) as f64);
+                    let v = bilinear(
+                        c,
+                        (i - i0) as f64 / wi.max(1) as f64,
+                        (j - j0) as f64 / wj.max(1) as f64,
+                    );
                     out.push((j * w + i, v));
                 }
             }
@@ -142,15 +165,28 @@ fn fill_cell<F, C>(
         *count += 1;
         f(i, j)
     };
-    let xs: Vec<usize> = if wi >= 2 { vec![i0, im, i1] } else { vec![i0, i1] };
-    let ys: Vec<usize> = if wj >= 2 { vec![j0, jm, j1] } else { vec![j0, j1] };
+    let xs: Vec<usize> = if wi >= 2 {
+        vec![i0, im, i1]
+    } else {
+        vec![i0, i1]
+    };
+    let ys: Vec<usize> = if wj >= 2 {
+        vec![j0, jm, j1]
+    } else {
+        vec![j0, j1]
+    };
     let mut vals = vec![0.0; xs.len() * ys.len()];
     for (b, &j) in ys.iter().enumerate() {
         for (a, &i) in xs.iter().enumerate() {
-            let known = [(i0, j0, c[0]), (i1, j0, c[1]), (i0, j1, c[2]), (i1, j1, c[3])]
-                .iter()
-                .find(|k| k.0 == i && k.1 == j)
-                .map(|k| k.2);
+            let known = [
+                (i0, j0, c[0]),
+                (i1, j0, c[1]),
+                (i0, j1, c[2]),
+                (i1, j1, c[3]),
+            ]
+            .iter()
+            .find(|k| k.0 == i && k.1 == j)
+            .map(|k| k.2);
             vals[b * xs.len() + a] = known.unwrap_or_else(|| ev(i, j));
         }
     }
@@ -160,7 +196,16 @@ fn fill_cell<F, C>(
             let sub = [v(0, 0), v(1, 0), v(0, 1), v(1, 1)];
             // Pixels on a shared edge are written by both neighbours with
             // the same values along the edge, so order does not matter.
-            fill_cell(f, compatible, p, w, (xs[a], xs[a + 1], ys[b], ys[b + 1]), sub, out, count);
+            fill_cell(
+                f,
+                compatible,
+                p,
+                w,
+                (xs[a], xs[a + 1], ys[b], ys[b + 1]),
+                sub,
+                out,
+                count,
+            );
         }
     }
 }
@@ -179,8 +224,13 @@ mod tests {
     #[test]
     fn smooth_function_is_interpolated_within_tolerance() {
         let (w, h) = (101, 77);
-        let f = |i: usize, j: usize| 1.0 + 0.3 * ((i as f64) * 0.02).sin() * ((j as f64) * 0.03).cos();
-        let p = AdaptiveParams { step: 8, rel_tol: 1e-3, abs_tol: 0.0 };
+        let f =
+            |i: usize, j: usize| 1.0 + 0.3 * ((i as f64) * 0.02).sin() * ((j as f64) * 0.03).cos();
+        let p = AdaptiveParams {
+            step: 8,
+            rel_tol: 1e-3,
+            abs_tol: 0.0,
+        };
         let (v, evals) = adaptive_fill(w, h, p, f, |_, _| true);
         for j in 0..h {
             for i in 0..w {
@@ -188,7 +238,11 @@ mod tests {
                 assert!(e < 2e-3, "({i},{j}) error {e}");
             }
         }
-        assert!(evals < w * h / 4, "evaluations {evals} should be far fewer than {}", w * h);
+        assert!(
+            evals < w * h / 4,
+            "evaluations {evals} should be far fewer than {}",
+            w * h
+        );
     }
 
     #[test]
@@ -197,7 +251,11 @@ mod tests {
         // a step at i = 21 between two smooth pieces
         let f = |i: usize, j: usize| if i < 21 { 1.0 + 0.001 * j as f64 } else { 5.0 };
         let compat = |a: (usize, usize), b: (usize, usize)| (a.0 < 21) == (b.0 < 21);
-        let p = AdaptiveParams { step: 8, rel_tol: 1e-3, abs_tol: 0.0 };
+        let p = AdaptiveParams {
+            step: 8,
+            rel_tol: 1e-3,
+            abs_tol: 0.0,
+        };
         let (v, _) = adaptive_fill(w, h, p, f, compat);
         for j in 0..h {
             for i in 0..w {

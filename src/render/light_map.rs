@@ -50,9 +50,9 @@ impl LightMap {
                 let lc = frame.to_local(c);
                 let n = (lb - la).cross(lc - la);
                 let plane_d = n.dot(la);
-                clip_near([la, lb, lc])
-                    .into_iter()
-                    .filter_map(move |poly| ProjTri::new(poly, n, plane_d, half_extent, texel, size))
+                clip_near([la, lb, lc]).into_iter().filter_map(move |poly| {
+                    ProjTri::new(poly, n, plane_d, half_extent, texel, size)
+                })
             })
             .collect();
         // Bin triangles by row band so rows can be filled in parallel.
@@ -230,7 +230,12 @@ impl ProjTri {
         if area2.abs() < 1e-300 || !area2.is_finite() {
             return None;
         }
-        let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let (mut xmin, mut xmax, mut ymin, mut ymax) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
         for (x, y) in p {
             xmin = xmin.min(x);
             xmax = xmax.max(x);
@@ -294,7 +299,9 @@ fn clip_near(t: [Vec3; 3]) -> Vec<[Vec3; 3]> {
                     poly.push(a + (b - a) * s);
                 }
             }
-            (1..poly.len() - 1).map(|k| [poly[0], poly[k], poly[k + 1]]).collect()
+            (1..poly.len() - 1)
+                .map(|k| [poly[0], poly[k], poly[k + 1]])
+                .collect()
         }
     }
 }
@@ -346,7 +353,10 @@ mod tests {
                 n += 1;
             }
         }
-        assert!(ambiguous < n / 10, "only edges are ambiguous: {ambiguous}/{n}");
+        assert!(
+            ambiguous < n / 10,
+            "only edges are ambiguous: {ambiguous}/{n}"
+        );
         // water below the occluder is dark, beside it lit
         assert!(!map.visible(Vec3::new(0.05, 0.0, 0.05)));
         assert!(map.visible(Vec3::new(-0.1, 0.0, 0.05)));
@@ -354,7 +364,11 @@ mod tests {
 
     #[test]
     fn clipping_keeps_the_part_in_front() {
-        let t = [Vec3::new(0.0, 0.0, -1.0), Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0)];
+        let t = [
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(0.0, 1.0, 1.0),
+        ];
         let parts = clip_near(t);
         assert_eq!(parts.len(), 2);
         for p in parts {

@@ -28,7 +28,8 @@ pub use primary::{PixelHit, PrimaryVisibility};
 
 impl Occluder for Bvh {
     fn free_distance(&self, origin: Vec3, dir: Vec3, t_max: f64) -> f64 {
-        self.cast(&Ray::new(origin, dir), t_max).map_or(t_max, |h| h.t)
+        self.cast(&Ray::new(origin, dir), t_max)
+            .map_or(t_max, |h| h.t)
     }
 }
 
@@ -136,8 +137,40 @@ pub struct Scene<'a> {
     pub medium: Medium,
 }
 
+/// The shadow test `vis(s, l)` for every pixel's surface point: true if the
+/// point is inside the cone and the light reaches it. Uses the distance map
+/// with exact rays where it is ambiguous, or exact rays everywhere.
+pub fn surface_shadows(
+    primary: &PrimaryVisibility,
+    map: &LightMap,
+    bvh: &Bvh,
+    light: &SpotLight,
+    exact: bool,
+) -> Vec<bool> {
+    primary
+        .hits
+        .par_iter()
+        .with_min_len(primary.width)
+        .map(|hit| match hit {
+            Some(hp) if light.in_cone(hp.point) => {
+                if exact {
+                    light_map::exact_surface_lit(bvh, light.position, hp.point, hp.normal)
+                } else {
+                    map.surface_lit(bvh, hp.point, hp.normal)
+                }
+            }
+            _ => false,
+        })
+        .collect()
+}
+
 /// Render one view.
-pub fn render(scene: &Scene, camera: &Camera, light: &SpotLight, settings: &RenderSettings) -> Frame {
+pub fn render(
+    scene: &Scene,
+    camera: &Camera,
+    light: &SpotLight,
+    settings: &RenderSettings,
+) -> Frame {
     let primary = PrimaryVisibility::compute(camera, scene.bvh);
     render_with_primary(scene, camera, &primary, light, settings)
 }
@@ -159,30 +192,41 @@ pub fn render_with_primary(
         bvh,
         light_pos: light.position,
     };
-    let vis: &dyn LightVisibility = if settings.brute_force { &exact_vis } else { &map };
+    let vis: &dyn LightVisibility = if settings.brute_force {
+        &exact_vis
+    } else {
+        &map
+    };
 
     // Direct light and shadows, exactly per pixel.
-    let (direct, lit): (Vec<f64>, Vec<bool>) = primary
+    let lit = surface_shadows(primary, &map, bvh, light, settings.brute_force);
+    let direct: Vec<f64> = primary
         .hits
         .par_iter()
+        .zip(lit.par_iter())
         .with_min_len(w)
-        .map(|hit| match hit {
-            Some(hp) if light.in_cone(hp.point) => {
-                let lit = if settings.brute_force {
-                    light_map::exact_surface_lit(bvh, light.position, hp.point, hp.normal)
-                } else {
-                    map.surface_lit(bvh, hp.point, hp.normal)
-                };
-                let d = direct_irradiance(light, medium, hp.point, hp.normal, lit);
-                (d, lit && d > 0.0)
-            }
-            _ => (0.0, false),
+        .map(|(hit, &lit)| match hit {
+            Some(hp) if lit => direct_irradiance(light, medium, hp.point, hp.normal, true),
+            _ => 0.0,
         })
-        .unzip();
+        .collect();
+    let lit: Vec<bool> = lit
+        .iter()
+        .zip(&direct)
+        .map(|(&l, &d)| l && d > 0.0)
+        .collect();
 
     let ambient_at = |i: usize, j: usize| -> f64 {
         match primary.hit(i, j) {
-            Some(hp) => ambient_irradiance(light, medium, vis, bvh, hp.point, hp.normal, settings.ambient),
+            Some(hp) => ambient_irradiance(
+                light,
+                medium,
+                vis,
+                bvh,
+                hp.point,
+                hp.normal,
+                settings.ambient,
+            ),
             None => 0.0,
         }
     };
@@ -192,7 +236,15 @@ pub fn render_with_primary(
             return 0.0;
         };
         let r_max = primary.hits[k].map_or(f64::INFINITY, |hp| hp.range_m);
-        inscattered_radiance(light, medium, vis, primary.origin, dir, r_max, settings.backscatter)
+        inscattered_radiance(
+            light,
+            medium,
+            vis,
+            primary.origin,
+            dir,
+            r_max,
+            settings.backscatter,
+        )
     };
     let same_surface = |a: (usize, usize), b: (usize, usize)| -> bool {
         match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
@@ -212,12 +264,25 @@ pub fn render_with_primary(
     };
 
     let (ambient, backscatter, evaluations) = if settings.brute_force {
-        let a: Vec<f64> = (0..w * h).into_par_iter().map(|k| ambient_at(k % w, k / w)).collect();
-        let b: Vec<f64> = (0..w * h).into_par_iter().map(|k| backscatter_at(k % w, k / w)).collect();
+        let a: Vec<f64> = (0..w * h)
+            .into_par_iter()
+            .map(|k| ambient_at(k % w, k / w))
+            .collect();
+        let b: Vec<f64> = (0..w * h)
+            .into_par_iter()
+            .map(|k| backscatter_at(k % w, k / w))
+            .collect();
         (a, b, 2 * w * h)
     } else {
-        let (a, ea) = adaptive::adaptive_fill(w, h, settings.ambient_grid, ambient_at, same_surface);
-        let (b, eb) = adaptive::adaptive_fill(w, h, settings.backscatter_grid, backscatter_at, same_ray_kind);
+        let (a, ea) =
+            adaptive::adaptive_fill(w, h, settings.ambient_grid, ambient_at, same_surface);
+        let (b, eb) = adaptive::adaptive_fill(
+            w,
+            h,
+            settings.backscatter_grid,
+            backscatter_at,
+            same_ray_kind,
+        );
         (a, b, ea + eb)
     };
 

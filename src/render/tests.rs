@@ -12,7 +12,11 @@ fn floor_and_box(with_box: bool) -> Mesh {
     let mut f = Vec::new();
     for j in 0..=ny {
         for i in 0..=nx {
-            v.push(Vec3::new(-0.2 + 0.4 * i as f64 / nx as f64, -0.15 + 0.3 * j as f64 / ny as f64, 0.0));
+            v.push(Vec3::new(
+                -0.2 + 0.4 * i as f64 / nx as f64,
+                -0.15 + 0.3 * j as f64 / ny as f64,
+                0.0,
+            ));
         }
     }
     for j in 0..ny {
@@ -29,13 +33,25 @@ fn floor_and_box(with_box: bool) -> Mesh {
         let o = v.len() as i64;
         let (x0, x1, y0, y1, z1) = (-0.06, -0.02, -0.02, 0.02, 0.04);
         for &(x, y, z) in &[
-            (x0, y0, 0.0), (x1, y0, 0.0), (x1, y1, 0.0), (x0, y1, 0.0),
-            (x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1),
+            (x0, y0, 0.0),
+            (x1, y0, 0.0),
+            (x1, y1, 0.0),
+            (x0, y1, 0.0),
+            (x0, y0, z1),
+            (x1, y0, z1),
+            (x1, y1, z1),
+            (x0, y1, z1),
         ] {
             v.push(Vec3::new(x, y, z));
         }
         // top and four sides, outward
-        for q in [[4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]] {
+        for q in [
+            [4, 5, 6, 7],
+            [0, 1, 5, 4],
+            [1, 2, 6, 5],
+            [2, 3, 7, 6],
+            [3, 0, 4, 7],
+        ] {
             f.push([o + q[0], o + q[1], o + q[2]]);
             f.push([o + q[0], o + q[2], o + q[3]]);
         }
@@ -51,13 +67,30 @@ fn camera(w: u32, h: u32) -> Camera {
 }
 
 fn light(c0: f64) -> SpotLight {
-    SpotLight::aimed_at(Vec3::new(0.06, 0.01, 0.2), Vec3::new(0.0, 0.0, 0.0), 35f64.to_radians(), c0)
+    SpotLight::aimed_at(
+        Vec3::new(0.06, 0.01, 0.2),
+        Vec3::new(0.0, 0.0, 0.0),
+        35f64.to_radians(),
+        c0,
+    )
 }
 
-fn render_simple(mesh: &Mesh, albedo: Albedo, medium: Medium, l: &SpotLight, s: &RenderSettings, w: u32, h: u32) -> Frame {
+fn render_simple(
+    mesh: &Mesh,
+    albedo: Albedo,
+    medium: Medium,
+    l: &SpotLight,
+    s: &RenderSettings,
+    w: u32,
+    h: u32,
+) -> Frame {
     let surface = Surface::new(mesh.clone(), albedo);
     let bvh = Bvh::new(mesh);
-    let scene = Scene { surface: &surface, bvh: &bvh, medium };
+    let scene = Scene {
+        surface: &surface,
+        bvh: &bvh,
+        medium,
+    };
     render(&scene, &camera(w, h), l, s)
 }
 
@@ -65,7 +98,15 @@ fn render_simple(mesh: &Mesh, albedo: Albedo, medium: Medium, l: &SpotLight, s: 
 fn clear_water_gives_inverse_square_and_cosine_law() {
     let mesh = floor_and_box(false);
     let l = light(1000.0);
-    let f = render_simple(&mesh, Albedo::Uniform(0.5), Medium::clear(), &l, &RenderSettings::default(), 64, 48);
+    let f = render_simple(
+        &mesh,
+        Albedo::Uniform(0.5),
+        Medium::clear(),
+        &l,
+        &RenderSettings::default(),
+        64,
+        48,
+    );
     let cam = camera(64, 48);
     let mut seen = 0;
     for j in 0..48 {
@@ -78,8 +119,15 @@ fn clear_water_gives_inverse_square_and_cosine_law() {
             let t = -cam.position().z / d.z;
             let s = cam.position() + d * t;
             let v = l.position - s;
-            let expect_d = if l.in_cone(s) { l.c0 * v.z / v.norm().powi(3) } else { 0.0 };
-            assert!((f.direct[k] - expect_d).abs() <= 1e-12 * expect_d.max(1e-300), "D at ({i},{j})");
+            let expect_d = if l.in_cone(s) {
+                l.c0 * v.z / v.norm().powi(3)
+            } else {
+                0.0
+            };
+            assert!(
+                (f.direct[k] - expect_d).abs() <= 1e-12 * expect_d.max(1e-300),
+                "D at ({i},{j})"
+            );
             assert!((f.signal[k] - expect_d / PI).abs() <= 1e-12 * expect_d.max(1e-300));
             assert!((f.clean[k] - 0.5 * expect_d / PI).abs() <= 1e-12 * expect_d.max(1e-300));
             if expect_d > 0.0 {
@@ -94,9 +142,22 @@ fn clear_water_gives_inverse_square_and_cosine_law() {
 fn outside_the_cone_direct_and_backscatter_vanish() {
     let mesh = floor_and_box(false);
     // a narrow cone aimed away: most pixels outside
-    let l = SpotLight::aimed_at(Vec3::new(0.06, 0.0, 0.2), Vec3::new(0.12, 0.0, 0.0), 10f64.to_radians(), 1000.0);
+    let l = SpotLight::aimed_at(
+        Vec3::new(0.06, 0.0, 0.2),
+        Vec3::new(0.12, 0.0, 0.0),
+        10f64.to_radians(),
+        1000.0,
+    );
     let medium = Medium::new(5.0, 0.6);
-    let f = render_simple(&mesh, Albedo::Uniform(0.5), medium, &l, &RenderSettings::default(), 48, 36);
+    let f = render_simple(
+        &mesh,
+        Albedo::Uniform(0.5),
+        medium,
+        &l,
+        &RenderSettings::default(),
+        48,
+        36,
+    );
     let cam = camera(48, 36);
     let (mut outside_px, mut inside_px) = (0, 0);
     for j in 0..36 {
@@ -126,17 +187,50 @@ fn doubling_c0_doubles_every_light_term_and_rho_scales_only_the_surface() {
     let mesh = floor_and_box(true);
     let medium = Medium::new(5.0, 0.6);
     let s = RenderSettings::default();
-    let f1 = render_simple(&mesh, Albedo::Uniform(0.4), medium, &light(1000.0), &s, 48, 36);
-    let f2 = render_simple(&mesh, Albedo::Uniform(0.4), medium, &light(2000.0), &s, 48, 36);
-    let f3 = render_simple(&mesh, Albedo::Uniform(0.8), medium, &light(1000.0), &s, 48, 36);
+    let f1 = render_simple(
+        &mesh,
+        Albedo::Uniform(0.4),
+        medium,
+        &light(1000.0),
+        &s,
+        48,
+        36,
+    );
+    let f2 = render_simple(
+        &mesh,
+        Albedo::Uniform(0.4),
+        medium,
+        &light(2000.0),
+        &s,
+        48,
+        36,
+    );
+    let f3 = render_simple(
+        &mesh,
+        Albedo::Uniform(0.8),
+        medium,
+        &light(1000.0),
+        &s,
+        48,
+        36,
+    );
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-300);
     for k in 0..f1.clean.len() {
         assert!(close(f2.direct[k], 2.0 * f1.direct[k]));
         assert!(close(f2.ambient[k], 2.0 * f1.ambient[k]));
         assert!(close(f2.backscatter[k], 2.0 * f1.backscatter[k]));
-        assert!(close(f3.backscatter[k], f1.backscatter[k]), "B does not depend on rho");
-        assert!(close(f3.signal[k], f1.signal[k]), "E does not depend on rho");
-        assert!(close(f3.clean[k] - f3.backscatter[k], 2.0 * (f1.clean[k] - f1.backscatter[k])));
+        assert!(
+            close(f3.backscatter[k], f1.backscatter[k]),
+            "B does not depend on rho"
+        );
+        assert!(
+            close(f3.signal[k], f1.signal[k]),
+            "E does not depend on rho"
+        );
+        assert!(close(
+            f3.clean[k] - f3.backscatter[k],
+            2.0 * (f1.clean[k] - f1.backscatter[k])
+        ));
     }
 }
 
@@ -147,7 +241,15 @@ fn ambient_lights_the_shadow_and_grows_with_beta() {
     let s = RenderSettings::default();
     let mut prev: Option<f64> = None;
     for beta in [0.05, 0.1, 0.2, 0.4] {
-        let f = render_simple(&mesh, Albedo::Uniform(0.5), Medium::new(beta, 0.6), &l, &s, 64, 48);
+        let f = render_simple(
+            &mesh,
+            Albedo::Uniform(0.5),
+            Medium::new(beta, 0.6),
+            &l,
+            &s,
+            64,
+            48,
+        );
         // pixels on the floor, inside the cone, in the box's shadow
         let shadow: Vec<usize> = (0..f.clean.len())
             .filter(|&k| !f.lit[k] && f.face_id[k] >= 0 && f.face_id[k] < 600 && f.direct[k] == 0.0)
@@ -158,11 +260,21 @@ fn ambient_lights_the_shadow_and_grows_with_beta() {
                 l.in_cone(p)
             })
             .collect();
-        assert!(shadow.len() > 10, "the box casts a shadow in view: {}", shadow.len());
+        assert!(
+            shadow.len() > 10,
+            "the box casts a shadow in view: {}",
+            shadow.len()
+        );
         let mean_a = shadow.iter().map(|&k| f.ambient[k]).sum::<f64>() / shadow.len() as f64;
-        assert!(shadow.iter().all(|&k| f.ambient[k] > 0.0), "A > 0 everywhere in the shadow");
+        assert!(
+            shadow.iter().all(|&k| f.ambient[k] > 0.0),
+            "A > 0 everywhere in the shadow"
+        );
         if let Some(p) = prev {
-            assert!(mean_a > 1.5 * p, "A grows ~linearly with beta at small beta: {mean_a} vs {p}");
+            assert!(
+                mean_a > 1.5 * p,
+                "A grows ~linearly with beta at small beta: {mean_a} vs {p}"
+            );
         }
         prev = Some(mean_a);
     }
@@ -178,14 +290,21 @@ fn backscatter_converges_under_refinement() {
         let d = cam.ray_dir(i as f64, j as f64).unwrap();
         let r = -0.2 / d.z;
         let at = |n| {
-            let q = LineQuadrature { nodes: n, shadow_probes: 0, bisection_steps: 0 };
+            let q = LineQuadrature {
+                nodes: n,
+                shadow_probes: 0,
+                bisection_steps: 0,
+            };
             inscattered_radiance(&l, &medium, &vis, cam.position(), d, r, q)
         };
         let reference = at(64);
         let mut prev = f64::INFINITY;
         for n in [2, 4, 8, 16] {
             let e = (at(n) - reference).abs() / reference;
-            assert!(e <= prev || e < 1e-12, "pixel ({i},{j}) n={n}: {e} after {prev}");
+            assert!(
+                e <= prev || e < 1e-12,
+                "pixel ({i},{j}) n={n}: {e} after {prev}"
+            );
             prev = e;
         }
         assert!(prev < 1e-6, "16 nodes converged: {prev}");
@@ -198,7 +317,15 @@ fn fast_path_matches_brute_force_away_from_shadow_edges() {
     let l = light(5000.0);
     let medium = Medium::new(5.0, 0.6);
     let (w, h) = (80u32, 60u32);
-    let fast = render_simple(&mesh, Albedo::Uniform(0.5), medium, &l, &RenderSettings::default(), w, h);
+    let fast = render_simple(
+        &mesh,
+        Albedo::Uniform(0.5),
+        medium,
+        &l,
+        &RenderSettings::default(),
+        w,
+        h,
+    );
     // Same quadrature, but every pixel evaluated exactly with exact shadow
     // rays: isolates the fast path's approximations (coarse grid,
     // interpolation, distance map).

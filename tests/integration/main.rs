@@ -1,0 +1,5 @@
+//! Integration tests: the `nbuv` binary end to end.
+
+mod util;
+
+mod render_cli;
