@@ -252,7 +252,7 @@ impl SceneSpec {
                 ))
             }
         };
-        if !(dir.norm() > 0.0) {
+        if !dir.is_finite() || dir.norm() <= 0.0 {
             return Err(field("light.direction", "must be a non-zero vector".into()));
         }
         let light = SpotLight::new(lp, dir, l.half_angle_deg.to_radians(), l.c0);
@@ -335,7 +335,7 @@ impl SceneSpec {
             }
             let mut mesh = scenes::box_mesh(v3(bx.center_m), v3(bx.size_m), bx.subdivisions);
             if let Some(fs) = bx.floor_size_m {
-                if !(fs > 0.0) {
+                if fs.is_nan() || fs <= 0.0 {
                     return Err(field("surface.box.floor_size_m", "must be positive".into()));
                 }
                 let z0 = bx.center_m[2] - 0.5 * bx.size_m[2];

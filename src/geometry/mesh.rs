@@ -141,7 +141,7 @@ impl Mesh {
             let cr = (b - a).cross(c - a);
             let area = 0.5 * cr.norm();
             let repeated = f32_[0] == f32_[1] || f32_[1] == f32_[2] || f32_[0] == f32_[2];
-            if repeated || !(area > 1e-14 * diag2) {
+            if repeated || area.is_nan() || area <= 1e-14 * diag2 {
                 return Err(MeshError::DegenerateFace {
                     source_name: name(),
                     face: fi,

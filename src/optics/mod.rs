@@ -13,5 +13,6 @@ pub use beam::{cone_interval, inscattered_radiance, LightVisibility, LineQuadrat
 pub use medium::{hg_phase, Medium};
 pub use sensor::{Exposure, Sensor};
 pub use surface_light::{
-    ambient_irradiance, direct_irradiance, AmbientQuadrature, NoOccluder, Occluder,
+    ambient_irradiance, ambient_irradiance_and_gradient, direct_irradiance, AmbientQuadrature,
+    NoOccluder, Occluder,
 };

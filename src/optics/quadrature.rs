@@ -67,6 +67,35 @@ impl UnitRule {
     }
 }
 
+impl UnitRule {
+    /// Integral of the vector-valued `f` over [a, b].
+    #[inline]
+    pub fn integrate_vec<const K: usize>(
+        &self,
+        a: f64,
+        b: f64,
+        mut f: impl FnMut(f64) -> [f64; K],
+    ) -> [f64; K] {
+        let h = b - a;
+        let mut s = [0.0; K];
+        for (x, w) in self.nodes.iter().zip(&self.weights) {
+            let v = f(a + h * x);
+            for k in 0..K {
+                s[k] += w * v[k];
+            }
+        }
+        s.map(|v| v * h)
+    }
+}
+
+/// Add `b` into `a` componentwise.
+#[inline]
+pub fn add_into<const K: usize>(a: &mut [f64; K], b: [f64; K]) {
+    for k in 0..K {
+        a[k] += b[k];
+    }
+}
+
 /// Shared rules for common sizes (1..=64 points).
 pub fn unit_rule(n: usize) -> &'static UnitRule {
     static RULES: OnceLock<Vec<UnitRule>> = OnceLock::new();

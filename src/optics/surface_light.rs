@@ -7,7 +7,7 @@ use crate::geometry::light::SpotLight;
 use crate::math::Vec3;
 use crate::optics::beam::{cone_interval, inscattered_radiance, LightVisibility, LineQuadrature};
 use crate::optics::medium::Medium;
-use crate::optics::quadrature::unit_rule;
+use crate::optics::quadrature::{add_into, unit_rule};
 
 /// Distance a ray travels before it meets the mesh (`vis(z, s)` of the
 /// ambient integral).
@@ -110,8 +110,24 @@ pub fn ambient_irradiance(
     n: Vec3,
     q: AmbientQuadrature,
 ) -> f64 {
+    ambient_irradiance_and_gradient(light, medium, vis, occluder, s, n, q).0
+}
+
+/// [`ambient_irradiance`] and its gradient with respect to the normal,
+/// `dA/dn = int_{n.w > 0} w L(s, w) dw` (the horizon term vanishes because
+/// the integrand is zero there). `A(n') ~ A(n) + (n' - n) . dA/dn` lets a
+/// renderer interpolate A across faces of different orientation.
+pub fn ambient_irradiance_and_gradient(
+    light: &SpotLight,
+    medium: &Medium,
+    vis: &dyn LightVisibility,
+    occluder: &dyn Occluder,
+    s: Vec3,
+    n: Vec3,
+    q: AmbientQuadrature,
+) -> (f64, Vec3) {
     if medium.scattering_per_m() <= 0.0 || light.c0 <= 0.0 {
-        return 0.0;
+        return (0.0, Vec3::ZERO);
     }
     let to_l = light.position - s;
     let dist_l = to_l.norm();
@@ -125,8 +141,8 @@ pub fn ambient_irradiance(
     let s_in_cone = (-w0).dot(light.direction) >= cos_c;
     // Longest useful ray: far beyond the beam's extent near s.
     let rule = unit_rule(q.n_delta);
-    let per_phi = |phi: f64| -> f64 {
-        let mut total = 0.0;
+    let per_phi = |phi: f64| -> [f64; 4] {
+        let mut total = [0.0; 4];
         let (sp, cp) = phi.sin_cos();
         let b = cp * n1 + sp * n2;
         let u = e1 * cp + e2 * sp;
@@ -151,32 +167,33 @@ pub fn ambient_irradiance(
             let ud = u.dot(light.direction);
             let rr = (wd * wd + ud * ud).sqrt();
             if rr < cos_c {
-                return 0.0;
+                return [0.0; 4];
             }
             let alpha_c = ud.atan2(wd);
             let h = (cos_c / rr).min(1.0).acos();
             let top = (alpha_c + h).min(hi);
             if top <= lo {
-                return 0.0;
+                return [0.0; 4];
             }
             breaks = [lo, (alpha_c - h).clamp(lo, top), top];
         }
-        let f = |delta: f64| -> f64 {
+        let f = |delta: f64| -> [f64; 4] {
             let (sd, cd) = delta.sin_cos();
             let w = w0 * cd + u * sd;
             let cosn = a * cd + b * sd;
             if cosn <= 0.0 {
-                return 0.0;
+                return [0.0; 4];
             }
             let far = 4.0 * dist_l + 1.0;
             let Some((_, r1)) = cone_interval(light, origin, w, far) else {
-                return 0.0;
+                return [0.0; 4];
             };
             let r_max = occluder.free_distance(origin, w, r1);
             if r_max <= 0.0 {
-                return 0.0;
+                return [0.0; 4];
             }
-            cosn * sd * inscattered_radiance(light, medium, vis, origin, w, r_max, q.line)
+            let l = sd * inscattered_radiance(light, medium, vis, origin, w, r_max, q.line);
+            [cosn * l, w.x * l, w.y * l, w.z * l]
         };
         // Whether the ray toward delta meets the mesh inside the beam: where
         // this flips, the integrand jumps (an occluder's silhouette seen from
@@ -197,7 +214,7 @@ pub fn ambient_irradiance(
             }
             let np = q.occlusion_probes;
             if np < 2 {
-                total += rule.integrate(a0, b0, f);
+                add_into(&mut total, rule.integrate_vec(a0, b0, f));
                 continue;
             }
             let step = (b0 - a0) / np as f64;
@@ -218,13 +235,13 @@ pub fn ambient_irradiance(
                         }
                     }
                     let edge = 0.5 * (lo_d + hi_d);
-                    total += rule.integrate(start, edge, f);
+                    add_into(&mut total, rule.integrate_vec(start, edge, f));
                     start = edge;
                     prev_b = bk;
                 }
                 prev_d = dk;
             }
-            total += rule.integrate(start, b0, f);
+            add_into(&mut total, rule.integrate_vec(start, b0, f));
         }
         total
     };
@@ -235,28 +252,35 @@ pub fn ambient_irradiance(
     let (d1, d2) = (e1.dot(light.direction), e2.dot(light.direction));
     let rho = (d1 * d1 + d2 * d2).sqrt();
     let kk = cos_c * cos_c - w0.dot(light.direction).powi(2);
+    let finish = |v: [f64; 4]| (v[0], Vec3::new(v[1], v[2], v[3]));
     if s_in_cone || kk <= 0.0 || rho <= 0.0 {
         let dphi = 2.0 * PI / q.n_phi as f64;
-        let sum: f64 = (0..q.n_phi).map(|i| per_phi((i as f64 + 0.5) * dphi)).sum();
-        return sum * dphi;
+        let mut sum = [0.0; 4];
+        for i in 0..q.n_phi {
+            add_into(&mut sum, per_phi((i as f64 + 0.5) * dphi));
+        }
+        return finish(sum.map(|v| v * dphi));
     }
     let kappa = kk.sqrt() / rho;
     if kappa >= 1.0 {
-        return 0.0;
+        return (0.0, Vec3::ZERO);
     }
     let phi_d = d2.atan2(d1);
     let half = kappa.acos();
     let arc_rule = unit_rule(q.n_phi.div_ceil(2).max(4));
-    let mut total = 0.0;
+    let mut total = [0.0; 4];
     for centre in [phi_d, phi_d + PI] {
         let (a0, b0) = (centre - half, centre + half);
-        total += arc_rule.integrate(0.0, 1.0, |t| {
-            let (st, ct) = (PI * t).sin_cos();
-            let phi = a0 + (b0 - a0) * 0.5 * (1.0 - ct);
-            per_phi(phi) * (b0 - a0) * 0.5 * PI * st
-        });
+        add_into(
+            &mut total,
+            arc_rule.integrate_vec(0.0, 1.0, |t| {
+                let (st, ct) = (PI * t).sin_cos();
+                let phi = a0 + (b0 - a0) * 0.5 * (1.0 - ct);
+                per_phi(phi).map(|v| v * (b0 - a0) * 0.5 * PI * st)
+            }),
+        );
     }
-    total
+    finish(total)
 }
 
 #[cfg(test)]

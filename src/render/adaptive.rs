@@ -37,37 +37,56 @@ where
     F: Fn(usize, usize) -> f64 + Sync,
     C: Fn((usize, usize), (usize, usize)) -> bool + Sync,
 {
+    adaptive_fill_vec(w, h, p, |i, j| [f(i, j)], |_, v: [f64; 1]| v[0], compatible)
+}
+
+/// The vector form of [`adaptive_fill`]: `f` returns `K` smooth components
+/// (a value and, e.g., its derivatives), which are interpolated; `finish`
+/// turns the (interpolated or exact) components into the pixel's value,
+/// e.g. by a first-order correction for the pixel's own normal. The centre
+/// check compares finished values.
+pub fn adaptive_fill_vec<const K: usize, F, P, C>(
+    w: usize,
+    h: usize,
+    p: AdaptiveParams,
+    f: F,
+    finish: P,
+    compatible: C,
+) -> (Vec<f64>, usize)
+where
+    F: Fn(usize, usize) -> [f64; K] + Sync,
+    P: Fn((usize, usize), [f64; K]) -> f64 + Sync,
+    C: Fn((usize, usize), (usize, usize)) -> bool + Sync,
+{
     let step = p.step.max(1);
     let mut out = vec![f64::NAN; w * h];
     if w == 0 || h == 0 {
         return (out, 0);
     }
-    // Coarse nodes at multiples of `step`, plus the last row/column.
     let xs: Vec<usize> = grid(w, step);
     let ys: Vec<usize> = grid(h, step);
-    let nodes: Vec<f64> = ys
+    let nodes: Vec<[f64; K]> = ys
         .par_iter()
         .flat_map_iter(|&j| xs.iter().map(move |&i| (i, j)).collect::<Vec<_>>())
         .map(|(i, j)| f(i, j))
         .collect();
     let nx = xs.len();
-    let evals = std::sync::atomic::AtomicUsize::new(nodes.len());
-    // Each row band of cells writes its own rows of `out`.
+    let ctx = Ctx {
+        f: &f,
+        finish: &finish,
+        compatible: &compatible,
+        p,
+        w,
+    };
     let bands: Vec<(usize, Vec<(usize, f64)>)> = (0..ys.len().saturating_sub(1).max(1))
         .into_par_iter()
         .map(|cy| {
             let mut writes = Vec::new();
             let mut count = 0usize;
             if ys.len() == 1 {
-                for (cx, &i) in xs.iter().enumerate() {
-                    writes.push((ys[0] * w + i, nodes[cx]));
-                }
-                // single row of nodes: evaluate the rest exactly
                 for i in 0..w {
-                    if !xs.contains(&i) {
-                        writes.push((ys[0] * w + i, f(i, ys[0])));
-                        count += 1;
-                    }
+                    writes.push((ys[0] * w + i, finish((i, ys[0]), f(i, ys[0]))));
+                    count += 1;
                 }
                 return (count, writes);
             }
@@ -76,27 +95,19 @@ where
                 let (j0, j1) = (ys[cy], ys[cy + 1]);
                 let corner = |a: usize, b: usize| nodes[(cy + b) * nx + (cx + a).min(nx - 1)];
                 let c = [corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1)];
-                fill_cell(
-                    &f,
-                    &compatible,
-                    p,
-                    w,
-                    (i0, i1, j0, j1),
-                    c,
-                    &mut writes,
-                    &mut count,
-                );
+                ctx.fill_cell((i0, i1, j0, j1), c, &mut writes, &mut count);
             }
             (count, writes)
         })
         .collect();
+    let mut evals = nodes.len();
     for (count, writes) in bands {
-        evals.fetch_add(count, std::sync::atomic::Ordering::Relaxed);
+        evals += count;
         for (k, v) in writes {
             out[k] = v;
         }
     }
-    (out, evals.into_inner())
+    (out, evals)
 }
 
 fn grid(n: usize, step: usize) -> Vec<usize> {
@@ -107,114 +118,114 @@ fn grid(n: usize, step: usize) -> Vec<usize> {
     v
 }
 
-#[allow(clippy::too_many_arguments)]
-fn fill_cell<F, C>(
-    f: &F,
-    compatible: &C,
+struct Ctx<'a, F, P, C> {
+    f: &'a F,
+    finish: &'a P,
+    compatible: &'a C,
     p: AdaptiveParams,
     w: usize,
-    (i0, i1, j0, j1): (usize, usize, usize, usize),
-    c: [f64; 4],
-    out: &mut Vec<(usize, f64)>,
-    count: &mut usize,
-) where
-    F: Fn(usize, usize) -> f64,
-    C: Fn((usize, usize), (usize, usize)) -> bool,
-{
-    let (wi, wj) = (i1 - i0, j1 - j0);
-    if wi <= 1 && wj <= 1 {
-        // corners are the only pixels
-        out.push((j0 * w + i0, c[0]));
-        out.push((j0 * w + i1, c[1]));
-        out.push((j1 * w + i0, c[2]));
-        out.push((j1 * w + i1, c[3]));
-        return;
-    }
-    let corners = [(i0, j0), (i1, j0), (i0, j1), (i1, j1)];
-    let geometric_ok =
-        corners.iter().all(|&a| compatible(corners[0], a)) && compatible(corners[1], corners[2]);
-    let (im, jm) = ((i0 + i1) / 2, (j0 + j1) / 2);
-    if geometric_ok && c.iter().all(|v| v.is_finite()) {
-        let centre = f(im, jm);
-        *count += 1;
-        let interp = bilinear(
-            c,
-            (im - i0) as f64 / wi.max(1) as f64,
-            (jm - j0) as f64 / wj.max(1) as f64,
-        );
-        let scale = c.iter().fold(centre.abs(), |m, v| m.max(v.abs()));
-        let centre_ok = compatible(corners[0], (im, jm));
-        if centre_ok && (centre - interp).abs() <= p.rel_tol * scale + p.abs_tol {
-            for j in j0..=j1 {
-                for i in i0..=i1 {
-                    let v = bilinear(
-                        c,
-                        (i - i0) as f64 / wi.max(1) as f64,
-                        (j - j0) as f64 / wj.max(1) as f64,
-                    );
-                    out.push((j * w + i, v));
-                }
+}
+
+impl<F, P, C> Ctx<'_, F, P, C> {
+    fn fill_cell<const K: usize>(
+        &self,
+        (i0, i1, j0, j1): (usize, usize, usize, usize),
+        c: [[f64; K]; 4],
+        out: &mut Vec<(usize, f64)>,
+        count: &mut usize,
+    ) where
+        F: Fn(usize, usize) -> [f64; K],
+        P: Fn((usize, usize), [f64; K]) -> f64,
+        C: Fn((usize, usize), (usize, usize)) -> bool,
+    {
+        let w = self.w;
+        let (wi, wj) = (i1 - i0, j1 - j0);
+        let corners = [(i0, j0), (i1, j0), (i0, j1), (i1, j1)];
+        if wi <= 1 && wj <= 1 {
+            for (k, &(i, j)) in corners.iter().enumerate() {
+                out.push((j * w + i, (self.finish)((i, j), c[k])));
             }
-            // keep the exact centre value
-            out.push((jm * w + im, centre));
             return;
         }
-    }
-    // split into four sub-cells, evaluating the new nodes
-    let mut ev = |i: usize, j: usize| {
-        *count += 1;
-        f(i, j)
-    };
-    let xs: Vec<usize> = if wi >= 2 {
-        vec![i0, im, i1]
-    } else {
-        vec![i0, i1]
-    };
-    let ys: Vec<usize> = if wj >= 2 {
-        vec![j0, jm, j1]
-    } else {
-        vec![j0, j1]
-    };
-    let mut vals = vec![0.0; xs.len() * ys.len()];
-    for (b, &j) in ys.iter().enumerate() {
-        for (a, &i) in xs.iter().enumerate() {
-            let known = [
-                (i0, j0, c[0]),
-                (i1, j0, c[1]),
-                (i0, j1, c[2]),
-                (i1, j1, c[3]),
-            ]
-            .iter()
-            .find(|k| k.0 == i && k.1 == j)
-            .map(|k| k.2);
-            vals[b * xs.len() + a] = known.unwrap_or_else(|| ev(i, j));
+        let compatible = self.compatible;
+        let geometric_ok = corners.iter().all(|&a| compatible(corners[0], a))
+            && compatible(corners[1], corners[2]);
+        let (im, jm) = ((i0 + i1) / 2, (j0 + j1) / 2);
+        let frac = |i: usize, j: usize| {
+            (
+                (i - i0) as f64 / wi.max(1) as f64,
+                (j - j0) as f64 / wj.max(1) as f64,
+            )
+        };
+        if geometric_ok
+            && c.iter().all(|v| v.iter().all(|x| x.is_finite()))
+            && compatible(corners[0], (im, jm))
+        {
+            let centre = (self.finish)((im, jm), (self.f)(im, jm));
+            *count += 1;
+            let (u, v) = frac(im, jm);
+            let interp = (self.finish)((im, jm), bilinear(&c, u, v));
+            let scale = corners.iter().zip(&c).fold(centre.abs(), |m, (&px, cv)| {
+                m.max((self.finish)(px, *cv).abs())
+            });
+            if (centre - interp).abs() <= self.p.rel_tol * scale + self.p.abs_tol {
+                for j in j0..=j1 {
+                    for i in i0..=i1 {
+                        let (u, v) = frac(i, j);
+                        out.push((j * w + i, (self.finish)((i, j), bilinear(&c, u, v))));
+                    }
+                }
+                out.push((jm * w + im, centre));
+                return;
+            }
         }
-    }
-    for b in 0..ys.len() - 1 {
-        for a in 0..xs.len() - 1 {
-            let v = |aa: usize, bb: usize| vals[(b + bb) * xs.len() + a + aa];
-            let sub = [v(0, 0), v(1, 0), v(0, 1), v(1, 1)];
-            // Pixels on a shared edge are written by both neighbours with
-            // the same values along the edge, so order does not matter.
-            fill_cell(
-                f,
-                compatible,
-                p,
-                w,
-                (xs[a], xs[a + 1], ys[b], ys[b + 1]),
-                sub,
-                out,
-                count,
-            );
+        // split into four sub-cells, evaluating the new nodes
+        let xs: Vec<usize> = if wi >= 2 {
+            vec![i0, im, i1]
+        } else {
+            vec![i0, i1]
+        };
+        let ys: Vec<usize> = if wj >= 2 {
+            vec![j0, jm, j1]
+        } else {
+            vec![j0, j1]
+        };
+        let mut vals = Vec::with_capacity(xs.len() * ys.len());
+        for &j in &ys {
+            for &i in &xs {
+                let known = corners.iter().position(|&q| q == (i, j));
+                vals.push(match known {
+                    Some(k) => c[k],
+                    None => {
+                        *count += 1;
+                        (self.f)(i, j)
+                    }
+                });
+            }
+        }
+        for b in 0..ys.len() - 1 {
+            for a in 0..xs.len() - 1 {
+                let v = |aa: usize, bb: usize| vals[(b + bb) * xs.len() + a + aa];
+                self.fill_cell(
+                    (xs[a], xs[a + 1], ys[b], ys[b + 1]),
+                    [v(0, 0), v(1, 0), v(0, 1), v(1, 1)],
+                    out,
+                    count,
+                );
+            }
         }
     }
 }
 
 #[inline]
-fn bilinear(c: [f64; 4], u: f64, v: f64) -> f64 {
-    let top = c[0] + (c[1] - c[0]) * u;
-    let bot = c[2] + (c[3] - c[2]) * u;
-    top + (bot - top) * v
+fn bilinear<const K: usize>(c: &[[f64; K]; 4], u: f64, v: f64) -> [f64; K] {
+    let mut r = [0.0; K];
+    for k in 0..K {
+        let top = c[0][k] + (c[1][k] - c[0][k]) * u;
+        let bot = c[2][k] + (c[3][k] - c[2][k]) * u;
+        r[k] = top + (bot - top) * v;
+    }
+    r
 }
 
 #[cfg(test)]

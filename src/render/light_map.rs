@@ -60,8 +60,9 @@ impl LightMap {
         let nbands = size.div_ceil(band);
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbands];
         for (k, t) in tris.iter().enumerate() {
-            for b in (t.j0 / band)..=((t.j1) / band).min(nbands - 1) {
-                bins[b].push(k as u32);
+            let (b0, b1) = (t.j0 / band, (t.j1 / band).min(nbands - 1));
+            for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
+                bin.push(k as u32);
             }
         }
         let mut dist_m = vec![f32::INFINITY; size * size];

@@ -19,8 +19,8 @@ use rayon::prelude::*;
 use crate::geometry::{Bvh, Camera, Ray, SpotLight, Surface};
 use crate::math::Vec3;
 use crate::optics::{
-    ambient_irradiance, direct_irradiance, inscattered_radiance, AmbientQuadrature, Exposure,
-    LightVisibility, LineQuadrature, Medium, Occluder, Sensor,
+    ambient_irradiance_and_gradient, direct_irradiance, inscattered_radiance, AmbientQuadrature,
+    Exposure, LightVisibility, LineQuadrature, Medium, Occluder, Sensor,
 };
 pub use adaptive::AdaptiveParams;
 pub use light_map::{ExactVisibility, LightMap};
@@ -57,7 +57,7 @@ impl Default for RenderSettings {
             light_map_size: 1024,
             ambient_grid: AdaptiveParams {
                 step: 16,
-                rel_tol: 1e-3,
+                rel_tol: 3e-3,
                 abs_tol: 0.0,
             },
             backscatter_grid: AdaptiveParams {
@@ -216,17 +216,32 @@ pub fn render_with_primary(
         .map(|(&l, &d)| l && d > 0.0)
         .collect();
 
-    let ambient_at = |i: usize, j: usize| -> f64 {
+    // A with its normal gradient and the normal it was computed for: cells
+    // interpolate all seven and each pixel corrects to first order for its
+    // own face normal (A is flat-shaded, so it jumps at every face edge).
+    let ambient_at = |i: usize, j: usize| -> [f64; 7] {
         match primary.hit(i, j) {
-            Some(hp) => ambient_irradiance(
-                light,
-                medium,
-                vis,
-                bvh,
-                hp.point,
-                hp.normal,
-                settings.ambient,
-            ),
+            Some(hp) => {
+                let (a, g) = ambient_irradiance_and_gradient(
+                    light,
+                    medium,
+                    vis,
+                    bvh,
+                    hp.point,
+                    hp.normal,
+                    settings.ambient,
+                );
+                [a, g.x, g.y, g.z, hp.normal.x, hp.normal.y, hp.normal.z]
+            }
+            None => [0.0; 7],
+        }
+    };
+    let ambient_finish = |(i, j): (usize, usize), v: [f64; 7]| -> f64 {
+        match primary.hit(i, j) {
+            Some(hp) => {
+                let dn = hp.normal - Vec3::new(v[4], v[5], v[6]);
+                (v[0] + dn.dot(Vec3::new(v[1], v[2], v[3]))).max(0.0)
+            }
             None => 0.0,
         }
     };
@@ -249,7 +264,7 @@ pub fn render_with_primary(
     let same_surface = |a: (usize, usize), b: (usize, usize)| -> bool {
         match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
             (Some(p), Some(q)) => {
-                p.normal.dot(q.normal) > 0.995 && (p.range_m - q.range_m).abs() < 0.05 * p.range_m
+                p.normal.dot(q.normal) > 0.9 && (p.range_m - q.range_m).abs() < 0.05 * p.range_m
             }
             (None, None) => true,
             _ => false,
@@ -266,7 +281,7 @@ pub fn render_with_primary(
     let (ambient, backscatter, evaluations) = if settings.brute_force {
         let a: Vec<f64> = (0..w * h)
             .into_par_iter()
-            .map(|k| ambient_at(k % w, k / w))
+            .map(|k| ambient_finish((k % w, k / w), ambient_at(k % w, k / w)))
             .collect();
         let b: Vec<f64> = (0..w * h)
             .into_par_iter()
@@ -274,8 +289,14 @@ pub fn render_with_primary(
             .collect();
         (a, b, 2 * w * h)
     } else {
-        let (a, ea) =
-            adaptive::adaptive_fill(w, h, settings.ambient_grid, ambient_at, same_surface);
+        let (a, ea) = adaptive::adaptive_fill_vec(
+            w,
+            h,
+            settings.ambient_grid,
+            ambient_at,
+            ambient_finish,
+            same_surface,
+        );
         let (b, eb) = adaptive::adaptive_fill(
             w,
             h,
