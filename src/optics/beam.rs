@@ -145,7 +145,7 @@ impl LineQuadrature {
     };
     /// Cheaper settings for the many rays of the ambient integral.
     pub const AMBIENT: LineQuadrature = LineQuadrature {
-        nodes: 8,
+        nodes: 6,
         shadow_probes: 12,
         bisection_steps: 10,
     };

@@ -65,12 +65,13 @@ pub struct AmbientQuadrature {
 }
 
 impl AmbientQuadrature {
-    /// Default used by the renderer.
+    /// Default used by the renderer: within ~1e-4 on open floors; up to
+    /// several % in the shadow right beside an occluder (see the README).
     pub const DEFAULT: AmbientQuadrature = AmbientQuadrature {
-        n_phi: 24,
-        n_delta: 16,
+        n_phi: 12,
+        n_delta: 8,
         line: LineQuadrature::AMBIENT,
-        occlusion_probes: 12,
+        occlusion_probes: 8,
         occlusion_bisection: 12,
     };
     /// Fine settings for reference evaluations.

@@ -65,17 +65,7 @@ impl Default for RenderSettings {
                 rel_tol: 1e-3,
                 abs_tol: 0.0,
             },
-            ambient: AmbientQuadrature {
-                n_phi: 12,
-                n_delta: 8,
-                line: LineQuadrature {
-                    nodes: 6,
-                    shadow_probes: 12,
-                    bisection_steps: 10,
-                },
-                occlusion_probes: 8,
-                occlusion_bisection: 12,
-            },
+            ambient: AmbientQuadrature::DEFAULT,
             backscatter: LineQuadrature::BACKSCATTER,
             brute_force: false,
         }
