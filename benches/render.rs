@@ -41,7 +41,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let primary = PrimaryVisibility::compute(&cam, &bvh);
             let map = LightMap::build(&light, bvh.mesh(), settings.light_map_size);
-            let lit = surface_shadows(&primary, &map, &bvh, &light, false);
+            let lit = surface_shadows(&primary, Some(&map), &bvh, &light);
             (primary.hits.len(), lit.len())
         })
     });

@@ -129,26 +129,23 @@ pub struct Scene<'a> {
 
 /// The shadow test `vis(s, l)` for every pixel's surface point: true if the
 /// point is inside the cone and the light reaches it. Uses the distance map
-/// with exact rays where it is ambiguous, or exact rays everywhere.
+/// with exact rays where it is ambiguous, or (`map` = `None`) exact rays
+/// everywhere.
 pub fn surface_shadows(
     primary: &PrimaryVisibility,
-    map: &LightMap,
+    map: Option<&LightMap>,
     bvh: &Bvh,
     light: &SpotLight,
-    exact: bool,
 ) -> Vec<bool> {
     primary
         .hits
         .par_iter()
         .with_min_len(primary.width)
         .map(|hit| match hit {
-            Some(hp) if light.in_cone(hp.point) => {
-                if exact {
-                    light_map::exact_surface_lit(bvh, light.position, hp.point, hp.normal)
-                } else {
-                    map.surface_lit(bvh, hp.point, hp.normal)
-                }
-            }
+            Some(hp) if light.in_cone(hp.point) => match map {
+                Some(m) => m.surface_lit(bvh, hp.point, hp.normal),
+                None => light_map::exact_surface_lit(bvh, light.position, hp.point, hp.normal),
+            },
             _ => false,
         })
         .collect()
@@ -177,19 +174,20 @@ pub fn render_with_primary(
     let (w, h) = (primary.width, primary.height);
     let medium = &scene.medium;
     let bvh = scene.bvh;
-    let map = LightMap::build(light, bvh.mesh(), settings.light_map_size);
+    // The brute-force path needs no distance map: every shadow test is a ray.
+    let map = (!settings.brute_force)
+        .then(|| LightMap::build(light, bvh.mesh(), settings.light_map_size));
     let exact_vis = ExactVisibility {
         bvh,
         light_pos: light.position,
     };
-    let vis: &dyn LightVisibility = if settings.brute_force {
-        &exact_vis
-    } else {
-        &map
+    let vis: &dyn LightVisibility = match &map {
+        Some(m) => m,
+        None => &exact_vis,
     };
 
     // Direct light and shadows, exactly per pixel.
-    let lit = surface_shadows(primary, &map, bvh, light, settings.brute_force);
+    let lit = surface_shadows(primary, map.as_ref(), bvh, light);
     let direct: Vec<f64> = primary
         .hits
         .par_iter()
@@ -251,21 +249,21 @@ pub fn render_with_primary(
             settings.backscatter,
         )
     };
-    let same_surface = |a: (usize, usize), b: (usize, usize)| -> bool {
-        match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
-            (Some(p), Some(q)) => {
-                p.normal.dot(q.normal) > 0.9 && (p.range_m - q.range_m).abs() < 0.05 * p.range_m
-            }
-            (None, None) => true,
-            _ => false,
-        }
-    };
+    // B is smooth where the ray length is (both hit at similar range, or
+    // both escape); A also needs similar normals.
     let same_ray_kind = |a: (usize, usize), b: (usize, usize)| -> bool {
         match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
             (Some(p), Some(q)) => (p.range_m - q.range_m).abs() < 0.05 * p.range_m,
             (None, None) => true,
             _ => false,
         }
+    };
+    let same_surface = |a: (usize, usize), b: (usize, usize)| -> bool {
+        same_ray_kind(a, b)
+            && match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
+                (Some(p), Some(q)) => p.normal.dot(q.normal) > 0.9,
+                _ => true,
+            }
     };
 
     let (ambient, backscatter, evaluations) = if settings.brute_force {
@@ -308,14 +306,11 @@ pub fn render_with_primary(
         .enumerate()
         .for_each(|(k, ((e, rho), c))| {
             if let Some(hp) = primary.hits[k] {
-                let a = ambient[k].max(0.0);
-                *e = (direct[k] + a) * (-beta * hp.range_m).exp() / PI;
+                *e = (direct[k] + ambient[k]) * (-beta * hp.range_m).exp() / PI;
                 *rho = scene.surface.albedo.at(hp.point, hp.face);
             }
             *c = *rho * *e + backscatter[k];
         });
-    // Interpolated A never goes below zero.
-    let ambient = ambient.into_iter().map(|v| v.max(0.0)).collect();
     Frame {
         width: w,
         height: h,
