@@ -97,13 +97,14 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     let sat = exposure.saturated.iter().filter(|&&s| s).count();
     let seen = frame.face_id.iter().filter(|&&f| f >= 0).count();
     println!(
-        "rendered {}x{} of {} ({} faces) in {:.2} s ({} exact A/B evaluations); {:.1}% of pixels see the surface, {} saturated",
+        "rendered {}x{} of {} ({} faces) in {:.2} s ({} exact A and {} B evaluations); {:.1}% of pixels see the surface, {} saturated",
         frame.width,
         frame.height,
         spec.surface_source,
         spec.surface.mesh.face_count(),
         render_s,
-        frame.evaluations,
+        frame.ambient_evaluations,
+        frame.backscatter_evaluations,
         100.0 * seen as f64 / frame.clean.len() as f64,
         sat
     );

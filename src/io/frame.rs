@@ -115,7 +115,8 @@ pub fn write_frame(
         "layout": "row-major, row 0 at the top; numpy arrays have shape (height, width)",
         "files": files,
         "metadata": metadata,
-        "evaluations": frame.evaluations,
+        "ambient_evaluations": frame.ambient_evaluations,
+        "backscatter_evaluations": frame.backscatter_evaluations,
     });
     let p = dir.join("render.json");
     std::fs::write(&p, serde_json::to_string_pretty(&json).expect("json")).map_err(|source| {

@@ -71,8 +71,10 @@ impl AmbientQuadrature {
         n_phi: 12,
         n_delta: 8,
         line: LineQuadrature::AMBIENT,
-        occlusion_probes: 8,
-        occlusion_bisection: 12,
+        // silhouette splitting costs ~100 ray casts per point and did not
+        // improve the shadowed-point error at this resolution
+        occlusion_probes: 0,
+        occlusion_bisection: 0,
     };
     /// Fine settings for reference evaluations.
     pub const FINE: AmbientQuadrature = AmbientQuadrature {

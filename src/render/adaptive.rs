@@ -82,22 +82,21 @@ where
         .into_par_iter()
         .map(|cy| {
             let mut writes = Vec::new();
-            let mut count = 0usize;
+            let mut memo = Memo::default();
             if ys.len() == 1 {
                 for i in 0..w {
                     writes.push((ys[0] * w + i, finish((i, ys[0]), f(i, ys[0]))));
-                    count += 1;
                 }
-                return (count, writes);
+                return (w, writes);
             }
             for cx in 0..nx.saturating_sub(1).max(1) {
                 let (i0, i1) = (xs[cx], *xs.get(cx + 1).unwrap_or(&xs[cx]));
                 let (j0, j1) = (ys[cy], ys[cy + 1]);
                 let corner = |a: usize, b: usize| nodes[(cy + b) * nx + (cx + a).min(nx - 1)];
                 let c = [corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1)];
-                ctx.fill_cell((i0, i1, j0, j1), c, &mut writes, &mut count);
+                ctx.fill_cell((i0, i1, j0, j1), c, &mut writes, &mut memo);
             }
-            (count, writes)
+            (memo.cache.len(), writes)
         })
         .collect();
     let mut evals = nodes.len();
@@ -118,6 +117,20 @@ fn grid(n: usize, step: usize) -> Vec<usize> {
     v
 }
 
+/// Values evaluated within one band of cells: sub-cells and neighbours
+/// share edge midpoints, which are evaluated once.
+struct Memo<const K: usize> {
+    cache: std::collections::HashMap<(usize, usize), [f64; K]>,
+}
+
+impl<const K: usize> Default for Memo<K> {
+    fn default() -> Self {
+        Memo {
+            cache: std::collections::HashMap::new(),
+        }
+    }
+}
+
 struct Ctx<'a, F, P, C> {
     f: &'a F,
     finish: &'a P,
@@ -132,7 +145,7 @@ impl<F, P, C> Ctx<'_, F, P, C> {
         (i0, i1, j0, j1): (usize, usize, usize, usize),
         c: [[f64; K]; 4],
         out: &mut Vec<(usize, f64)>,
-        count: &mut usize,
+        memo: &mut Memo<K>,
     ) where
         F: Fn(usize, usize) -> [f64; K],
         P: Fn((usize, usize), [f64; K]) -> f64,
@@ -148,38 +161,7 @@ impl<F, P, C> Ctx<'_, F, P, C> {
             return;
         }
         let compatible = self.compatible;
-        let geometric_ok = corners.iter().all(|&a| compatible(corners[0], a))
-            && compatible(corners[1], corners[2]);
         let (im, jm) = ((i0 + i1) / 2, (j0 + j1) / 2);
-        let frac = |i: usize, j: usize| {
-            (
-                (i - i0) as f64 / wi.max(1) as f64,
-                (j - j0) as f64 / wj.max(1) as f64,
-            )
-        };
-        if geometric_ok
-            && c.iter().all(|v| v.iter().all(|x| x.is_finite()))
-            && compatible(corners[0], (im, jm))
-        {
-            let centre = (self.finish)((im, jm), (self.f)(im, jm));
-            *count += 1;
-            let (u, v) = frac(im, jm);
-            let interp = (self.finish)((im, jm), bilinear(&c, u, v));
-            let scale = corners.iter().zip(&c).fold(centre.abs(), |m, (&px, cv)| {
-                m.max((self.finish)(px, *cv).abs())
-            });
-            if (centre - interp).abs() <= self.p.rel_tol * scale + self.p.abs_tol {
-                for j in j0..=j1 {
-                    for i in i0..=i1 {
-                        let (u, v) = frac(i, j);
-                        out.push((j * w + i, (self.finish)((i, j), bilinear(&c, u, v))));
-                    }
-                }
-                out.push((jm * w + im, centre));
-                return;
-            }
-        }
-        // split into four sub-cells, evaluating the new nodes
         let xs: Vec<usize> = if wi >= 2 {
             vec![i0, im, i1]
         } else {
@@ -190,17 +172,61 @@ impl<F, P, C> Ctx<'_, F, P, C> {
         } else {
             vec![j0, j1]
         };
+        // The new nodes (centre and edge midpoints) serve both the check and,
+        // if it fails, the four sub-cells.
         let mut vals = Vec::with_capacity(xs.len() * ys.len());
+        let mut fresh = Vec::with_capacity(5);
         for &j in &ys {
             for &i in &xs {
                 let known = corners.iter().position(|&q| q == (i, j));
                 vals.push(match known {
                     Some(k) => c[k],
                     None => {
-                        *count += 1;
-                        (self.f)(i, j)
+                        fresh.push((i, j, vals.len()));
+                        *memo.cache.entry((i, j)).or_insert_with(|| (self.f)(i, j))
                     }
                 });
+            }
+        }
+        let frac = |i: usize, j: usize| {
+            (
+                (i - i0) as f64 / wi.max(1) as f64,
+                (j - j0) as f64 / wj.max(1) as f64,
+            )
+        };
+        let geometric_ok = corners.iter().all(|&a| compatible(corners[0], a))
+            && compatible(corners[1], corners[2])
+            && fresh
+                .iter()
+                .all(|&(i, j, _)| compatible(corners[0], (i, j)));
+        if geometric_ok && c.iter().all(|v| v.iter().all(|x| x.is_finite())) {
+            let finished: Vec<f64> = fresh
+                .iter()
+                .map(|&(i, j, k)| (self.finish)((i, j), vals[k]))
+                .collect();
+            let scale = corners
+                .iter()
+                .zip(&c)
+                .map(|(&px, cv)| (self.finish)(px, *cv).abs())
+                .chain(finished.iter().map(|v| v.abs()))
+                .fold(0.0, f64::max);
+            let all_match = fresh.iter().zip(&finished).all(|(&(i, j, _), &exact)| {
+                let (u, v) = frac(i, j);
+                let interp = (self.finish)((i, j), bilinear(&c, u, v));
+                (exact - interp).abs() <= self.p.rel_tol * scale + self.p.abs_tol
+            });
+            if all_match {
+                for j in j0..=j1 {
+                    for i in i0..=i1 {
+                        let (u, v) = frac(i, j);
+                        out.push((j * w + i, (self.finish)((i, j), bilinear(&c, u, v))));
+                    }
+                }
+                // keep the exact values where they are known
+                for (&(i, j, _), &v) in fresh.iter().zip(&finished) {
+                    out.push((j * w + i, v));
+                }
+                return;
             }
         }
         for b in 0..ys.len() - 1 {
@@ -210,7 +236,7 @@ impl<F, P, C> Ctx<'_, F, P, C> {
                     (xs[a], xs[a + 1], ys[b], ys[b + 1]),
                     [v(0, 0), v(1, 0), v(0, 1), v(1, 1)],
                     out,
-                    count,
+                    memo,
                 );
             }
         }

@@ -109,8 +109,10 @@ pub struct Frame {
     pub depth_m: Vec<f32>,
     /// Whether the seen point is directly lit (`vis(s, l)` and in the cone).
     pub lit: Vec<bool>,
-    /// Exact evaluations of A and B spent (a cost measure).
-    pub evaluations: usize,
+    /// Exact evaluations of A spent (a cost measure).
+    pub ambient_evaluations: usize,
+    /// Exact evaluations of B spent.
+    pub backscatter_evaluations: usize,
 }
 
 impl Frame {
@@ -250,7 +252,7 @@ pub fn render_with_primary(
         )
     };
     // B is smooth where the ray length is (both hit at similar range, or
-    // both escape); A also needs similar normals.
+    // both escape).
     let same_ray_kind = |a: (usize, usize), b: (usize, usize)| -> bool {
         match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
             (Some(p), Some(q)) => (p.range_m - q.range_m).abs() < 0.05 * p.range_m,
@@ -258,42 +260,46 @@ pub fn render_with_primary(
             _ => false,
         }
     };
+    // A also needs similar normals, and the same side of a surface shadow
+    // edge: A has a kink where the point stops seeing the light.
     let same_surface = |a: (usize, usize), b: (usize, usize)| -> bool {
         same_ray_kind(a, b)
+            && lit[a.1 * w + a.0] == lit[b.1 * w + b.0]
             && match (primary.hit(a.0, a.1), primary.hit(b.0, b.1)) {
                 (Some(p), Some(q)) => p.normal.dot(q.normal) > 0.9,
                 _ => true,
             }
     };
 
-    let (ambient, backscatter, evaluations) = if settings.brute_force {
-        let a: Vec<f64> = (0..w * h)
-            .into_par_iter()
-            .map(|k| ambient_finish((k % w, k / w), ambient_at(k % w, k / w)))
-            .collect();
-        let b: Vec<f64> = (0..w * h)
-            .into_par_iter()
-            .map(|k| backscatter_at(k % w, k / w))
-            .collect();
-        (a, b, 2 * w * h)
-    } else {
-        let (a, ea) = adaptive::adaptive_fill_vec(
-            w,
-            h,
-            settings.ambient_grid,
-            ambient_at,
-            ambient_finish,
-            same_surface,
-        );
-        let (b, eb) = adaptive::adaptive_fill(
-            w,
-            h,
-            settings.backscatter_grid,
-            backscatter_at,
-            same_ray_kind,
-        );
-        (a, b, ea + eb)
-    };
+    let (ambient, backscatter, ambient_evaluations, backscatter_evaluations) =
+        if settings.brute_force {
+            let a: Vec<f64> = (0..w * h)
+                .into_par_iter()
+                .map(|k| ambient_finish((k % w, k / w), ambient_at(k % w, k / w)))
+                .collect();
+            let b: Vec<f64> = (0..w * h)
+                .into_par_iter()
+                .map(|k| backscatter_at(k % w, k / w))
+                .collect();
+            (a, b, w * h, w * h)
+        } else {
+            let (a, ea) = adaptive::adaptive_fill_vec(
+                w,
+                h,
+                settings.ambient_grid,
+                ambient_at,
+                ambient_finish,
+                same_surface,
+            );
+            let (b, eb) = adaptive::adaptive_fill(
+                w,
+                h,
+                settings.backscatter_grid,
+                backscatter_at,
+                same_ray_kind,
+            );
+            (a, b, ea, eb)
+        };
 
     let beta = medium.beta_per_m;
     let mut signal = vec![0.0; w * h];
@@ -323,7 +329,8 @@ pub fn render_with_primary(
         face_id: primary.face_ids(),
         depth_m: primary.depth_z(camera.pose.forward()),
         lit,
-        evaluations,
+        ambient_evaluations,
+        backscatter_evaluations,
     }
 }
 

@@ -311,12 +311,7 @@ fn backscatter_converges_under_refinement() {
     }
 }
 
-/// Open (issue 2): at floor points in the box's shadow, A from the distance
-/// map's volumetric visibility differs from A with exact shadow rays by up
-/// to 1.4% (independent of map resolution and of the coarse grid, so not
-/// interpolation). Everything else passes; the cause is not yet found.
 #[test]
-#[ignore = "open: map-based volumetric visibility differs from exact rays by up to 1.4% in A at shadowed points"]
 fn fast_path_matches_brute_force_away_from_shadow_edges() {
     let mesh = floor_and_box(true);
     let l = light(5000.0);
