@@ -203,6 +203,17 @@ impl Mat3 {
     pub fn transpose(&self) -> Mat3 {
         Mat3::from_cols(self.rows[0], self.rows[1], self.rows[2])
     }
+    /// `self^T v` without forming the transpose.
+    #[inline]
+    pub fn transpose_mul_vec(&self, v: Vec3) -> Vec3 {
+        let [r0, r1, r2] = self.rows;
+        Vec3::new(
+            r0.x * v.x + r1.x * v.y + r2.x * v.z,
+            r0.y * v.x + r1.y * v.y + r2.y * v.z,
+            r0.z * v.x + r1.z * v.y + r2.z * v.z,
+        )
+    }
+    #[inline]
     pub fn mul_vec(&self, v: Vec3) -> Vec3 {
         Vec3::new(
             self.rows[0].dot(v),

@@ -53,7 +53,7 @@ impl Pose {
     /// World point to local.
     #[inline]
     pub fn to_local(&self, p_world: Vec3) -> Vec3 {
-        self.rotation.transpose().mul_vec(p_world - self.position)
+        self.rotation.transpose_mul_vec(p_world - self.position)
     }
     /// The local +z axis in world coordinates (a camera's optical axis).
     pub fn forward(&self) -> Vec3 {

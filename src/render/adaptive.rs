@@ -37,25 +37,38 @@ where
     F: Fn(usize, usize) -> f64 + Sync,
     C: Fn((usize, usize), (usize, usize)) -> bool + Sync,
 {
-    adaptive_fill_vec(w, h, p, |i, j| [f(i, j)], |_, v: [f64; 1]| v[0], compatible)
+    adaptive_fill_vec(
+        w,
+        h,
+        p,
+        |i, j| [f(i, j)],
+        |_, v: [f64; 1]| v[0],
+        |_| 0.0,
+        compatible,
+    )
 }
 
 /// The vector form of [`adaptive_fill`]: `f` returns `K` smooth components
 /// (a value and, e.g., its derivatives), which are interpolated; `finish`
 /// turns the (interpolated or exact) components into the pixel's value,
-/// e.g. by a first-order correction for the pixel's own normal. The centre
-/// check compares finished values.
-pub fn adaptive_fill_vec<const K: usize, F, P, C>(
+/// e.g. by a first-order correction for the pixel's own normal. The
+/// check compares finished values; `slack(pixel)` adds a per-pixel absolute
+/// tolerance (e.g. so that the error is judged against the whole image
+/// value the quantity contributes to, not against the quantity alone).
+#[allow(clippy::too_many_arguments)]
+pub fn adaptive_fill_vec<const K: usize, F, P, S, C>(
     w: usize,
     h: usize,
     p: AdaptiveParams,
     f: F,
     finish: P,
+    slack: S,
     compatible: C,
 ) -> (Vec<f64>, usize)
 where
     F: Fn(usize, usize) -> [f64; K] + Sync,
     P: Fn((usize, usize), [f64; K]) -> f64 + Sync,
+    S: Fn((usize, usize)) -> f64 + Sync,
     C: Fn((usize, usize), (usize, usize)) -> bool + Sync,
 {
     let step = p.step.max(1);
@@ -74,6 +87,7 @@ where
     let ctx = Ctx {
         f: &f,
         finish: &finish,
+        slack: &slack,
         compatible: &compatible,
         p,
         w,
@@ -131,15 +145,16 @@ impl<const K: usize> Default for Memo<K> {
     }
 }
 
-struct Ctx<'a, F, P, C> {
+struct Ctx<'a, F, P, S, C> {
     f: &'a F,
     finish: &'a P,
+    slack: &'a S,
     compatible: &'a C,
     p: AdaptiveParams,
     w: usize,
 }
 
-impl<F, P, C> Ctx<'_, F, P, C> {
+impl<F, P, S, C> Ctx<'_, F, P, S, C> {
     fn fill_cell<const K: usize>(
         &self,
         (i0, i1, j0, j1): (usize, usize, usize, usize),
@@ -149,6 +164,7 @@ impl<F, P, C> Ctx<'_, F, P, C> {
     ) where
         F: Fn(usize, usize) -> [f64; K],
         P: Fn((usize, usize), [f64; K]) -> f64,
+        S: Fn((usize, usize)) -> f64,
         C: Fn((usize, usize), (usize, usize)) -> bool,
     {
         let w = self.w;
@@ -213,7 +229,8 @@ impl<F, P, C> Ctx<'_, F, P, C> {
             let all_match = fresh.iter().zip(&finished).all(|(&(i, j, _), &exact)| {
                 let (u, v) = frac(i, j);
                 let interp = (self.finish)((i, j), bilinear(&c, u, v));
-                (exact - interp).abs() <= self.p.rel_tol * scale + self.p.abs_tol
+                (exact - interp).abs()
+                    <= self.p.rel_tol * scale + self.p.abs_tol + (self.slack)((i, j))
             });
             if all_match {
                 for j in j0..=j1 {

@@ -27,7 +27,15 @@ pub struct LightMap {
     /// Distance to the first surface along each texel's centre ray, metres
     /// (infinite where the ray escapes).
     dist_m: Vec<f32>,
+    /// Minimum of `dist_m` over each BLOCK x BLOCK block (and its one-block
+    /// neighbourhood): a point nearer to the light than that is lit without
+    /// a look at the fine map. Small enough to stay in cache.
+    block_min_m: Vec<f32>,
+    blocks: usize,
 }
+
+/// Side of a block of the coarse minimum map, texels.
+const BLOCK: usize = 16;
 
 /// Near plane in the light frame, metres: geometry closer than this to the
 /// light's plane is clipped.
@@ -89,12 +97,36 @@ impl LightMap {
                     }
                 }
             });
+        let blocks = size.div_ceil(BLOCK);
+        let mut raw = vec![f32::INFINITY; blocks * blocks];
+        for j in 0..size {
+            for i in 0..size {
+                let b = (j / BLOCK) * blocks + i / BLOCK;
+                raw[b] = raw[b].min(dist_m[j * size + i]);
+            }
+        }
+        // widen by one block: nearest-texel lookups near a block edge may
+        // read the neighbouring block
+        let mut block_min_m = raw.clone();
+        for bj in 0..blocks {
+            for bi in 0..blocks {
+                let mut m = f32::INFINITY;
+                for nj in bj.saturating_sub(1)..=(bj + 1).min(blocks - 1) {
+                    for ni in bi.saturating_sub(1)..=(bi + 1).min(blocks - 1) {
+                        m = m.min(raw[nj * blocks + ni]);
+                    }
+                }
+                block_min_m[bj * blocks + bi] = m;
+            }
+        }
         LightMap {
             frame,
             position: light.position,
             half_extent,
             size,
             dist_m,
+            block_min_m,
+            blocks,
         }
     }
 
@@ -106,9 +138,10 @@ impl LightMap {
         if q.z <= NEAR_M {
             return None;
         }
-        let texel = 2.0 * self.half_extent / self.size as f64;
-        let x = (q.x / q.z + self.half_extent) / texel - 0.5;
-        let y = (q.y / q.z + self.half_extent) / texel - 0.5;
+        let scale = 0.5 * self.size as f64 / self.half_extent;
+        let inv_z = 1.0 / q.z;
+        let x = (q.x * inv_z + self.half_extent) * scale - 0.5;
+        let y = (q.y * inv_z + self.half_extent) * scale - 0.5;
         let lim = self.size as f64 - 0.5;
         (x >= -0.5 && y >= -0.5 && x < lim && y < lim).then_some((x, y))
     }
@@ -121,8 +154,9 @@ impl LightMap {
     /// Distance stored in the texel nearest to the direction of `p`.
     pub fn distance_toward(&self, p: Vec3) -> Option<f64> {
         let (x, y) = self.texel_of(p)?;
-        let i = (x.round() as isize).clamp(0, self.size as isize - 1) as usize;
-        let j = (y.round() as isize).clamp(0, self.size as isize - 1) as usize;
+        // x, y >= -0.5, so truncation of x + 0.5 rounds to the nearest texel
+        let i = ((x + 0.5) as usize).min(self.size - 1);
+        let j = ((y + 0.5) as usize).min(self.size - 1);
         Some(self.at(i, j))
     }
 
@@ -186,11 +220,17 @@ pub fn exact_surface_lit(bvh: &Bvh, light_pos: Vec3, s: Vec3, n: Vec3) -> bool {
 impl LightVisibility for LightMap {
     #[inline]
     fn visible(&self, p: Vec3) -> bool {
-        match self.distance_toward(p) {
-            Some(t) => (p - self.position).norm() <= t * (1.0 + 1e-4),
-            // outside the map: outside the cone, the caller's cone test decides
-            None => true,
+        // outside the map: outside the cone, the caller's cone test decides
+        let Some((x, y)) = self.texel_of(p) else {
+            return true;
+        };
+        let d = (p - self.position).norm();
+        let i = ((x + 0.5) as usize).min(self.size - 1);
+        let j = ((y + 0.5) as usize).min(self.size - 1);
+        if d < self.block_min_m[(j / BLOCK) * self.blocks + i / BLOCK] as f64 {
+            return true;
         }
+        d <= self.at(i, j) * (1.0 + 1e-4)
     }
 }
 

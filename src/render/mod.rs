@@ -42,6 +42,10 @@ pub struct RenderSettings {
     pub ambient_grid: AdaptiveParams,
     /// Adaptive evaluation of the backscatter B.
     pub backscatter_grid: AdaptiveParams,
+    /// Tolerance of A's adaptive refinement relative to the rest of the
+    /// pixel's image value (`D` and `B` for a white surface): A's error may
+    /// use this fraction of it on top of `ambient_grid.rel_tol`. Default 2e-3.
+    pub image_rel_tol: f64,
     /// Quadrature of A at each evaluated point.
     pub ambient: AmbientQuadrature,
     /// Quadrature of B along each evaluated camera ray.
@@ -65,6 +69,7 @@ impl Default for RenderSettings {
                 rel_tol: 1e-3,
                 abs_tol: 0.0,
             },
+            image_rel_tol: 2e-3,
             ambient: AmbientQuadrature::DEFAULT,
             backscatter: LineQuadrature::BACKSCATTER,
             brute_force: false,
@@ -271,52 +276,70 @@ pub fn render_with_primary(
             }
     };
 
-    let (ambient, backscatter, ambient_evaluations, backscatter_evaluations) =
-        if settings.brute_force {
-            let a: Vec<f64> = (0..w * h)
-                .into_par_iter()
-                .map(|k| ambient_finish((k % w, k / w), ambient_at(k % w, k / w)))
-                .collect();
-            let b: Vec<f64> = (0..w * h)
-                .into_par_iter()
-                .map(|k| backscatter_at(k % w, k / w))
-                .collect();
-            (a, b, w * h, w * h)
-        } else {
-            let (a, ea) = adaptive::adaptive_fill_vec(
-                w,
-                h,
-                settings.ambient_grid,
-                ambient_at,
-                ambient_finish,
-                same_surface,
-            );
-            let (b, eb) = adaptive::adaptive_fill(
-                w,
-                h,
-                settings.backscatter_grid,
-                backscatter_at,
-                same_ray_kind,
-            );
-            (a, b, ea, eb)
-        };
-
     let beta = medium.beta_per_m;
-    let mut signal = vec![0.0; w * h];
-    let mut albedo = vec![0.0; w * h];
-    let mut clean = vec![0.0; w * h];
-    signal
-        .par_iter_mut()
-        .zip(albedo.par_iter_mut())
-        .zip(clean.par_iter_mut())
-        .enumerate()
-        .for_each(|(k, ((e, rho), c))| {
-            if let Some(hp) = primary.hits[k] {
-                *e = (direct[k] + ambient[k]) * (-beta * hp.range_m).exp() / PI;
-                *rho = scene.surface.albedo.at(hp.point, hp.face);
-            }
-            *c = *rho * *e + backscatter[k];
-        });
+    let albedo: Vec<f64> = primary
+        .hits
+        .par_iter()
+        .map(|h| h.map_or(0.0, |hp| scene.surface.albedo.at(hp.point, hp.face)))
+        .collect();
+    // Camera-path factor exp(-beta l_SC) / pi that turns irradiance into e-.
+    let to_e = |k: usize| primary.hits[k].map_or(0.0, |hp| (-beta * hp.range_m).exp() / PI);
+    // A's refinement judges its error against the pixel's whole value: an
+    // error dA changes I by rho dA to_e, allowed tol (rho D to_e + B). Taking
+    // rho = 1 makes that independent of the albedo and conservative for any
+    // rho <= 1. B keeps its own relative check.
+    let tol_i = settings.image_rel_tol;
+    let (backscatter, backscatter_evaluations) = if settings.brute_force {
+        let b: Vec<f64> = (0..w * h)
+            .into_par_iter()
+            .map(|k| backscatter_at(k % w, k / w))
+            .collect();
+        (b, w * h)
+    } else {
+        adaptive::adaptive_fill_vec(
+            w,
+            h,
+            settings.backscatter_grid,
+            |i, j| [backscatter_at(i, j)],
+            |_, v: [f64; 1]| v[0],
+            |_| 0.0,
+            same_ray_kind,
+        )
+    };
+    let a_slack = |(i, j): (usize, usize)| {
+        let k = j * w + i;
+        let t = to_e(k);
+        if t > 0.0 {
+            tol_i * (direct[k] + backscatter[k] / t)
+        } else {
+            f64::INFINITY
+        }
+    };
+    let (ambient, ambient_evaluations) = if settings.brute_force {
+        let a: Vec<f64> = (0..w * h)
+            .into_par_iter()
+            .map(|k| ambient_finish((k % w, k / w), ambient_at(k % w, k / w)))
+            .collect();
+        (a, w * h)
+    } else {
+        adaptive::adaptive_fill_vec(
+            w,
+            h,
+            settings.ambient_grid,
+            ambient_at,
+            ambient_finish,
+            a_slack,
+            same_surface,
+        )
+    };
+    let signal: Vec<f64> = (0..w * h)
+        .into_par_iter()
+        .map(|k| (direct[k] + ambient[k]) * to_e(k))
+        .collect();
+    let clean: Vec<f64> = (0..w * h)
+        .into_par_iter()
+        .map(|k| albedo[k] * signal[k] + backscatter[k])
+        .collect();
     Frame {
         width: w,
         height: h,
