@@ -10,11 +10,12 @@
 //! each projected triangle with edge functions and the hit distance is
 //! computed on the triangle's plane.
 
-use rayon::prelude::*;
-
 use crate::geometry::{Bvh, Mesh, Pose, Ray, SpotLight};
 use crate::math::Vec3;
 use crate::optics::LightVisibility;
+use rayon::prelude::*;
+
+use crate::render::raster::{self, NEAR_M};
 
 /// Distance map from the light.
 #[derive(Debug, Clone)]
@@ -32,14 +33,16 @@ pub struct LightMap {
     /// a look at the fine map. Small enough to stay in cache.
     block_min_m: Vec<f32>,
     blocks: usize,
+    /// Face seen by each texel's centre ray (`u32::MAX`: none).
+    face: Vec<u32>,
+    /// Per mesh face, its plane as (unit normal, offset) oriented so that
+    /// the light is on the positive side: `n . p - d > 0` for p on the
+    /// light's side.
+    planes: Vec<(Vec3, f64)>,
 }
 
 /// Side of a block of the coarse minimum map, texels.
 const BLOCK: usize = 16;
-
-/// Near plane in the light frame, metres: geometry closer than this to the
-/// light's plane is clipped.
-const NEAR_M: f64 = 1e-6;
 
 impl LightMap {
     /// Rasterise `mesh` into a `size` x `size` map covering the cone.
@@ -48,55 +51,56 @@ impl LightMap {
         let frame = Pose::looking(light.position, light.direction, Vec3::Z);
         let half_extent = light.half_angle_rad.tan() * 1.02 + 1e-9;
         let texel = 2.0 * half_extent / size as f64;
-        // Project and clip every triangle once.
-        let tris: Vec<ProjTri> = (0..mesh.face_count())
-            .into_par_iter()
-            .flat_map_iter(|f| {
-                let [a, b, c] = mesh.triangle(f);
-                let la = frame.to_local(a);
-                let lb = frame.to_local(b);
-                let lc = frame.to_local(c);
-                let n = (lb - la).cross(lc - la);
-                let plane_d = n.dot(la);
-                clip_near([la, lb, lc]).into_iter().filter_map(move |poly| {
-                    ProjTri::new(poly, n, plane_d, half_extent, texel, size)
-                })
+        let tris = raster::project_mesh(mesh, &frame);
+        let to_texel = |x: f64| ((x + half_extent) / texel - 0.5).clamp(0.0, size as f64 - 1.0);
+        let nearest = raster::rasterize(
+            &tris,
+            size,
+            size,
+            |i, j| {
+                Some((
+                    -half_extent + (i as f64 + 0.5) * texel,
+                    -half_extent + (j as f64 + 0.5) * texel,
+                ))
+            },
+            |t| {
+                let (x0, x1, y0, y1) = t.bounds;
+                if x1 < -half_extent || x0 > half_extent || y1 < -half_extent || y0 > half_extent {
+                    return None;
+                }
+                Some((
+                    to_texel(x0).ceil() as usize,
+                    to_texel(x1).floor() as usize,
+                    to_texel(y0).ceil() as usize,
+                    to_texel(y1).floor() as usize,
+                ))
+            },
+            (f32::INFINITY, u32::MAX),
+            |z, f, _| (z as f32, f),
+            |d| d.0 as f64,
+        );
+        // depth along the light's axis to distance along each texel's ray
+        let dist_m: Vec<f32> = nearest
+            .par_iter()
+            .enumerate()
+            .map(|(k, &(z, _))| {
+                let x = -half_extent + ((k % size) as f64 + 0.5) * texel;
+                let y = -half_extent + ((k / size) as f64 + 0.5) * texel;
+                (z as f64 * (x * x + y * y + 1.0).sqrt()) as f32
             })
             .collect();
-        // Bin triangles by row band so rows can be filled in parallel.
-        let band = 16usize;
-        let nbands = size.div_ceil(band);
-        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbands];
-        for (k, t) in tris.iter().enumerate() {
-            let (b0, b1) = (t.j0 / band, (t.j1 / band).min(nbands - 1));
-            for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
-                bin.push(k as u32);
-            }
-        }
-        let mut dist_m = vec![f32::INFINITY; size * size];
-        dist_m
-            .par_chunks_mut(size * band)
-            .enumerate()
-            .for_each(|(b, chunk)| {
-                let j_base = b * band;
-                for &k in &bins[b] {
-                    let t = &tris[k as usize];
-                    let ja = t.j0.max(j_base);
-                    let jb = t.j1.min(j_base + band - 1).min(size - 1);
-                    for j in ja..=jb {
-                        let y = -half_extent + (j as f64 + 0.5) * texel;
-                        let row = &mut chunk[(j - j_base) * size..(j - j_base + 1) * size];
-                        for (i, cell) in row.iter_mut().enumerate().take(t.i1 + 1).skip(t.i0) {
-                            let x = -half_extent + (i as f64 + 0.5) * texel;
-                            if let Some(d) = t.distance(x, y) {
-                                if (d as f32) < *cell {
-                                    *cell = d as f32;
-                                }
-                            }
-                        }
-                    }
+        let face: Vec<u32> = nearest.iter().map(|&(_, f)| f).collect();
+        let planes: Vec<(Vec3, f64)> = (0..mesh.face_count())
+            .map(|f| {
+                let n = mesh.normals()[f];
+                let d = n.dot(mesh.triangle(f)[0]);
+                if n.dot(light.position) - d >= 0.0 {
+                    (n, d)
+                } else {
+                    (-n, -d)
                 }
-            });
+            })
+            .collect();
         let blocks = size.div_ceil(BLOCK);
         let mut raw = vec![f32::INFINITY; blocks * blocks];
         for j in 0..size {
@@ -127,6 +131,8 @@ impl LightMap {
             dist_m,
             block_min_m,
             blocks,
+            face,
+            planes,
         }
     }
 
@@ -175,11 +181,12 @@ impl LightMap {
         let tan_i = (1.0 - cos_i * cos_i).max(0.0).sqrt() / cos_i;
         let texel_angle = 2.0 * self.half_extent / self.size as f64;
         let tol = (4.0 * texel_angle * tan_i + 2e-4).min(0.05);
-        let (i0, j0) = (x.floor() as isize, y.floor() as isize);
+        // the 3 x 3 texels around the nearest one hold the bilinear footprint
+        let (i0, j0) = ((x + 0.5) as isize, (y + 0.5) as isize);
         let mut lit = 0;
         let mut dark = 0;
-        for dj in -1..=2 {
-            for di in -1..=2 {
+        for dj in -1..=1 {
+            for di in -1..=1 {
                 let i = (i0 + di).clamp(0, self.size as isize - 1) as usize;
                 let j = (j0 + dj).clamp(0, self.size as isize - 1) as usize;
                 let t = self.at(i, j);
@@ -190,9 +197,9 @@ impl LightMap {
                 }
             }
         }
-        if lit == 16 {
+        if lit == 9 {
             Some(true)
-        } else if dark == 16 {
+        } else if dark == 9 {
             Some(false)
         } else {
             None
@@ -230,7 +237,18 @@ impl LightVisibility for LightMap {
         if d < self.block_min_m[(j / BLOCK) * self.blocks + i / BLOCK] as f64 {
             return true;
         }
-        d <= self.at(i, j) * (1.0 + 1e-4)
+        // Lit if on the light's side of the plane of the face the texel
+        // sees. Exact for points in front of a surface at any incidence (a
+        // depth comparison would shadow the water just in front of surfaces
+        // the light grazes); at silhouettes the usual half-texel
+        // uncertainty remains.
+        match self.face[j * self.size + i] {
+            u32::MAX => true,
+            f => {
+                let (n, off) = self.planes[f as usize];
+                n.dot(p) - off >= -1e-9
+            }
+        }
     }
 }
 
@@ -248,102 +266,6 @@ impl LightVisibility for ExactVisibility<'_> {
             return true;
         }
         !self.bvh.occluded(&Ray::new(self.light_pos, v / d), d)
-    }
-}
-
-/// A triangle projected on the gnomonic plane, with its texel bounds.
-struct ProjTri {
-    p: [(f64, f64); 3],
-    area2: f64,
-    /// Plane of the (unclipped) triangle in the light frame: n . q = d.
-    n: Vec3,
-    d: f64,
-    i0: usize,
-    i1: usize,
-    j0: usize,
-    j1: usize,
-}
-
-impl ProjTri {
-    fn new(poly: [Vec3; 3], n: Vec3, d: f64, half: f64, texel: f64, size: usize) -> Option<Self> {
-        let p = poly.map(|q| (q.x / q.z, q.y / q.z));
-        let area2 = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
-        if area2.abs() < 1e-300 || !area2.is_finite() {
-            return None;
-        }
-        let (mut xmin, mut xmax, mut ymin, mut ymax) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for (x, y) in p {
-            xmin = xmin.min(x);
-            xmax = xmax.max(x);
-            ymin = ymin.min(y);
-            ymax = ymax.max(y);
-        }
-        if xmax < -half || xmin > half || ymax < -half || ymin > half {
-            return None;
-        }
-        let to_i = |x: f64| ((x + half) / texel - 0.5).clamp(0.0, size as f64 - 1.0);
-        Some(ProjTri {
-            p,
-            area2,
-            n,
-            d,
-            i0: to_i(xmin).ceil() as usize,
-            i1: to_i(xmax).floor() as usize,
-            j0: to_i(ymin).ceil() as usize,
-            j1: to_i(ymax).floor() as usize,
-        })
-    }
-
-    /// Distance along the ray through (x, y, 1) to the triangle, if inside.
-    #[inline]
-    fn distance(&self, x: f64, y: f64) -> Option<f64> {
-        let e = |a: (f64, f64), b: (f64, f64)| (b.0 - a.0) * (y - a.1) - (b.1 - a.1) * (x - a.0);
-        let s = self.area2.signum();
-        let w0 = e(self.p[1], self.p[2]) * s;
-        let w1 = e(self.p[2], self.p[0]) * s;
-        let w2 = e(self.p[0], self.p[1]) * s;
-        if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-            return None;
-        }
-        let dir = Vec3::new(x, y, 1.0);
-        let denom = self.n.dot(dir);
-        if denom == 0.0 {
-            return None;
-        }
-        let z = self.d / denom;
-        (z > 0.0).then(|| z * dir.norm())
-    }
-}
-
-/// Clip a light-frame triangle to z >= NEAR_M; returns up to two triangles.
-fn clip_near(t: [Vec3; 3]) -> Vec<[Vec3; 3]> {
-    let inside: Vec<bool> = t.iter().map(|q| q.z >= NEAR_M).collect();
-    let count = inside.iter().filter(|&&b| b).count();
-    match count {
-        3 => vec![t],
-        0 => vec![],
-        _ => {
-            let mut poly = Vec::with_capacity(4);
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                let (ia, ib) = (inside[k], inside[(k + 1) % 3]);
-                if ia {
-                    poly.push(a);
-                }
-                if ia != ib {
-                    let s = (NEAR_M - a.z) / (b.z - a.z);
-                    poly.push(a + (b - a) * s);
-                }
-            }
-            (1..poly.len() - 1)
-                .map(|k| [poly[0], poly[k], poly[k + 1]])
-                .collect()
-        }
     }
 }
 
@@ -404,18 +326,43 @@ mod tests {
     }
 
     #[test]
-    fn clipping_keeps_the_part_in_front() {
-        let t = [
-            Vec3::new(0.0, 0.0, -1.0),
-            Vec3::new(1.0, 0.0, 1.0),
-            Vec3::new(0.0, 1.0, 1.0),
-        ];
-        let parts = clip_near(t);
-        assert_eq!(parts.len(), 2);
-        for p in parts {
-            for q in p {
-                assert!(q.z >= NEAR_M - 1e-15);
+    fn water_in_front_of_a_grazed_surface_is_lit() {
+        // a floor seen by the light at 80 degrees incidence
+        let mesh = Mesh::new(
+            vec![
+                Vec3::new(-1.0, -1.0, 0.0),
+                Vec3::new(3.0, -1.0, 0.0),
+                Vec3::new(3.0, 1.0, 0.0),
+                Vec3::new(-1.0, 1.0, 0.0),
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+            "floor",
+        )
+        .unwrap();
+        let light = SpotLight::aimed_at(
+            Vec3::new(0.0, 0.0, 0.1),
+            Vec3::new(0.567, 0.0, 0.0),
+            8f64.to_radians(),
+            1.0,
+        );
+        let map = LightMap::build(&light, &mesh, 256);
+        let (mut lit_above, mut n) = (0, 0);
+        for k in 0..200 {
+            let x = 0.45 + 0.25 * k as f64 / 200.0;
+            let y = 0.01 * ((k % 7) as f64 - 3.0);
+            // 0.05 mm above the floor: the texel's depth differs from the
+            // point's by far more than that at this incidence
+            let p = Vec3::new(x, y, 5e-5);
+            if light.in_cone(p) {
+                n += 1;
+                lit_above += map.visible(p) as usize;
+                assert!(
+                    !map.visible(Vec3::new(x, y, -5e-5)),
+                    "below the floor is dark"
+                );
             }
         }
+        assert!(n > 50);
+        assert_eq!(lit_above, n, "water just above a grazed floor is lit");
     }
 }

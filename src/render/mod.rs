@@ -11,6 +11,7 @@
 pub mod adaptive;
 pub mod light_map;
 pub mod primary;
+pub mod raster;
 
 use std::f64::consts::PI;
 

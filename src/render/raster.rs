@@ -1,0 +1,213 @@
+//! Exact rasterisation of a mesh through a pinhole: for a set of sample
+//! directions `(x, y, 1)` of a local frame (z forward), the nearest triangle
+//! each sample's ray meets. A central projection maps triangles to
+//! triangles, so testing a sample's normalised coordinate against the
+//! projected triangle's edge functions is the ray-triangle test; the hit
+//! distance comes from the triangle's plane. Triangles crossing the near
+//! plane are clipped. The light's distance map and the camera's primary
+//! visibility both use it.
+
+use rayon::prelude::*;
+
+use crate::geometry::{Mesh, Pose};
+use crate::math::Vec3;
+
+/// Near plane of the local frame, metres: geometry closer than this to the
+/// frame's xy plane is clipped.
+pub const NEAR_M: f64 = 1e-6;
+
+/// A (clipped) triangle projected on the plane z = 1 of a local frame.
+#[derive(Debug, Clone)]
+pub struct Projected {
+    p: [(f64, f64); 3],
+    sign: f64,
+    /// Plane of the unclipped triangle in the local frame: n . q = d, n
+    /// along the face's front normal.
+    n: Vec3,
+    d: f64,
+    /// Face index in the mesh.
+    pub face: u32,
+    /// Bounds on the projection plane: (x_min, x_max, y_min, y_max).
+    pub bounds: (f64, f64, f64, f64),
+}
+
+impl Projected {
+    /// If the ray through (x, y, 1) meets the triangle: the depth z of the
+    /// hit along the local z axis (the distance along the unit ray is
+    /// `z |(x, y, 1)|`, so for one sample z orders hits like distance) and
+    /// whether it meets the front side.
+    #[inline]
+    pub fn hit(&self, x: f64, y: f64) -> Option<(f64, bool)> {
+        let e = |a: (f64, f64), b: (f64, f64)| (b.0 - a.0) * (y - a.1) - (b.1 - a.1) * (x - a.0);
+        let [p0, p1, p2] = self.p;
+        if e(p1, p2) * self.sign < 0.0 || e(p2, p0) * self.sign < 0.0 || e(p0, p1) * self.sign < 0.0
+        {
+            return None;
+        }
+        let dir = Vec3::new(x, y, 1.0);
+        let denom = self.n.dot(dir);
+        if denom == 0.0 {
+            return None;
+        }
+        let z = self.d / denom;
+        (z > 0.0).then_some((z, denom < 0.0))
+    }
+}
+
+/// Project every face of `mesh` into `frame`, clipping at the near plane.
+pub fn project_mesh(mesh: &Mesh, frame: &Pose) -> Vec<Projected> {
+    (0..mesh.face_count())
+        .into_par_iter()
+        .flat_map_iter(|f| {
+            let [a, b, c] = mesh.triangle(f).map(|v| frame.to_local(v));
+            let n = (b - a).cross(c - a);
+            let d = n.dot(a);
+            let (parts, count) = clip_near([a, b, c]);
+            parts.into_iter().take(count).filter_map(move |poly| {
+                let p = poly.map(|q| (q.x / q.z, q.y / q.z));
+                let area2 =
+                    (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
+                if !area2.is_finite() || area2 == 0.0 {
+                    return None;
+                }
+                let xs = [p[0].0, p[1].0, p[2].0];
+                let ys = [p[0].1, p[1].1, p[2].1];
+                let bounds = (
+                    xs.iter().cloned().fold(f64::INFINITY, f64::min),
+                    xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+                    ys.iter().cloned().fold(f64::INFINITY, f64::min),
+                    ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+                );
+                Some(Projected {
+                    p,
+                    sign: area2.signum(),
+                    n,
+                    d,
+                    face: f as u32,
+                    bounds,
+                })
+            })
+        })
+        .collect()
+}
+
+/// Rasterise `tris` onto a `w` x `h` grid of samples. `coord(i, j)` is the
+/// normalised coordinate of sample (i, j) (`None`: no ray), `span(t)` the
+/// inclusive sample rectangle `(i0, i1, j0, j1)` that may contain triangle
+/// `t`'s samples (conservative), and each sample keeps the nearest hit as
+/// `make(depth_z, face, front)` starting from `empty`; `depth(&T)` reads a
+/// kept depth back. Depths are along the local z axis: multiply by
+/// `|(x, y, 1)|` for the distance along the ray.
+#[allow(clippy::too_many_arguments)]
+pub fn rasterize<T, C, S, M, D>(
+    tris: &[Projected],
+    w: usize,
+    h: usize,
+    coord: C,
+    span: S,
+    empty: T,
+    make: M,
+    depth: D,
+) -> Vec<T>
+where
+    T: Copy + Send + Sync,
+    C: Fn(usize, usize) -> Option<(f64, f64)> + Sync,
+    S: Fn(&Projected) -> Option<(usize, usize, usize, usize)> + Sync,
+    M: Fn(f64, u32, bool) -> T + Sync,
+    D: Fn(&T) -> f64 + Sync,
+{
+    let band = 16usize;
+    let nbands = h.div_ceil(band).max(1);
+    let spans: Vec<Option<(usize, usize, usize, usize)>> = tris
+        .par_iter()
+        .map(|t| {
+            span(t)
+                .map(|(i0, i1, j0, j1)| (i0, i1.min(w - 1), j0, j1.min(h - 1)))
+                .filter(|s| s.0 <= s.1 && s.2 <= s.3)
+        })
+        .collect();
+    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbands];
+    for (k, s) in spans.iter().enumerate() {
+        if let Some((_, _, j0, j1)) = *s {
+            for bin in bins.iter_mut().take(j1 / band + 1).skip(j0 / band) {
+                bin.push(k as u32);
+            }
+        }
+    }
+    let mut out = vec![empty; w * h];
+    out.par_chunks_mut(w * band)
+        .enumerate()
+        .for_each(|(b, chunk)| {
+            let j_base = b * band;
+            for &k in &bins[b] {
+                let t = &tris[k as usize];
+                let (i0, i1, j0, j1) = spans[k as usize].expect("binned triangles have spans");
+                for j in j0.max(j_base)..=j1.min(j_base + band - 1) {
+                    let row = &mut chunk[(j - j_base) * w..(j - j_base + 1) * w];
+                    for (i, cell) in row.iter_mut().enumerate().take(i1 + 1).skip(i0) {
+                        let Some((x, y)) = coord(i, j) else { continue };
+                        if let Some((z, front)) = t.hit(x, y) {
+                            if z < depth(cell) {
+                                *cell = make(z, t.face, front);
+                            }
+                        }
+                    }
+                }
+            }
+        });
+    out
+}
+
+/// Clip a local-frame triangle to z >= NEAR_M: up to two triangles, the
+/// first `count` of the array.
+pub fn clip_near(t: [Vec3; 3]) -> ([[Vec3; 3]; 2], usize) {
+    let inside = t.map(|q| q.z >= NEAR_M);
+    let none = [[Vec3::ZERO; 3]; 2];
+    match inside.iter().filter(|&&b| b).count() {
+        3 => ([t, t], 1),
+        0 => (none, 0),
+        _ => {
+            let mut poly = [Vec3::ZERO; 4];
+            let mut n = 0;
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let (ia, ib) = (inside[k], inside[(k + 1) % 3]);
+                if ia {
+                    poly[n] = a;
+                    n += 1;
+                }
+                if ia != ib {
+                    let s = (NEAR_M - a.z) / (b.z - a.z);
+                    poly[n] = a + (b - a) * s;
+                    n += 1;
+                }
+            }
+            // a triangle cut by a plane leaves 3 or 4 corners
+            (
+                [[poly[0], poly[1], poly[2]], [poly[0], poly[2], poly[3]]],
+                n - 2,
+            )
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clipping_keeps_the_part_in_front() {
+        let t = [
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(0.0, 1.0, 1.0),
+        ];
+        let (parts, count) = clip_near(t);
+        assert_eq!(count, 2);
+        for p in parts {
+            for q in p {
+                assert!(q.z >= NEAR_M - 1e-15);
+            }
+        }
+    }
+}
