@@ -25,16 +25,15 @@ pub struct LightMap {
     /// Half-extent of the map on the gnomonic plane.
     half_extent: f64,
     size: usize,
-    /// Distance to the first surface along each texel's centre ray, metres
-    /// (infinite where the ray escapes).
-    dist_m: Vec<f32>,
+    /// Per texel: distance to the first surface along its centre ray,
+    /// metres (infinite where the ray escapes), and the face seen there
+    /// (`u32::MAX`: none). Kept together: one cache line per lookup.
+    texels: Vec<(f32, u32)>,
     /// Minimum of `dist_m` over each BLOCK x BLOCK block (and its one-block
     /// neighbourhood): a point nearer to the light than that is lit without
     /// a look at the fine map. Small enough to stay in cache.
     block_min_m: Vec<f32>,
     blocks: usize,
-    /// Face seen by each texel's centre ray (`u32::MAX`: none).
-    face: Vec<u32>,
     /// Per mesh face, its plane as (unit normal, offset) oriented so that
     /// the light is on the positive side: `n . p - d > 0` for p on the
     /// light's side.
@@ -53,7 +52,7 @@ impl LightMap {
         let texel = 2.0 * half_extent / size as f64;
         let tris = raster::project_mesh(mesh, &frame);
         let to_texel = |x: f64| ((x + half_extent) / texel - 0.5).clamp(0.0, size as f64 - 1.0);
-        let nearest = raster::rasterize(
+        let mut texels = raster::rasterize(
             &tris,
             size,
             size,
@@ -80,17 +79,13 @@ impl LightMap {
             |d| d.0 as f64,
         );
         // depth along the light's axis to distance along each texel's ray
-        let dist_m: Vec<f32> = nearest
-            .par_iter()
-            .enumerate()
-            .map(|(k, &(z, _))| {
-                let x = -half_extent + ((k % size) as f64 + 0.5) * texel;
-                let y = -half_extent + ((k / size) as f64 + 0.5) * texel;
-                (z as f64 * (x * x + y * y + 1.0).sqrt()) as f32
-            })
-            .collect();
-        let face: Vec<u32> = nearest.iter().map(|&(_, f)| f).collect();
+        texels.par_iter_mut().enumerate().for_each(|(k, t)| {
+            let x = -half_extent + ((k % size) as f64 + 0.5) * texel;
+            let y = -half_extent + ((k / size) as f64 + 0.5) * texel;
+            t.0 = (t.0 as f64 * (x * x + y * y + 1.0).sqrt()) as f32;
+        });
         let planes: Vec<(Vec3, f64)> = (0..mesh.face_count())
+            .into_par_iter()
             .map(|f| {
                 let n = mesh.normals()[f];
                 let d = n.dot(mesh.triangle(f)[0]);
@@ -102,36 +97,41 @@ impl LightMap {
             })
             .collect();
         let blocks = size.div_ceil(BLOCK);
-        let mut raw = vec![f32::INFINITY; blocks * blocks];
-        for j in 0..size {
-            for i in 0..size {
-                let b = (j / BLOCK) * blocks + i / BLOCK;
-                raw[b] = raw[b].min(dist_m[j * size + i]);
-            }
-        }
-        // widen by one block: nearest-texel lookups near a block edge may
-        // read the neighbouring block
-        let mut block_min_m = raw.clone();
-        for bj in 0..blocks {
-            for bi in 0..blocks {
+        let raw: Vec<f32> = (0..blocks * blocks)
+            .into_par_iter()
+            .map(|b| {
+                let (bi, bj) = (b % blocks, b / blocks);
+                let mut m = f32::INFINITY;
+                for j in bj * BLOCK..((bj + 1) * BLOCK).min(size) {
+                    for t in &texels[j * size + bi * BLOCK..j * size + ((bi + 1) * BLOCK).min(size)]
+                    {
+                        m = m.min(t.0);
+                    }
+                }
+                m
+            })
+            .collect();
+        // widen by one block (conservative for lookups near block edges)
+        let block_min_m: Vec<f32> = (0..blocks * blocks)
+            .map(|b| {
+                let (bi, bj) = (b % blocks, b / blocks);
                 let mut m = f32::INFINITY;
                 for nj in bj.saturating_sub(1)..=(bj + 1).min(blocks - 1) {
                     for ni in bi.saturating_sub(1)..=(bi + 1).min(blocks - 1) {
                         m = m.min(raw[nj * blocks + ni]);
                     }
                 }
-                block_min_m[bj * blocks + bi] = m;
-            }
-        }
+                m
+            })
+            .collect();
         LightMap {
             frame,
             position: light.position,
             half_extent,
             size,
-            dist_m,
+            texels,
             block_min_m,
             blocks,
-            face,
             planes,
         }
     }
@@ -154,7 +154,7 @@ impl LightMap {
 
     #[inline]
     fn at(&self, i: usize, j: usize) -> f64 {
-        self.dist_m[j * self.size + i] as f64
+        self.texels[j * self.size + i].0 as f64
     }
 
     /// Distance stored in the texel nearest to the direction of `p`.
@@ -242,7 +242,7 @@ impl LightVisibility for LightMap {
         // depth comparison would shadow the water just in front of surfaces
         // the light grazes); at silhouettes the usual half-texel
         // uncertainty remains.
-        match self.face[j * self.size + i] {
+        match self.texels[j * self.size + i].1 {
             u32::MAX => true,
             f => {
                 let (n, off) = self.planes[f as usize];

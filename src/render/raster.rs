@@ -19,8 +19,9 @@ pub const NEAR_M: f64 = 1e-6;
 /// A (clipped) triangle projected on the plane z = 1 of a local frame.
 #[derive(Debug, Clone)]
 pub struct Projected {
-    p: [(f64, f64); 3],
-    sign: f64,
+    /// Edge functions `a x + b y + c`, non-negative inside (orientation
+    /// folded in).
+    edges: [(f64, f64, f64); 3],
     /// Plane of the unclipped triangle in the local frame: n . q = d, n
     /// along the face's front normal.
     n: Vec3,
@@ -38,11 +39,10 @@ impl Projected {
     /// whether it meets the front side.
     #[inline]
     pub fn hit(&self, x: f64, y: f64) -> Option<(f64, bool)> {
-        let e = |a: (f64, f64), b: (f64, f64)| (b.0 - a.0) * (y - a.1) - (b.1 - a.1) * (x - a.0);
-        let [p0, p1, p2] = self.p;
-        if e(p1, p2) * self.sign < 0.0 || e(p2, p0) * self.sign < 0.0 || e(p0, p1) * self.sign < 0.0
-        {
-            return None;
+        for &(a, b, c) in &self.edges {
+            if a * x + b * y + c < 0.0 {
+                return None;
+            }
         }
         let dir = Vec3::new(x, y, 1.0);
         let denom = self.n.dot(dir);
@@ -78,9 +78,14 @@ pub fn project_mesh(mesh: &Mesh, frame: &Pose) -> Vec<Projected> {
                     ys.iter().cloned().fold(f64::INFINITY, f64::min),
                     ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
                 );
+                // (b - a) x (q - a) for edge a -> b, as a x + b y + c
+                let sign = area2.signum();
+                let edge = |a: (f64, f64), b: (f64, f64)| {
+                    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+                    (-dy * sign, dx * sign, (dy * a.0 - dx * a.1) * sign)
+                };
                 Some(Projected {
-                    p,
-                    sign: area2.signum(),
+                    edges: [edge(p[1], p[2]), edge(p[2], p[0]), edge(p[0], p[1])],
                     n,
                     d,
                     face: f as u32,
