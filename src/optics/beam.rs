@@ -145,9 +145,9 @@ impl LineQuadrature {
     };
     /// Cheaper settings for the many rays of the ambient integral.
     pub const AMBIENT: LineQuadrature = LineQuadrature {
-        nodes: 6,
-        shadow_probes: 12,
-        bisection_steps: 10,
+        nodes: 4,
+        shadow_probes: 6,
+        bisection_steps: 8,
     };
 }
 

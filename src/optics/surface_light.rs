@@ -65,16 +65,16 @@ pub struct AmbientQuadrature {
 }
 
 impl AmbientQuadrature {
-    /// Default used by the renderer: within ~1e-4 on open floors; up to
-    /// several % in the shadow right beside an occluder (see the README).
+    /// Default used by the renderer (see the README for its measured error).
     pub const DEFAULT: AmbientQuadrature = AmbientQuadrature {
         n_phi: 12,
         n_delta: 8,
         line: LineQuadrature::AMBIENT,
-        // silhouette splitting costs ~100 ray casts per point and did not
-        // improve the shadowed-point error at this resolution
-        occlusion_probes: 0,
-        occlusion_bisection: 0,
+        // Silhouette splitting: on the tank relief it takes the worst pixel
+        // error against a converged quadrature from 9% to 1.3% (p99 from
+        // 5.2% to 0.17%); more directions without it do worse.
+        occlusion_probes: 6,
+        occlusion_bisection: 10,
     };
     /// Fine settings for reference evaluations.
     pub const FINE: AmbientQuadrature = AmbientQuadrature {

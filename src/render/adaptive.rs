@@ -233,15 +233,34 @@ impl<F, P, S, C> Ctx<'_, F, P, S, C> {
                     <= self.p.rel_tol * scale + self.p.abs_tol + (self.slack)((i, j))
             });
             if all_match {
+                // Accepted: interpolate through all the cell's exact nodes
+                // (quadratic along each axis with three of them), which
+                // removes the curvature bias of the bilinear chord.
+                let ux: Vec<f64> = xs
+                    .iter()
+                    .map(|&i| (i - i0) as f64 / wi.max(1) as f64)
+                    .collect();
+                let vy: Vec<f64> = ys
+                    .iter()
+                    .map(|&j| (j - j0) as f64 / wj.max(1) as f64)
+                    .collect();
                 for j in j0..=j1 {
+                    let (_, v) = frac(i0, j);
+                    let bv = lagrange(&vy, v);
                     for i in i0..=i1 {
-                        let (u, v) = frac(i, j);
-                        out.push((j * w + i, (self.finish)((i, j), bilinear(&c, u, v))));
+                        let (u, _) = frac(i, j0);
+                        let bu = lagrange(&ux, u);
+                        let mut val = [0.0; K];
+                        for (b, wv) in bv.iter().enumerate().take(vy.len()) {
+                            for (a, wu) in bu.iter().enumerate().take(ux.len()) {
+                                let node = &vals[b * xs.len() + a];
+                                for k in 0..K {
+                                    val[k] += wu * wv * node[k];
+                                }
+                            }
+                        }
+                        out.push((j * w + i, (self.finish)((i, j), val)));
                     }
-                }
-                // keep the exact values where they are known
-                for (&(i, j, _), &v) in fresh.iter().zip(&finished) {
-                    out.push((j * w + i, v));
                 }
                 return;
             }
@@ -258,6 +277,22 @@ impl<F, P, S, C> Ctx<'_, F, P, S, C> {
             }
         }
     }
+}
+
+/// Lagrange basis weights at `t` for the nodes `x` (two or three of them).
+#[inline]
+fn lagrange(x: &[f64], t: f64) -> [f64; 3] {
+    let mut w = [0.0; 3];
+    for a in 0..x.len() {
+        let mut l = 1.0;
+        for b in 0..x.len() {
+            if a != b {
+                l *= (t - x[b]) / (x[a] - x[b]);
+            }
+        }
+        w[a] = l;
+    }
+    w
 }
 
 #[inline]
