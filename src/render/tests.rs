@@ -377,3 +377,58 @@ fn fast_path_matches_brute_force_away_from_shadow_edges() {
     let ss: f64 = slow.clean.iter().sum();
     assert!((sf - ss).abs() < 1e-3 * ss, "image sums {sf} vs {ss}");
 }
+
+/// The default renderer against a converged quadrature (brute force, 24 x 16
+/// directions with silhouette splitting, fine line integrals) on the tank's
+/// self-shadowing relief: the quantities the design aims at, per pixel and
+/// on the image sum.
+#[test]
+fn default_render_matches_converged_quadrature_on_the_tank() {
+    let tank = crate::scenes::builtin("tank").unwrap();
+    let bvh = Bvh::new(&tank.surface.mesh);
+    let scene = Scene {
+        surface: &tank.surface,
+        bvh: &bvh,
+        medium: Medium::new(5.0, 0.6),
+    };
+    let cam = Camera::new(
+        Intrinsics::from_hfov(120, 90, 60f64.to_radians()),
+        Pose::looking(Vec3::new(0.0, 0.0, 0.20), -Vec3::Z, Vec3::Y),
+    );
+    let light = SpotLight::new(
+        Vec3::new(0.06, 0.0, 0.20),
+        -Vec3::Z,
+        30f64.to_radians(),
+        1e4,
+    );
+    let mut converged = RenderSettings {
+        brute_force: true,
+        ..RenderSettings::default()
+    };
+    converged.ambient = AmbientQuadrature {
+        n_phi: 24,
+        n_delta: 16,
+        line: LineQuadrature {
+            nodes: 12,
+            shadow_probes: 24,
+            bisection_steps: 16,
+        },
+        occlusion_probes: 8,
+        occlusion_bisection: 12,
+    };
+    let reference = render(&scene, &cam, &light, &converged);
+    let fast = render(&scene, &cam, &light, &RenderSettings::default());
+    let mut errs: Vec<f64> = (0..fast.clean.len())
+        .filter(|&k| reference.clean[k] > 0.0)
+        .map(|k| (fast.clean[k] - reference.clean[k]).abs() / reference.clean[k])
+        .collect();
+    assert!(errs.len() > 9000);
+    errs.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let p99 = errs[errs.len() * 99 / 100];
+    let median = errs[errs.len() / 2];
+    let sf: f64 = fast.clean.iter().sum();
+    let sr: f64 = reference.clean.iter().sum();
+    assert!(median < 5e-4, "median {median}");
+    assert!(p99 < 5e-3, "99th percentile {p99}");
+    assert!((sf - sr).abs() < 1e-3 * sr, "image sums {sf} vs {sr}");
+}
