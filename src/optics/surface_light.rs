@@ -15,6 +15,10 @@ pub trait Occluder: Sync {
     /// Distance from `origin` along unit `dir` to the first surface hit, or
     /// `t_max` if none is closer.
     fn free_distance(&self, origin: Vec3, dir: Vec3, t_max: f64) -> f64;
+    /// Whether anything is met before `t_max` (may stop at the first hit).
+    fn blocked(&self, origin: Vec3, dir: Vec3, t_max: f64) -> bool {
+        self.free_distance(origin, dir, t_max) < t_max
+    }
 }
 
 /// No surface blocks anything.
@@ -206,7 +210,7 @@ pub fn ambient_irradiance_and_gradient(
             let w = w0 * cd + u * sd;
             let far = 4.0 * dist_l + 1.0;
             match cone_interval(light, origin, w, far) {
-                Some((_, r1)) => occluder.free_distance(origin, w, r1) < r1,
+                Some((_, r1)) => occluder.blocked(origin, w, r1),
                 None => false,
             }
         };

@@ -32,6 +32,9 @@ impl Occluder for Bvh {
         self.cast(&Ray::new(origin, dir), t_max)
             .map_or(t_max, |h| h.t)
     }
+    fn blocked(&self, origin: Vec3, dir: Vec3, t_max: f64) -> bool {
+        self.occluded(&Ray::new(origin, dir), t_max)
+    }
 }
 
 /// How a view is rendered.
