@@ -1,6 +1,7 @@
 //! Light arriving at a surface point: the direct irradiance D and the
 //! ambient irradiance A (single-scattered in-beam light).
 
+use std::cell::Cell;
 use std::f64::consts::PI;
 
 use crate::geometry::light::SpotLight;
@@ -66,6 +67,9 @@ pub struct AmbientQuadrature {
     pub occlusion_probes: usize,
     /// Bisection steps that locate each silhouette between probes.
     pub occlusion_bisection: usize,
+    /// Redo the point at twice the direction resolution when a silhouette is
+    /// found (points in the shadow of, or beside, an occluder).
+    pub refine_at_silhouettes: bool,
 }
 
 impl AmbientQuadrature {
@@ -79,6 +83,9 @@ impl AmbientQuadrature {
         // 5.2% to 0.17%); more directions without it do worse.
         occlusion_probes: 6,
         occlusion_bisection: 10,
+        // 4x the cost wherever a silhouette is found (most points of a
+        // relief); halves the error right beside a large occluder.
+        refine_at_silhouettes: false,
     };
     /// Fine settings for reference evaluations.
     pub const FINE: AmbientQuadrature = AmbientQuadrature {
@@ -87,6 +94,7 @@ impl AmbientQuadrature {
         line: LineQuadrature::BACKSCATTER,
         occlusion_probes: 32,
         occlusion_bisection: 20,
+        refine_at_silhouettes: false,
     };
 }
 
@@ -132,6 +140,36 @@ pub fn ambient_irradiance_and_gradient(
     s: Vec3,
     n: Vec3,
     q: AmbientQuadrature,
+) -> (f64, Vec3) {
+    let silhouette = Cell::new(false);
+    let first = ambient_pass(light, medium, vis, occluder, s, n, q, &silhouette);
+    if q.refine_at_silhouettes && silhouette.get() {
+        // An occluder's silhouette crosses the beam as seen from s: the
+        // direction integrand has a jump curve in two dimensions, which
+        // the base resolution resolves poorly; redo at twice the resolution.
+        let fine = AmbientQuadrature {
+            n_phi: 2 * q.n_phi,
+            n_delta: 2 * q.n_delta,
+            refine_at_silhouettes: false,
+            ..q
+        };
+        return ambient_pass(light, medium, vis, occluder, s, n, fine, &Cell::new(false));
+    }
+    first
+}
+
+/// One evaluation of A and dA/dn at a fixed resolution; sets `silhouette`
+/// if an occluder silhouette was found among the beam's directions.
+#[allow(clippy::too_many_arguments)]
+fn ambient_pass(
+    light: &SpotLight,
+    medium: &Medium,
+    vis: &dyn LightVisibility,
+    occluder: &dyn Occluder,
+    s: Vec3,
+    n: Vec3,
+    q: AmbientQuadrature,
+    silhouette: &Cell<bool>,
 ) -> (f64, Vec3) {
     if medium.scattering_per_m() <= 0.0 || light.c0 <= 0.0 {
         return (0.0, Vec3::ZERO);
@@ -232,6 +270,7 @@ pub fn ambient_irradiance_and_gradient(
                 let dk = a0 + (k as f64 + 0.5) * step;
                 let bk = blocked(dk);
                 if bk != prev_b {
+                    silhouette.set(true);
                     let (mut lo_d, mut hi_d) = (prev_d, dk);
                     for _ in 0..q.occlusion_bisection {
                         let mid = 0.5 * (lo_d + hi_d);
@@ -403,6 +442,7 @@ mod tests {
                 line: LineQuadrature::BACKSCATTER,
                 occlusion_probes: 0,
                 occlusion_bisection: 0,
+                refine_at_silhouettes: false,
             };
             let v = ambient_irradiance(&l, &m, &Unoccluded, &NoOccluder, s, Vec3::Z, q);
             let err = (v - fine).abs() / fine;

@@ -415,6 +415,7 @@ fn default_render_matches_converged_quadrature_on_the_tank() {
         },
         occlusion_probes: 8,
         occlusion_bisection: 12,
+        refine_at_silhouettes: false,
     };
     let reference = render(&scene, &cam, &light, &converged);
     let fast = render(&scene, &cam, &light, &RenderSettings::default());
@@ -431,4 +432,200 @@ fn default_render_matches_converged_quadrature_on_the_tank() {
     assert!(median < 5e-4, "median {median}");
     assert!(p99 < 5e-3, "99th percentile {p99}");
     assert!((sf - sr).abs() < 1e-3 * sr, "image sums {sf} vs {sr}");
+}
+
+/// Monte-Carlo estimate of A at a surface point, independent of the
+/// renderer's quadrature: the volume integral sampled in spherical
+/// coordinates about the light (direction uniform in the cone, distance
+/// uniform up to the exact first surface), with exact visibility rays back
+/// to the point. Finite variance where no lit water touches the point (it
+/// is in shadow). Returns (mean, standard error).
+fn monte_carlo_ambient(
+    l: &SpotLight,
+    m: &Medium,
+    bvh: &Bvh,
+    s: Vec3,
+    n: Vec3,
+    samples: usize,
+    seed: u64,
+) -> (f64, f64) {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (e1, e2) = l.direction.orthonormal_basis();
+    let cos_c = l.cos_half_angle();
+    let solid_angle = 2.0 * PI * (1.0 - cos_c);
+    let (mut sum, mut sum2) = (0.0, 0.0);
+    for _ in 0..samples {
+        let cos_a = 1.0 - rng.gen::<f64>() * (1.0 - cos_c);
+        let sin_a = (1.0 - cos_a * cos_a).sqrt();
+        let psi = 2.0 * PI * rng.gen::<f64>();
+        let w = l.direction * cos_a + (e1 * psi.cos() + e2 * psi.sin()) * sin_a;
+        let t_sh = bvh
+            .cast(&Ray::new(l.position, w), 10.0)
+            .map_or(10.0, |h| h.t);
+        let t = rng.gen::<f64>() * t_sh;
+        let z = l.position + w * t;
+        let v = z - s;
+        let d = v.norm();
+        let cosn = n.dot(v) / d;
+        let mut value = 0.0;
+        if cosn > 0.0 {
+            let o = s + n * 1e-7;
+            let to_z = z - o;
+            let dz = to_z.norm();
+            if !bvh.occluded(&Ray::new(o, to_z / dz), dz) {
+                let cos_t = w.dot(-v / d);
+                value = m.scattering_per_m()
+                    * l.c0
+                    * m.phase(cos_t)
+                    * (-m.beta_per_m * (t + d)).exp()
+                    * cosn
+                    / (d * d)
+                    * solid_angle
+                    * t_sh;
+            }
+        }
+        sum += value;
+        sum2 += value * value;
+    }
+    let mean = sum / samples as f64;
+    let var = (sum2 / samples as f64 - mean * mean).max(0.0);
+    (mean, (var / samples as f64).sqrt())
+}
+
+/// Monte-Carlo estimate of B along a camera ray: distance uniform on
+/// [0, r_hit], exact cone membership and exact shadow rays.
+fn monte_carlo_backscatter(
+    l: &SpotLight,
+    m: &Medium,
+    bvh: &Bvh,
+    o: Vec3,
+    u: Vec3,
+    r_hit: f64,
+    samples: usize,
+    seed: u64,
+) -> (f64, f64) {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (mut sum, mut sum2) = (0.0, 0.0);
+    for _ in 0..samples {
+        let r = rng.gen::<f64>() * r_hit;
+        let p = o + u * r;
+        let mut value = 0.0;
+        if l.in_cone(p) {
+            let v = p - l.position;
+            let d = v.norm();
+            if !bvh.occluded(&Ray::new(l.position, v / d), d) {
+                value = m.scattering_per_m()
+                    * l.c0
+                    * m.phase(-v.dot(u) / d)
+                    * (-m.beta_per_m * (d + r)).exp()
+                    / (d * d)
+                    * r_hit;
+            }
+        }
+        sum += value;
+        sum2 += value * value;
+    }
+    let mean = sum / samples as f64;
+    let var = (sum2 / samples as f64 - mean * mean).max(0.0);
+    (mean, (var / samples as f64).sqrt())
+}
+
+#[test]
+fn backscatter_agrees_with_independent_monte_carlo() {
+    let mesh = floor_and_box(true);
+    let l = light(5000.0);
+    let medium = Medium::new(5.0, 0.6);
+    let (w, h) = (80usize, 60usize);
+    let f = render_simple(
+        &mesh,
+        Albedo::Uniform(0.5),
+        medium,
+        &l,
+        &RenderSettings::default(),
+        w as u32,
+        h as u32,
+    );
+    let bvh = Bvh::new(&mesh);
+    let cam = camera(w as u32, h as u32);
+    let prim = PrimaryVisibility::compute(&cam, &bvh);
+    for (n, &(i, j)) in [(10usize, 10usize), (40, 30), (70, 50), (20, 45)]
+        .iter()
+        .enumerate()
+    {
+        let k = j * w + i;
+        let hp = prim.hit(i, j).unwrap();
+        let (mc, se) = monte_carlo_backscatter(
+            &l,
+            &medium,
+            &bvh,
+            cam.position(),
+            prim.dirs[k].unwrap(),
+            hp.range_m,
+            400_000,
+            100 + n as u64,
+        );
+        let got = f.backscatter[k];
+        assert!(
+            (got - mc).abs() < 4.0 * se + 2e-3 * mc,
+            "B at ({i},{j}): render {got}, Monte Carlo {mc} +- {se}"
+        );
+    }
+}
+
+/// Open (issue 2): right beside a large occluder (floor points in a 4 cm
+/// box's shadow) the default ambient quadrature is off by up to ~9%
+/// (mean ~2.7%); refinement at silhouettes halves that at 4x the cost; 48 x
+/// 32 directions converge. The test keeps the 0.5% aim.
+#[test]
+#[ignore = "open: A beside a large occluder is off by up to ~9% at the default quadrature"]
+fn ambient_in_shadow_agrees_with_independent_monte_carlo() {
+    let mesh = floor_and_box(true);
+    let l = light(5000.0);
+    let medium = Medium::new(5.0, 0.6);
+    let (w, h) = (80usize, 60usize);
+    let f = render_simple(
+        &mesh,
+        Albedo::Uniform(0.5),
+        medium,
+        &l,
+        &RenderSettings::default(),
+        w as u32,
+        h as u32,
+    );
+    let bvh = Bvh::new(&mesh);
+    let cam = camera(w as u32, h as u32);
+    let prim = PrimaryVisibility::compute(&cam, &bvh);
+    // floor pixels in the box's shadow, away from its edges
+    let shadowed: Vec<usize> = (2..h - 2)
+        .flat_map(|j| (2..w - 2).map(move |i| j * w + i))
+        .filter(|&k| {
+            let (i, j) = (k % w, k / w);
+            f.face_id[k] >= 0
+                && f.face_id[k] < 600
+                && l.in_cone(prim.hit(i, j).unwrap().point)
+                && (j - 2..=j + 2).all(|jj| (i - 2..=i + 2).all(|ii| !f.lit[jj * w + ii]))
+        })
+        .collect();
+    assert!(
+        shadowed.len() >= 6,
+        "shadowed pixels in view: {}",
+        shadowed.len()
+    );
+    for (n, &k) in shadowed
+        .iter()
+        .step_by(shadowed.len() / 6)
+        .take(6)
+        .enumerate()
+    {
+        let hp = prim.hit(k % w, k / w).unwrap();
+        let (mc, se) =
+            monte_carlo_ambient(&l, &medium, &bvh, hp.point, hp.normal, 400_000, n as u64);
+        let got = f.ambient[k];
+        assert!(
+            (got - mc).abs() < 4.0 * se + 5e-3 * mc,
+            "A at pixel {k}: render {got}, Monte Carlo {mc} +- {se}"
+        );
+    }
 }
