@@ -495,6 +495,7 @@ fn monte_carlo_ambient(
 
 /// Monte-Carlo estimate of B along a camera ray: distance uniform on
 /// [0, r_hit], exact cone membership and exact shadow rays.
+#[allow(clippy::too_many_arguments)]
 fn monte_carlo_backscatter(
     l: &SpotLight,
     m: &Medium,
