@@ -1,5 +1,6 @@
 //! Command-line interface (clap). The binary's `main` only dispatches.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -96,7 +97,11 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         .with_context(|| format!("writing the outputs to {}", a.out.display()))?;
     let sat = exposure.saturated.iter().filter(|&&s| s).count();
     let seen = frame.face_id.iter().filter(|&&f| f >= 0).count();
-    println!(
+    // A closed stdout (e.g. piped into `head`) is not an error of the
+    // render: the outputs are on disk. Report, never panic.
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(
+        out,
         "rendered {}x{} of {} ({} faces) in {:.2} s ({} exact A and {} B evaluations); {:.1}% of pixels see the surface, {} saturated",
         frame.width,
         frame.height,
@@ -108,7 +113,8 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         100.0 * seen as f64 / frame.clean.len() as f64,
         sat
     );
-    println!(
+    let _ = writeln!(
+        out,
         "wrote {} files to {} in {:.2} s total",
         files.len(),
         a.out.display(),
