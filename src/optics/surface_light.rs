@@ -68,7 +68,8 @@ pub struct AmbientQuadrature {
     /// Bisection steps that locate each silhouette between probes.
     pub occlusion_bisection: usize,
     /// Redo the point at twice the direction resolution when a silhouette is
-    /// found (points in the shadow of, or beside, an occluder).
+    /// found and the embedded half-resolution azimuth rule disagrees by
+    /// more than 2% (points in the shadow of, or beside, an occluder).
     pub refine_at_silhouettes: bool,
 }
 
@@ -83,8 +84,8 @@ impl AmbientQuadrature {
         // 5.2% to 0.17%); more directions without it do worse.
         occlusion_probes: 6,
         occlusion_bisection: 10,
-        // 4x the cost wherever a silhouette is found (most points of a
-        // relief); halves the error right beside a large occluder.
+        // Off: on the tank relief it costs 1.8x per frame; it halves the
+        // error right beside a large occluder (see the README).
         refine_at_silhouettes: false,
     };
     /// Fine settings for reference evaluations.
@@ -142,8 +143,22 @@ pub fn ambient_irradiance_and_gradient(
     q: AmbientQuadrature,
 ) -> (f64, Vec3) {
     let silhouette = Cell::new(false);
-    let first = ambient_pass(light, medium, vis, occluder, s, n, q, &silhouette);
-    if q.refine_at_silhouettes && silhouette.get() {
+    let azimuth_error = Cell::new(0.0);
+    let first = ambient_pass(
+        light,
+        medium,
+        vis,
+        occluder,
+        s,
+        n,
+        q,
+        &silhouette,
+        &azimuth_error,
+    );
+    if q.refine_at_silhouettes
+        && silhouette.get()
+        && azimuth_error.get() > REFINE_REL_ERROR * first.0.abs()
+    {
         // An occluder's silhouette crosses the beam as seen from s: the
         // direction integrand has a jump curve in two dimensions, which
         // the base resolution resolves poorly; redo at twice the resolution.
@@ -153,10 +168,24 @@ pub fn ambient_irradiance_and_gradient(
             refine_at_silhouettes: false,
             ..q
         };
-        return ambient_pass(light, medium, vis, occluder, s, n, fine, &Cell::new(false));
+        return ambient_pass(
+            light,
+            medium,
+            vis,
+            occluder,
+            s,
+            n,
+            fine,
+            &Cell::new(false),
+            &Cell::new(0.0),
+        );
     }
     first
 }
+
+/// Estimated relative azimuthal error above which a point with a silhouette
+/// is redone at twice the resolution.
+const REFINE_REL_ERROR: f64 = 2e-2;
 
 /// One evaluation of A and dA/dn at a fixed resolution; sets `silhouette`
 /// if an occluder silhouette was found among the beam's directions.
@@ -170,6 +199,7 @@ fn ambient_pass(
     n: Vec3,
     q: AmbientQuadrature,
     silhouette: &Cell<bool>,
+    azimuth_error: &Cell<f64>,
 ) -> (f64, Vec3) {
     if medium.scattering_per_m() <= 0.0 || light.c0 <= 0.0 {
         return (0.0, Vec3::ZERO);
@@ -302,8 +332,18 @@ fn ambient_pass(
     if s_in_cone || kk <= 0.0 || rho <= 0.0 {
         let dphi = 2.0 * PI / q.n_phi as f64;
         let mut sum = [0.0; 4];
+        let mut even = [0.0; 4];
         for i in 0..q.n_phi {
-            add_into(&mut sum, per_phi((i as f64 + 0.5) * dphi));
+            let v = per_phi((i as f64 + 0.5) * dphi);
+            add_into(&mut sum, v);
+            if i % 2 == 0 {
+                add_into(&mut even, v);
+            }
+        }
+        // the even nodes alone are the half-resolution periodic rule: their
+        // disagreement estimates the azimuthal error
+        if q.n_phi % 2 == 0 {
+            azimuth_error.set(((sum[0] - 2.0 * even[0]) * dphi).abs());
         }
         return finish(sum.map(|v| v * dphi));
     }
