@@ -342,7 +342,7 @@ fn ambient_pass(
         }
         // the even nodes alone are the half-resolution periodic rule: their
         // disagreement estimates the azimuthal error
-        if q.n_phi % 2 == 0 {
+        if q.n_phi.is_multiple_of(2) {
             azimuth_error.set(((sum[0] - 2.0 * even[0]) * dphi).abs());
         }
         return finish(sum.map(|v| v * dphi));
