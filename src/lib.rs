@@ -5,6 +5,7 @@
 //! image model and fuses the albedo over a mesh. See `README.md` and
 //! `../shared/DESIGN.md`.
 
+pub mod calibrate;
 pub mod cli;
 pub mod geometry;
 pub mod io;

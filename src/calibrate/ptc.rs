@@ -1,0 +1,417 @@
+//! Photon transfer: the sensor's conversion gain K (e-/DN), read noise,
+//! black level and full well from pairs of frames.
+//!
+//! Each pair is two frames of the same scene at the same exposure. The
+//! frames are cut into tiles; per tile the mean signal (above black) is
+//! the mean of the pair, and the temporal variance is half the variance of
+//! their difference, which cancels fixed pattern and any non-uniform
+//! illumination. Below saturation
+//!
+//! `var_DN = mean_DN / K + (sigma_RN / K)^2 + 1/12`
+//!
+//! (shot noise, read noise, quantisation), so a weighted line through the
+//! tiles' (mean, variance) points gives K from its slope. The read noise
+//! comes from dark pairs, where the line's intercept is measured directly
+//! and precisely. The full well is where the variance stops growing: the
+//! signal of the PTC's peak.
+
+use serde::{Deserialize, Serialize};
+
+use super::linalg::weighted_lstsq;
+use super::{CalibrationError, Estimate};
+
+/// Two frames of the same scene at the same exposure, raw DN.
+#[derive(Debug, Clone)]
+pub struct FramePair {
+    pub width: usize,
+    pub a: Vec<u16>,
+    pub b: Vec<u16>,
+}
+
+/// How the photon transfer curve is measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PtcOptions {
+    /// Tile side, pixels. Default 16.
+    pub tile: usize,
+    /// ADC maximum, DN (tiles touching it are saturated). Default 65535.
+    pub max_dn: u16,
+    /// Points above this fraction of the PTC peak's signal are left out of
+    /// the line fit (the curve bends before it breaks). Default 0.7.
+    pub linear_fraction: f64,
+}
+
+impl Default for PtcOptions {
+    fn default() -> Self {
+        PtcOptions {
+            tile: 16,
+            max_dn: u16::MAX,
+            linear_fraction: 0.7,
+        }
+    }
+}
+
+/// One point of the photon transfer curve.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PtcPoint {
+    /// Mean signal above black, DN.
+    pub mean_dn: f64,
+    /// Temporal variance, DN^2.
+    pub variance_dn2: f64,
+    /// Pixels in the tile.
+    pub pixels: usize,
+}
+
+/// The measured sensor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorCalibration {
+    /// Conversion gain K, e- per DN.
+    pub gain_e_per_dn: Estimate,
+    /// Read noise, e- RMS.
+    pub read_noise_e: Estimate,
+    /// Black level (offset), DN.
+    pub black_level_dn: Estimate,
+    /// Full-well capacity, e- (signal at the PTC's peak).
+    pub full_well_e: f64,
+    /// The curve's points (mean, variance per tile; dark tiles included).
+    pub points: Vec<PtcPoint>,
+    /// Points used for the line fit.
+    pub points_fitted: usize,
+    /// Reasons to distrust the numbers.
+    pub warnings: Vec<String>,
+}
+
+fn check_pair(p: &FramePair, k: usize) -> Result<usize, CalibrationError> {
+    if p.width == 0
+        || p.a.len() != p.b.len()
+        || !p.a.len().is_multiple_of(p.width)
+        || p.a.is_empty()
+    {
+        return Err(CalibrationError::Input(format!(
+            "pair {k}: frames of {} and {} values do not form images {} wide",
+            p.a.len(),
+            p.b.len(),
+            p.width
+        )));
+    }
+    Ok(p.a.len() / p.width)
+}
+
+/// Per-tile (mean, variance) of a pair; tiles touching `max_dn` are left out.
+fn tile_stats(p: &FramePair, black: f64, opts: &PtcOptions) -> Vec<PtcPoint> {
+    let h = p.a.len() / p.width;
+    let t = opts.tile.max(2);
+    let mut out = Vec::new();
+    for ty in (0..h.saturating_sub(t - 1)).step_by(t) {
+        for tx in (0..p.width.saturating_sub(t - 1)).step_by(t) {
+            let (mut sum, mut dsum, mut d2sum) = (0.0, 0.0, 0.0);
+            let mut saturated = false;
+            for j in ty..ty + t {
+                for i in tx..tx + t {
+                    let k = j * p.width + i;
+                    let (a, b) = (p.a[k], p.b[k]);
+                    saturated |= a >= opts.max_dn || b >= opts.max_dn;
+                    sum += a as f64 + b as f64;
+                    let d = a as f64 - b as f64;
+                    dsum += d;
+                    d2sum += d * d;
+                }
+            }
+            if saturated {
+                continue;
+            }
+            let n = (t * t) as f64;
+            let var_d = (d2sum - dsum * dsum / n) / (n - 1.0);
+            out.push(PtcPoint {
+                mean_dn: sum / (2.0 * n) - black,
+                variance_dn2: 0.5 * var_d,
+                pixels: t * t,
+            });
+        }
+    }
+    out
+}
+
+/// Measure the sensor from dark pairs (no light) and flat pairs at several
+/// exposures (any smooth illumination works: the tiles are local).
+pub fn photon_transfer(
+    darks: &[FramePair],
+    flats: &[FramePair],
+    opts: &PtcOptions,
+) -> Result<SensorCalibration, CalibrationError> {
+    if darks.is_empty() {
+        return Err(CalibrationError::Input(
+            "no dark pairs (LED off): they give the black level and the read noise".into(),
+        ));
+    }
+    if flats.len() < 2 {
+        return Err(CalibrationError::Input(format!(
+            "{} flat pairs: at least two exposure levels are needed",
+            flats.len()
+        )));
+    }
+    for (k, p) in darks.iter().chain(flats).enumerate() {
+        check_pair(p, k)?;
+    }
+    // Black level: mean of all dark pixels.
+    let (mut s, mut s2, mut n) = (0.0, 0.0, 0usize);
+    for p in darks {
+        for &v in p.a.iter().chain(&p.b) {
+            s += v as f64;
+            s2 += (v as f64).powi(2);
+            n += 1;
+        }
+    }
+    let black = s / n as f64;
+    let zeros = darks
+        .iter()
+        .flat_map(|p| p.a.iter().chain(&p.b))
+        .filter(|&&v| v == 0)
+        .count();
+    let black_sd = ((s2 / n as f64 - black * black).max(0.0)).sqrt();
+    // Read noise: dark temporal variance, all tiles pooled.
+    let dark_points: Vec<PtcPoint> = darks
+        .iter()
+        .flat_map(|p| tile_stats(p, black, opts))
+        .collect();
+    if dark_points.is_empty() {
+        return Err(CalibrationError::NotEnoughData(
+            "the dark frames are smaller than one tile".into(),
+        ));
+    }
+    let dark_px: usize = dark_points.iter().map(|p| p.pixels).sum();
+    let dark_var = dark_points
+        .iter()
+        .map(|p| p.variance_dn2 * p.pixels as f64)
+        .sum::<f64>()
+        / dark_px as f64;
+    let dark_var_se = dark_var * (2.0 / dark_px as f64).sqrt();
+
+    let points: Vec<PtcPoint> = flats
+        .iter()
+        .flat_map(|p| tile_stats(p, black, opts))
+        .collect();
+    let mut warnings = Vec::new();
+    if zeros as f64 > 0.001 * n as f64 {
+        warnings.push(format!(
+            "{:.1}% of the dark pixels read 0 DN: the black level clips the read noise, so \
+             black level and read noise are biased; raise the camera's black level (offset)",
+            100.0 * zeros as f64 / n as f64
+        ));
+    }
+    // The curve's peak: the tile with the largest variance marks the onset
+    // of saturation; bin by mean to be robust to single tiles.
+    let peak = points
+        .iter()
+        .max_by(|a, b| a.variance_dn2.total_cmp(&b.variance_dn2))
+        .copied()
+        .ok_or_else(|| CalibrationError::NotEnoughData("no unsaturated flat tiles".into()))?;
+    if peak.mean_dn < 20.0 * dark_var.sqrt().max(1.0) {
+        return Err(CalibrationError::NotEnoughData(format!(
+            "the brightest flat tile is {:.1} DN above black, against {:.1} DN of read noise: \
+             are the flats lit?",
+            peak.mean_dn,
+            dark_var.sqrt()
+        )));
+    }
+    let linear: Vec<PtcPoint> = points
+        .iter()
+        .filter(|p| p.mean_dn > 0.0 && p.mean_dn <= opts.linear_fraction * peak.mean_dn)
+        .copied()
+        .collect();
+    if linear.len() < 3 {
+        return Err(CalibrationError::NotEnoughData(format!(
+            "{} flat tiles on the linear part of the curve; take flats at lower exposures",
+            linear.len()
+        )));
+    }
+    // var = mean / K + c, weighted by the variance of a sample variance:
+    // 2 var^2 / (n - 1).
+    let x: Vec<Vec<f64>> = linear.iter().map(|p| vec![1.0, p.mean_dn]).collect();
+    let y: Vec<f64> = linear.iter().map(|p| p.variance_dn2).collect();
+    let mut w: Vec<f64> = linear
+        .iter()
+        .map(|p| (p.pixels as f64 - 1.0) / (2.0 * p.variance_dn2.max(1e-6).powi(2)))
+        .collect();
+    let (mut coef, mut cov) =
+        weighted_lstsq(&x, &y, &w).ok_or_else(|| CalibrationError::Fit("PTC line".into()))?;
+    // Reweight with the fitted line's variance (less biased than the
+    // measured one) and refit once.
+    for (wi, p) in w.iter_mut().zip(&linear) {
+        let v = (coef[0] + coef[1] * p.mean_dn).max(1e-6);
+        *wi = (p.pixels as f64 - 1.0) / (2.0 * v * v);
+    }
+    if let Some((c2, v2)) = weighted_lstsq(&x, &y, &w) {
+        coef = c2;
+        cov = v2;
+    }
+    let slope = coef[1];
+    if slope.is_nan() || slope <= 0.0 {
+        return Err(CalibrationError::Fit(format!(
+            "the variance does not grow with the signal (slope {slope:.3e} DN): are the flats lit?"
+        )));
+    }
+    // Scatter about the line beyond what the weights expect inflates errors.
+    let chi2: f64 = linear
+        .iter()
+        .zip(&w)
+        .map(|(p, wi)| wi * (p.variance_dn2 - coef[0] - coef[1] * p.mean_dn).powi(2))
+        .sum();
+    let red = (chi2 / (linear.len() as f64 - 2.0)).max(1.0);
+    let slope_se = (cov[3] * red).sqrt();
+    let k = 1.0 / slope;
+    let k_se = slope_se / (slope * slope);
+    if red > 3.0 {
+        warnings.push(format!(
+            "the PTC points scatter {:.1} times more than photon statistics allow: \
+             flicker, a moving scene, or exposure not repeatable",
+            red.sqrt()
+        ));
+    }
+    // Read noise from the dark variance (minus quantisation), in e-.
+    let rn_dn2 = dark_var - 1.0 / 12.0;
+    if rn_dn2 <= 0.0 {
+        warnings.push("dark variance at the quantisation floor: read noise below 1 DN".into());
+    }
+    let rn_dn = rn_dn2.max(0.0).sqrt();
+    let rn_e = rn_dn * k;
+    // d(rn_e) = k d(rn_dn) + rn_dn dk; d(rn_dn) = d(var) / (2 rn_dn)
+    let rn_se =
+        ((k * dark_var_se / (2.0 * rn_dn.max(1e-9))).powi(2) + (rn_dn * k_se).powi(2)).sqrt();
+    // The line's intercept should agree with the dark variance.
+    let icpt_se = (cov[0] * red).sqrt();
+    if (coef[0] - dark_var).abs() > 5.0 * icpt_se.max(dark_var_se) + 1.0 {
+        warnings.push(format!(
+            "the PTC intercept ({:.1} DN^2) disagrees with the dark variance ({dark_var:.1} \
+             DN^2): offset drift or a light leak in the dark frames",
+            coef[0]
+        ));
+    }
+    let mut all = dark_points;
+    all.extend(points);
+    Ok(SensorCalibration {
+        gain_e_per_dn: Estimate::new(k, k_se),
+        read_noise_e: Estimate::new(rn_e, rn_se),
+        black_level_dn: Estimate::new(black, black_sd / (n as f64).sqrt()),
+        full_well_e: peak.mean_dn * k,
+        points: all,
+        points_fitted: linear.len(),
+        warnings,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optics::Sensor;
+
+    /// A smooth, non-uniform illumination scaled to `level` e- at its peak.
+    fn field(w: usize, h: usize, level: f64) -> Vec<f64> {
+        (0..w * h)
+            .map(|k| {
+                let (x, y) = ((k % w) as f64 / w as f64, (k / w) as f64 / h as f64);
+                level * (0.55 + 0.45 * (-((x - 0.4).powi(2) + (y - 0.5).powi(2)) * 3.0).exp())
+            })
+            .collect()
+    }
+
+    fn pair(s: &Sensor, clean: &[f64], w: usize, seed: u64) -> FramePair {
+        FramePair {
+            width: w,
+            a: s.expose(clean, w, seed).dn,
+            b: s.expose(clean, w, seed + 1).dn,
+        }
+    }
+
+    fn measure(sensor: &Sensor) -> SensorCalibration {
+        let (w, h) = (320, 240);
+        let darks = vec![pair(sensor, &vec![0.0; w * h], w, 1)];
+        let flats: Vec<FramePair> = [0.01, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 0.9, 1.1, 1.4]
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| {
+                pair(
+                    sensor,
+                    &field(w, h, f * sensor.full_well_e),
+                    w,
+                    10 + 2 * k as u64,
+                )
+            })
+            .collect();
+        photon_transfer(&darks, &flats, &PtcOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn recovers_gain_read_noise_and_black_level() {
+        for sensor in [
+            // a real camera keeps a black level so that read noise is not
+            // clipped at 0 DN
+            Sensor {
+                black_level_dn: 100.0,
+                ..Sensor::default()
+            },
+            Sensor {
+                gain_e_per_dn: 2.5,
+                read_noise_e: 6.0,
+                black_level_dn: 512.0,
+                full_well_e: 40_000.0,
+                bit_depth: 14,
+            },
+            Sensor {
+                gain_e_per_dn: 0.6,
+                read_noise_e: 20.0,
+                black_level_dn: 200.0,
+                full_well_e: 20_000.0,
+                bit_depth: 16,
+            },
+        ] {
+            let c = measure(&sensor);
+            let msg = format!(
+                "{sensor:?}: K {} RN {} black {} FW {}",
+                c.gain_e_per_dn, c.read_noise_e, c.black_level_dn, c.full_well_e
+            );
+            assert!(
+                (c.gain_e_per_dn.value / sensor.gain_e_per_dn - 1.0).abs() < 0.03,
+                "{msg}"
+            );
+            assert!(
+                (c.read_noise_e.value / sensor.read_noise_e - 1.0).abs() < 0.05,
+                "{msg}"
+            );
+            assert!(
+                (c.black_level_dn.value - sensor.black_level_dn).abs() < 0.5,
+                "{msg}"
+            );
+            assert!(c.gain_e_per_dn.covers(sensor.gain_e_per_dn, 4.0), "{msg}");
+            // the peak of the curve lies at the full well, within the
+            // spread of the exposure ladder
+            assert!(
+                (c.full_well_e / sensor.full_well_e - 1.0).abs() < 0.3,
+                "{msg}"
+            );
+            assert!(c.warnings.is_empty(), "{msg}: {:?}", c.warnings);
+        }
+    }
+
+    #[test]
+    fn unlit_flats_and_bad_sizes_are_errors() {
+        let s = Sensor::default();
+        let (w, h) = (64, 48);
+        let dark = pair(&s, &vec![0.0; w * h], w, 1);
+        let e = photon_transfer(
+            std::slice::from_ref(&dark),
+            &[dark.clone(), dark.clone()],
+            &PtcOptions::default(),
+        );
+        assert!(e.is_err());
+        let mut bad = dark.clone();
+        bad.b.pop();
+        let e = photon_transfer(
+            &[bad],
+            &[dark.clone(), dark.clone()],
+            &PtcOptions::default(),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("pair 0"), "{e}");
+        assert!(photon_transfer(&[], &[dark.clone(), dark], &PtcOptions::default()).is_err());
+    }
+}
