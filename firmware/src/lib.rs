@@ -1,63 +1,34 @@
-//! Motion-controller firmware core for the nbuv plotter rig.
+//! Motion-controller firmware for the nbuv plotter rig.
 //!
-//! `#![no_std]`: everything here runs on the controller board; pin and timer
-//! access will go through embedded-hal traits. The hardware issue fills this
-//! crate with the GRBL 1.1 line protocol, the planner and the emulator. What
-//! lives here now is the rig's settings profile, which the host compares
-//! against what a connected controller reports (`$$`).
+//! The core ([`machine::Firmware`]) is `#![no_std]` without allocation: all
+//! pin access goes through embedded-hal 1.0 traits ([`machine::Pins`]), so a
+//! board crate only binds pins, feeds received bytes, calls `tick` with the
+//! time and sends what `drain_tx` returns. It speaks the GRBL 1.1h line
+//! protocol with grblHAL's axis conventions (X Y Z A B), so the host works
+//! the same with a stock GRBL / grblHAL board. See `firmware/README.md`.
+//!
+//! With the `std` feature, [`sim`] has simulated pins (steppers on rails
+//! with limit switches, the LED); with `emulator`, [`emulator`] runs the core
+//! on a pseudo-terminal.
 #![no_std]
 
-/// One axis of the rig's profile: the GRBL `$10x`, `$11x`, `$12x`, `$13x`
-/// settings for that axis.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AxisProfile {
-    /// Steps per millimetre (`$100`..).
-    pub steps_per_mm: f32,
-    /// Maximum rate, mm/min (`$110`..).
-    pub max_rate_mm_per_min: f32,
-    /// Acceleration, mm/s^2 (`$120`..).
-    pub accel_mm_per_s2: f32,
-    /// Maximum travel, mm (`$130`..).
-    pub max_travel_mm: f32,
-}
+#[cfg(any(test, feature = "std"))]
+extern crate std;
 
-/// The default plotter profile: camera carriage X Y, light carriage A B.
-pub const DEFAULT_AXES: [AxisProfile; 4] = [
-    AxisProfile {
-        steps_per_mm: 80.0,
-        max_rate_mm_per_min: 3000.0,
-        accel_mm_per_s2: 200.0,
-        max_travel_mm: 600.0,
-    },
-    AxisProfile {
-        steps_per_mm: 80.0,
-        max_rate_mm_per_min: 3000.0,
-        accel_mm_per_s2: 200.0,
-        max_travel_mm: 400.0,
-    },
-    AxisProfile {
-        steps_per_mm: 80.0,
-        max_rate_mm_per_min: 3000.0,
-        accel_mm_per_s2: 200.0,
-        max_travel_mm: 600.0,
-    },
-    AxisProfile {
-        steps_per_mm: 80.0,
-        max_rate_mm_per_min: 3000.0,
-        accel_mm_per_s2: 200.0,
-        max_travel_mm: 400.0,
-    },
-];
+pub mod buf;
+pub mod gcode;
+pub mod machine;
+pub mod motion;
+pub mod profile;
+
+#[cfg(any(test, feature = "std"))]
+pub mod sim;
+
+#[cfg(feature = "emulator")]
+pub mod emulator;
+
+pub use machine::{Firmware, Pins, State, BANNER};
+pub use profile::{AxisProfile, RigProfile, DEFAULT_AXES, DEFAULT_PROFILE, N_AXIS};
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn profile_is_physical() {
-        for a in DEFAULT_AXES {
-            assert!(a.steps_per_mm > 0.0 && a.max_rate_mm_per_min > 0.0);
-            assert!(a.accel_mm_per_s2 > 0.0 && a.max_travel_mm > 0.0);
-        }
-    }
-}
+mod tests;
