@@ -1,0 +1,89 @@
+//! `nbuv-emulator`: run the firmware emulator on a pseudo-terminal until
+//! Ctrl-C, so that any GRBL sender (UGS, cncjs, pyserial) can talk to it.
+//!
+//! ```text
+//! nbuv-emulator [--link PATH] [--time-scale F] [--start-homed]
+//! ```
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use nbuv_firmware::emulator::{Emulator, EmulatorConfig};
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_sig: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+const USAGE: &str = "usage: nbuv-emulator [--link PATH] [--time-scale F] [--start-homed]\n\
+  --link PATH      create a symlink PATH to the pseudo-terminal (e.g. /tmp/ttyNBUV)\n\
+  --time-scale F   emulated seconds per real second (default 1)\n\
+  --start-homed    start as if $H had completed";
+
+fn parse_args(args: &[String]) -> Result<EmulatorConfig, String> {
+    let mut cfg = EmulatorConfig::default();
+    let mut i = 0;
+    while i < args.len() {
+        match args[i].as_str() {
+            "--link" => {
+                let v = args.get(i + 1).ok_or("--link needs a path")?;
+                cfg.link = Some(PathBuf::from(v));
+                i += 1;
+            }
+            "--time-scale" => {
+                let v = args.get(i + 1).ok_or("--time-scale needs a number")?;
+                cfg.time_scale = v
+                    .parse()
+                    .map_err(|_| format!("--time-scale: '{v}' is not a number"))?;
+                i += 1;
+            }
+            "--start-homed" => cfg.start_homed = true,
+            "-h" | "--help" => return Err(String::new()),
+            other => return Err(format!("unknown argument '{other}'")),
+        }
+        i += 1;
+    }
+    Ok(cfg)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let cfg = match parse_args(&args) {
+        Ok(c) => c,
+        Err(msg) => {
+            if !msg.is_empty() {
+                eprintln!("nbuv-emulator: {msg}");
+            }
+            eprintln!("{USAGE}");
+            std::process::exit(if msg.is_empty() { 0 } else { 2 });
+        }
+    };
+    let scale = cfg.time_scale;
+    let emu = match Emulator::spawn(cfg) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("nbuv-emulator: {e}");
+            std::process::exit(1);
+        }
+    };
+    // SAFETY: installing an async-signal-safe handler that only stores an atomic.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t);
+    }
+    println!(
+        "nbuv-emulator: GRBL 1.1h emulator on {} (pty {}), time scale {scale}; Ctrl-C to stop",
+        emu.port_path().display(),
+        emu.slave_path().display()
+    );
+    while !STOP.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(100));
+        if !emu.snapshot().connected {
+            break;
+        }
+    }
+    emu.stop();
+    println!("nbuv-emulator: stopped");
+}
