@@ -159,7 +159,10 @@ mod tests {
         assert!(!q.push(4));
         assert_eq!(q.pop(), Some(1));
         assert!(q.push(5));
-        assert_eq!((q.pop(), q.pop(), q.pop(), q.pop()), (Some(2), Some(3), Some(5), None));
+        assert_eq!(
+            (q.pop(), q.pop(), q.pop(), q.pop()),
+            (Some(2), Some(3), Some(5), None)
+        );
         assert!(write!(q, "abcd").is_err());
     }
 }

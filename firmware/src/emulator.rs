@@ -237,7 +237,9 @@ fn open_pty() -> Result<(File, File, PathBuf), EmulatorError> {
             return Err(last_os_error());
         }
         let flags = libc::fcntl(master.as_raw_fd(), libc::F_GETFL);
-        if flags < 0 || libc::fcntl(master.as_raw_fd(), libc::F_SETFL, flags | libc::O_NONBLOCK) != 0 {
+        if flags < 0
+            || libc::fcntl(master.as_raw_fd(), libc::F_SETFL, flags | libc::O_NONBLOCK) != 0
+        {
             return Err(last_os_error());
         }
     }
@@ -301,7 +303,11 @@ impl Emulator {
             slave: Some(slave),
             shared: shared.clone(),
             time_scale: cfg.time_scale,
-            faults: cfg.faults.into_iter().map(|f| (f, Instant::now())).collect(),
+            faults: cfg
+                .faults
+                .into_iter()
+                .map(|f| (f, Instant::now()))
+                .collect(),
             lines: 0,
             bytes: 0,
             tx_backlog,
@@ -507,7 +513,9 @@ impl Runner {
     }
 
     fn wait_input(&self, timeout: Duration) {
-        let Some(m) = self.master.as_ref() else { return };
+        let Some(m) = self.master.as_ref() else {
+            return;
+        };
         if !self.rx_backlog.is_empty() {
             return;
         }
@@ -624,8 +632,11 @@ impl Runner {
                     return;
                 }
                 Some(Fault::TriggerLimitAtLine { axis, .. }) => {
-                    self.rig.axes[axis].forced_limit.store(true, Ordering::Relaxed);
-                    self.limit_release.push((axis, Instant::now() + LIMIT_PULSE));
+                    self.rig.axes[axis]
+                        .forced_limit
+                        .store(true, Ordering::Relaxed);
+                    self.limit_release
+                        .push((axis, Instant::now() + LIMIT_PULSE));
                     self.fw.tick(now_us);
                 }
                 _ => {}
@@ -648,7 +659,9 @@ impl Runner {
             let excess = self.tx_backlog.len() - TX_BACKLOG_MAX;
             self.tx_backlog.drain(..excess);
         }
-        let Some(m) = self.master.as_mut() else { return };
+        let Some(m) = self.master.as_mut() else {
+            return;
+        };
         while !self.tx_backlog.is_empty() {
             match m.write(&self.tx_backlog) {
                 Ok(0) => break,

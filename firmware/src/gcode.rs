@@ -200,7 +200,7 @@ pub fn parse_line(line: &[u8], jog: bool) -> Result<GcLine, u8> {
                         return Err(INVALID_JOG_COMMAND);
                     }
                     match n {
-                        3 | 4 | 5 => {
+                        3..=5 => {
                             group(7)?;
                             g.spindle = Some(if n == 5 {
                                 SpindleCmd::Off
@@ -263,13 +263,13 @@ mod tests {
     fn words_and_values() {
         let g = parse_line(b"G1X10.5Y-3A.25F600", false).unwrap();
         assert_eq!(g.motion, Some(MotionMode::Linear));
-        assert_eq!(
-            g.axes,
-            [Some(10.5), Some(-3.0), None, Some(0.25), None]
-        );
+        assert_eq!(g.axes, [Some(10.5), Some(-3.0), None, Some(0.25), None]);
         assert_eq!(g.f, Some(600.0));
         let g = parse_line(b"G91G0B+2", false).unwrap();
-        assert_eq!((g.incremental, g.motion), (Some(true), Some(MotionMode::Rapid)));
+        assert_eq!(
+            (g.incremental, g.motion),
+            (Some(true), Some(MotionMode::Rapid))
+        );
         assert_eq!(g.axes[4], Some(2.0));
         let g = parse_line(b"M3S1000", false).unwrap();
         assert_eq!((g.spindle, g.s), (Some(SpindleCmd::On), Some(1000.0)));

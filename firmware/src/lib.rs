@@ -11,6 +11,8 @@
 //! with limit switches, the LED); with `emulator`, [`emulator`] runs the core
 //! on a pseudo-terminal.
 #![no_std]
+// Per-axis state lives in parallel fixed arrays indexed by axis.
+#![allow(clippy::needless_range_loop)]
 
 #[cfg(any(test, feature = "std"))]
 extern crate std;

@@ -516,11 +516,13 @@ where
         let st = self.state.as_str();
         let _ = write!(self.tx, "<{}|", st);
         let pos = self.mpos_mm();
-        let _ = self.tx.write_str(if self.settings.status_report_mask & 1 != 0 {
-            "MPos:"
-        } else {
-            "WPos:"
-        });
+        let _ = self
+            .tx
+            .write_str(if self.settings.status_report_mask & 1 != 0 {
+                "MPos:"
+            } else {
+                "WPos:"
+            });
         self.write_axes(&pos);
         if self.settings.status_report_mask & 2 != 0 {
             let _ = write!(
@@ -530,7 +532,10 @@ where
                 self.rx.free()
             );
         }
-        let speed = self.exec.map(|e| e.profile.speed_at(e.elapsed_s(now))).unwrap_or(0.0);
+        let speed = self
+            .exec
+            .map(|e| e.profile.speed_at(e.elapsed_s(now)))
+            .unwrap_or(0.0);
         let _ = self.tx.write_str("|FS:");
         let _ = write_fixed(&mut self.tx, speed * 60.0, 0);
         let _ = self.tx.write_str(",");
@@ -577,8 +582,7 @@ where
     /// lost (`ALARM:3`; `ALARM:6` during homing).
     fn soft_reset(&mut self) {
         let moving = self.homing.is_some()
-            || matches!(self.state, State::Run | State::Jog | State::Hold1)
-                && self.exec.is_some();
+            || matches!(self.state, State::Run | State::Jog | State::Hold1) && self.exec.is_some();
         if moving {
             let code = if self.homing.is_some() { 6 } else { 3 };
             self.stop_now();
@@ -613,7 +617,10 @@ where
         self.sync_positions();
         let pos = self.parser.position_mm;
         self.parser = Parser::new(pos);
-        if matches!(self.state, State::Hold0 | State::Hold1 | State::Run | State::Jog | State::Home) {
+        if matches!(
+            self.state,
+            State::Hold0 | State::Hold1 | State::Run | State::Jog | State::Home
+        ) {
             self.state = State::Idle;
         }
         let _ = self.tx.write_str("\r\n");
@@ -727,7 +734,11 @@ where
         if self.pins.led.set_duty_cycle(raw).is_err() {
             self.pin_errors += 1;
         }
-        self.led_duty = if max == 0 { 0.0 } else { raw as f32 / max as f32 };
+        self.led_duty = if max == 0 {
+            0.0
+        } else {
+            raw as f32 / max as f32
+        };
         self.spindle_report = report;
     }
 
@@ -782,7 +793,12 @@ where
                 self.set_dirs(b.dir_negative_mask);
                 self.exec = Some(Exec {
                     block: b,
-                    profile: Trapezoid::new(b.millimeters, 0.0, b.nominal_mm_per_s, b.accel_mm_per_s2),
+                    profile: Trapezoid::new(
+                        b.millimeters,
+                        0.0,
+                        b.nominal_mm_per_s,
+                        b.accel_mm_per_s2,
+                    ),
                     seg_t0_us: t0,
                     seg_s0_mm: 0.0,
                     events_done: 0,
@@ -1266,7 +1282,10 @@ where
                 }
                 Stage::Queue => {
                     if let Some(m) = motion {
-                        if !m.jog && self.settings.soft_limits && self.beyond_soft_limits(&m.target_mm) {
+                        if !m.jog
+                            && self.settings.soft_limits
+                            && self.beyond_soft_limits(&m.target_mm)
+                        {
                             self.pending = None;
                             if self.exec.is_some() && !matches!(self.state, State::Hold0) {
                                 self.soft_limit_pending = true;
@@ -1349,7 +1368,11 @@ where
                     let _ = write!(
                         self.tx,
                         "[GC:{} G54 G17 {} {} G94 {} M9 T0 F",
-                        if p.motion == MotionMode::Rapid { "G0" } else { "G1" },
+                        if p.motion == MotionMode::Rapid {
+                            "G0"
+                        } else {
+                            "G1"
+                        },
                         if p.inches { "G20" } else { "G21" },
                         if p.incremental { "G91" } else { "G90" },
                         if p.spindle_on { "M3" } else { "M5" },
@@ -1373,7 +1396,9 @@ where
                     Some(0)
                 }
                 b'#' => {
-                    for name in ["G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92"] {
+                    for name in [
+                        "G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92",
+                    ] {
                         let _ = write!(self.tx, "[{}:", name);
                         self.write_axes(&[0.0; N_AXIS]);
                         let _ = self.tx.write_str("]\r\n");
@@ -1406,7 +1431,12 @@ where
                     return Some(status::INVALID_STATEMENT);
                 }
                 self.out_line("[VER:1.1h.20190830:nbuv]");
-                let _ = write!(self.tx, "[OPT:V,{},{}]\r\n", PLANNER_BLOCKS - 1, RX_BUFFER_SIZE);
+                let _ = write!(
+                    self.tx,
+                    "[OPT:V,{},{}]\r\n",
+                    PLANNER_BLOCKS - 1,
+                    RX_BUFFER_SIZE
+                );
                 self.out_line("[AXS:5:XYZAB]");
                 Some(0)
             }
@@ -1421,7 +1451,10 @@ where
 
     /// `$N=value`.
     fn setting_line(&mut self, s: &[u8]) -> u8 {
-        let n_end = s.iter().position(|c| !c.is_ascii_digit() && *c != b'.').unwrap_or(s.len());
+        let n_end = s
+            .iter()
+            .position(|c| !c.is_ascii_digit() && *c != b'.')
+            .unwrap_or(s.len());
         let Some(n) = parse_number(&s[..n_end]) else {
             return status::BAD_NUMBER_FORMAT;
         };
@@ -1430,7 +1463,9 @@ where
         }
         let v = &s[n_end + 1..];
         let Some(value) = parse_number(v) else {
-            let valid_prefix = v.first().is_some_and(|c| c.is_ascii_digit() || b"+-.".contains(c));
+            let valid_prefix = v
+                .first()
+                .is_some_and(|c| c.is_ascii_digit() || b"+-.".contains(c));
             return if valid_prefix && v.iter().any(|c| c.is_ascii_digit()) {
                 status::INVALID_STATEMENT
             } else {

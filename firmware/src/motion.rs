@@ -276,7 +276,11 @@ mod tests {
         assert!(close(t.distance_at(0.25), 6.25, 1e-4));
         assert!(close(t.distance_at(0.1), 0.5 * 200.0 * 0.01, 1e-5));
         assert!(close(t.distance_at(1.0), 6.25 + 50.0 * 0.75, 1e-4));
-        assert!(close(t.distance_at(2.25 - 0.1), 100.0 - 0.5 * 200.0 * 0.01, 1e-4));
+        assert!(close(
+            t.distance_at(2.25 - 0.1),
+            100.0 - 0.5 * 200.0 * 0.01,
+            1e-4
+        ));
         assert_eq!(t.distance_at(3.0), 100.0);
         assert!(close(t.speed_at(1.0), 50.0, 1e-6));
         assert!(close(t.speed_at(2.2), 200.0 * 0.05, 1e-3));
@@ -298,7 +302,11 @@ mod tests {
         let t = Trapezoid::stop_from(40.0, 200.0);
         assert!(close(t.length_mm, 4.0, 1e-5));
         assert!(close(t.duration_s(), 0.2, 1e-6));
-        assert!(close(t.distance_at(0.1), 40.0 * 0.1 - 0.5 * 200.0 * 0.01, 1e-4));
+        assert!(close(
+            t.distance_at(0.1),
+            40.0 * 0.1 - 0.5 * 200.0 * 0.01,
+            1e-4
+        ));
     }
 
     #[test]

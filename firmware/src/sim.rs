@@ -148,13 +148,19 @@ impl embedded_hal::digital::ErrorType for SimStepPin {
 }
 impl embedded_hal::digital::OutputPin for SimStepPin {
     fn set_low(&mut self) -> Result<(), Infallible> {
-        self.rig.axes[self.axis].step_high.store(false, Ordering::Relaxed);
+        self.rig.axes[self.axis]
+            .step_high
+            .store(false, Ordering::Relaxed);
         Ok(())
     }
     fn set_high(&mut self) -> Result<(), Infallible> {
         let a = &self.rig.axes[self.axis];
         if !a.step_high.swap(true, Ordering::Relaxed) {
-            let d = if a.dir_high.load(Ordering::Relaxed) { -1 } else { 1 };
+            let d = if a.dir_high.load(Ordering::Relaxed) {
+                -1
+            } else {
+                1
+            };
             a.rail_steps.fetch_add(d, Ordering::Relaxed);
             a.steps_total.fetch_add(1, Ordering::Relaxed);
         }
@@ -166,11 +172,15 @@ impl embedded_hal::digital::ErrorType for SimDirPin {
 }
 impl embedded_hal::digital::OutputPin for SimDirPin {
     fn set_low(&mut self) -> Result<(), Infallible> {
-        self.rig.axes[self.axis].dir_high.store(false, Ordering::Relaxed);
+        self.rig.axes[self.axis]
+            .dir_high
+            .store(false, Ordering::Relaxed);
         Ok(())
     }
     fn set_high(&mut self) -> Result<(), Infallible> {
-        self.rig.axes[self.axis].dir_high.store(true, Ordering::Relaxed);
+        self.rig.axes[self.axis]
+            .dir_high
+            .store(true, Ordering::Relaxed);
         Ok(())
     }
 }

@@ -2,10 +2,10 @@
 //! written out from GRBL 1.1h's sources by hand; positions and times from
 //! closed-form kinematics.
 
+use std::format;
 use std::string::String;
 use std::sync::Arc;
 use std::vec::Vec;
-use std::format;
 
 use crate::machine::State;
 use crate::profile::{RigProfile, DEFAULT_PROFILE};
@@ -129,7 +129,9 @@ fn alarm_locks_gcode_until_unlock() {
     b.out();
     assert_eq!(b.cmd("G0 X-1", 0.1), "error:9\r\n");
     assert_eq!(b.cmd("", 0.1), "ok\r\n");
-    assert!(b.status().starts_with("<Alarm|MPos:0.000,0.000,0.000,0.000,0.000|FS:0,0"));
+    assert!(b
+        .status()
+        .starts_with("<Alarm|MPos:0.000,0.000,0.000,0.000,0.000|FS:0,0"));
     assert_eq!(b.cmd("$X", 0.1), "[MSG:Caution: Unlocked]\r\nok\r\n");
     assert_eq!(b.fw.state(), State::Idle);
     assert!(!b.fw.homed());
@@ -161,12 +163,21 @@ fn status_report_fields_follow_grbl_refresh_counts() {
     // Exact first report after a reset.
     b.send("\x18");
     b.out();
-    assert_eq!(b.status(), format!("<Idle|MPos:{zeros}|FS:0,0|WCO:{zeros}>\r\n"));
-    assert_eq!(b.status(), format!("<Idle|MPos:{zeros}|FS:0,0|Ov:100,100,100>\r\n"));
+    assert_eq!(
+        b.status(),
+        format!("<Idle|MPos:{zeros}|FS:0,0|WCO:{zeros}>\r\n")
+    );
+    assert_eq!(
+        b.status(),
+        format!("<Idle|MPos:{zeros}|FS:0,0|Ov:100,100,100>\r\n")
+    );
     assert_eq!(b.status(), format!("<Idle|MPos:{zeros}|FS:0,0>\r\n"));
     // $10=3 adds the buffer field, $10=0 reports WPos.
     assert_eq!(b.cmd("$10=3", 0.1), "ok\r\n");
-    assert_eq!(b.status(), format!("<Idle|MPos:{zeros}|Bf:15,128|FS:0,0>\r\n"));
+    assert_eq!(
+        b.status(),
+        format!("<Idle|MPos:{zeros}|Bf:15,128|FS:0,0>\r\n")
+    );
     assert_eq!(b.cmd("$10=0", 0.1), "ok\r\n");
     assert!(b.status().starts_with("<Idle|WPos:"));
 }
@@ -189,7 +200,10 @@ fn step_counts_equal_distance_times_steps_per_mm() {
         assert!(close(b.rail_mm(i) - start[i], d, 1e-9), "axis {i}");
     }
     let st = b.status();
-    assert!(st.starts_with("<Idle|MPos:-10.000,-5.000,0.000,-20.500,-0.013|"), "{st}");
+    assert!(
+        st.starts_with("<Idle|MPos:-10.000,-5.000,0.000,-20.500,-0.013|"),
+        "{st}"
+    );
     // Relative moves and inches.
     assert_eq!(b.cmd("G91 G20 G1 X1 F10", 0.1), "ok\r\n");
     assert_eq!(b.cmd("G4 P0", 30.0), "ok\r\n");
@@ -238,7 +252,11 @@ fn trapezoid_timing_matches_closed_form() {
         }
     };
     for (t, d) in samples {
-        assert!(close(d, expect(t), 1.5 * STEP), "t {t}: {d} vs {}", expect(t));
+        assert!(
+            close(d, expect(t), 1.5 * STEP),
+            "t {t}: {d} vs {}",
+            expect(t)
+        );
     }
     assert_eq!(b.fw.state(), State::Run);
     assert!(b.status().contains("|FS:"), "speed field");
@@ -304,7 +322,10 @@ fn led_duty_follows_s_between_min_and_max_after_motion() {
     assert!(s.contains("|FS:0,600"), "{s}");
     assert_eq!(b.cmd("S2000", 0.1), "ok\r\n");
     assert_eq!(b.rig.led_duty(), 1.0);
-    assert_eq!(b.cmd("$G", 0.1), "[GC:G1 G54 G17 G21 G90 G94 M3 M9 T0 F600 S2000]\r\nok\r\n");
+    assert_eq!(
+        b.cmd("$G", 0.1),
+        "[GC:G1 G54 G17 G21 G90 G94 M3 M9 T0 F600 S2000]\r\nok\r\n"
+    );
     assert_eq!(b.cmd("M5", 0.1), "ok\r\n");
     assert_eq!(b.rig.led_duty(), 0.0);
 }
@@ -362,7 +383,10 @@ fn soft_reset_in_motion_loses_position_idle_keeps_it() {
     b.send("\x18");
     assert_eq!(b.out(), BANNER_TEXT);
     assert_eq!(b.fw.mpos_mm(), pos);
-    assert_eq!(b.cmd("$G", 0.1), "[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]\r\nok\r\n");
+    assert_eq!(
+        b.cmd("$G", 0.1),
+        "[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]\r\nok\r\n"
+    );
     // Reset after a completed hold: no alarm.
     b.send("G1 X-20 F3000\n");
     b.run_s(0.2);
@@ -406,7 +430,11 @@ fn homing_seeks_pulls_off_and_sets_machine_zero() {
     // (the switch trips one step before its nominal position at most).
     for i in 0..5 {
         let sw = DEFAULT_PROFILE.axes[i].max_travel_mm as f64 + RAIL_MARGIN_MM;
-        assert!(close(b.rail_mm(i), sw - 2.0, STEP + 1e-9), "axis {i}: {}", b.rail_mm(i));
+        assert!(
+            close(b.rail_mm(i), sw - 2.0, STEP + 1e-9),
+            "axis {i}: {}",
+            b.rail_mm(i)
+        );
         assert!(!b.rig.switch_pressed(i));
     }
     // Soft limits now hold the machine inside [-travel, 0].
@@ -530,7 +558,10 @@ fn jogging_and_jog_cancel() {
     assert_eq!(b.cmd("$J=G91 X-10", 0.1), "error:22\r\n");
     assert_eq!(b.cmd("$J=G91 X-10 M3 F100", 0.1), "error:16\r\n");
     // Jog modes are local: the parser stays in G90.
-    assert_eq!(b.cmd("$G", 0.1), "[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]\r\nok\r\n");
+    assert_eq!(
+        b.cmd("$G", 0.1),
+        "[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]\r\nok\r\n"
+    );
     // Cancel mid-jog: decelerate and stop short, then Idle.
     assert_eq!(b.cmd("$J=G91 X-100 F3000", 0.1), "ok\r\n");
     b.run_s(1.0);
@@ -558,12 +589,32 @@ fn settings_listing_and_writes() {
     let r = b.cmd("$$", 0.1);
     let lines: Vec<&str> = r.split("\r\n").collect();
     assert_eq!(lines.len(), 44, "{r}");
-    assert_eq!(&lines[..8], ["$0=10", "$1=25", "$2=0", "$3=0", "$4=0", "$5=0", "$6=0", "$10=1"]);
+    assert_eq!(
+        &lines[..8],
+        ["$0=10", "$1=25", "$2=0", "$3=0", "$4=0", "$5=0", "$6=0", "$10=1"]
+    );
     for want in [
-        "$11=0.010", "$12=0.002", "$20=0", "$22=0", "$23=0", "$24=100.000", "$25=2000.000",
-        "$26=250", "$27=2.000", "$30=1000", "$31=0", "$32=0", "$100=80.000", "$104=80.000",
-        "$110=3000.000", "$124=200.000", "$130=600.000", "$131=400.000", "$132=100.000",
-        "$133=600.000", "$134=400.000",
+        "$11=0.010",
+        "$12=0.002",
+        "$20=0",
+        "$22=0",
+        "$23=0",
+        "$24=100.000",
+        "$25=2000.000",
+        "$26=250",
+        "$27=2.000",
+        "$30=1000",
+        "$31=0",
+        "$32=0",
+        "$100=80.000",
+        "$104=80.000",
+        "$110=3000.000",
+        "$124=200.000",
+        "$130=600.000",
+        "$131=400.000",
+        "$132=100.000",
+        "$133=600.000",
+        "$134=400.000",
     ] {
         assert!(lines.contains(&want), "{want} missing");
     }

@@ -200,7 +200,10 @@ fn reset_at_line_shows_a_banner_mid_stream_and_loses_position() {
     assert!(!s.homed);
     assert_eq!(s.state, State::Alarm);
     assert_eq!(s.mpos_mm[0], 0.0);
-    assert!((s.rail_mm[0] - (601.0 - 10.0)).abs() < 1e-6, "carriage stays");
+    assert!(
+        (s.rail_mm[0] - (601.0 - 10.0)).abs() < 1e-6,
+        "carriage stays"
+    );
 }
 
 #[test]
@@ -215,11 +218,23 @@ fn reset_after_a_time() {
 #[test]
 fn dropped_bytes_give_an_error_or_a_missing_reply() {
     // "G0 X-10\n": dropping byte 3 ('X') leaves "G0-10": error:1.
-    let (emu, mut port) = spawn(true, vec![Fault::DropBytes { after_byte: 3, count: 1 }]);
+    let (emu, mut port) = spawn(
+        true,
+        vec![Fault::DropBytes {
+            after_byte: 3,
+            count: 1,
+        }],
+    );
     assert_eq!(port.cmd("G0 X-10"), "error:1\r\n");
     assert_eq!(emu.snapshot().mpos_mm[0], -2.0);
     // Dropping a line end merges two lines: one reply for two lines.
-    let (emu, mut port) = spawn(true, vec![Fault::DropBytes { after_byte: 7, count: 1 }]);
+    let (emu, mut port) = spawn(
+        true,
+        vec![Fault::DropBytes {
+            after_byte: 7,
+            count: 1,
+        }],
+    );
     port.send("G0 X-10\n");
     let (got, _) = port.read_until("ok", Duration::from_millis(300));
     assert_eq!(got, "", "no reply for the first line");
@@ -234,16 +249,34 @@ fn dropped_bytes_give_an_error_or_a_missing_reply() {
 #[test]
 fn garbled_bytes_give_errors() {
     // Byte 0 'G' ^ 0x08 = 'O': unsupported word, error:20.
-    let (emu, mut port) = spawn(true, vec![Fault::GarbleBytes { after_byte: 0, count: 1 }]);
+    let (emu, mut port) = spawn(
+        true,
+        vec![Fault::GarbleBytes {
+            after_byte: 0,
+            count: 1,
+        }],
+    );
     assert_eq!(port.cmd("G0 X-10"), "error:20\r\n");
     assert_eq!(emu.snapshot().mpos_mm[0], -2.0);
     // Byte 2 of "G0 X-5": ' ' ^ 0x08 = '(' opens a comment: ok and no motion!
-    let (emu, mut port) = spawn(true, vec![Fault::GarbleBytes { after_byte: 2, count: 1 }]);
+    let (emu, mut port) = spawn(
+        true,
+        vec![Fault::GarbleBytes {
+            after_byte: 2,
+            count: 1,
+        }],
+    );
     assert_eq!(port.cmd("G0 X-5"), "ok\r\n");
     assert_eq!(port.cmd("G4 P0"), "ok\r\n");
     assert_eq!(emu.snapshot().mpos_mm[0], -2.0);
     // Byte 4 of "G0 X.5": '.' ^ 0x08 = '&': error:2 (X without a number).
-    let (_emu, mut port) = spawn(true, vec![Fault::GarbleBytes { after_byte: 4, count: 1 }]);
+    let (_emu, mut port) = spawn(
+        true,
+        vec![Fault::GarbleBytes {
+            after_byte: 4,
+            count: 1,
+        }],
+    );
     assert_eq!(port.cmd("G0 X.5"), "error:2\r\n");
 }
 
@@ -285,7 +318,13 @@ fn spurious_error_replaces_the_reply() {
 #[test]
 fn stall_withholds_every_reply_for_its_duration() {
     let stall = Duration::from_millis(400);
-    let (emu, mut port) = spawn(true, vec![Fault::StallAtLine { line: 2, duration: stall }]);
+    let (emu, mut port) = spawn(
+        true,
+        vec![Fault::StallAtLine {
+            line: 2,
+            duration: stall,
+        }],
+    );
     assert_eq!(port.cmd("G4 P0"), "ok\r\n");
     let t0 = Instant::now();
     port.send("G0 X-10\n?");

@@ -70,8 +70,14 @@ fn main() {
     };
     // SAFETY: installing an async-signal-safe handler that only stores an atomic.
     unsafe {
-        libc::signal(libc::SIGINT, on_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t);
+        libc::signal(
+            libc::SIGINT,
+            on_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t,
+        );
+        libc::signal(
+            libc::SIGTERM,
+            on_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t,
+        );
     }
     println!(
         "nbuv-emulator: GRBL 1.1h emulator on {} (pty {}), time scale {scale}; Ctrl-C to stop",
