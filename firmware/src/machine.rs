@@ -225,6 +225,7 @@ pub struct Firmware<S, D, L, P> {
     pending: Option<Pending>,
     soft_limit_pending: bool,
     jog_cancel_pending: bool,
+    owed_ok: bool,
     rx: ByteQueue<RX_BUFFER_SIZE>,
     tx: ByteQueue<TX_BUFFER_SIZE>,
     line: [u8; LINE_BUFFER_SIZE],
@@ -276,6 +277,7 @@ where
             pending: None,
             soft_limit_pending: false,
             jog_cancel_pending: false,
+            owed_ok: false,
             rx: ByteQueue::new(),
             tx: ByteQueue::new(),
             line: [0; LINE_BUFFER_SIZE],
@@ -407,6 +409,7 @@ where
     /// Power-on reset (brown-out, watchdog, USB re-enumeration): position
     /// lost and zeroed, settings kept, banner; Alarm when homing is enabled.
     pub fn power_on_reset(&mut self) {
+        self.owed_ok = false;
         self.sys_steps = [0; N_AXIS];
         self.homed = false;
         self.state = if self.settings.homing {
@@ -423,6 +426,9 @@ where
     /// the others reset it (banner, then the unlock message). Codes 1, 3 and
     /// 6-11 lose the position.
     pub fn raise_alarm(&mut self, code: u8) {
+        if self.pending.is_some() {
+            self.owed_ok = true;
+        }
         self.stop_now();
         if matches!(code, 1 | 3 | 6..=11) {
             self.homed = false;
@@ -433,6 +439,7 @@ where
             self.critical_lock = true;
             self.out_line(MSG_RESET_TO_CONTINUE);
         } else {
+            self.pay_owed_ok();
             self.reinit();
         }
     }
@@ -477,6 +484,10 @@ where
         self.process_lines(now);
         self.run_motion(now);
         self.check_limits_idle();
+        if self.critical_lock {
+            // Stock GRBL 1.1h spins in its critical-event loop: `?` goes unanswered.
+            self.req_status = false;
+        }
         if self.req_status && self.tx.free() >= 200 {
             self.req_status = false;
             self.status_report(now);
@@ -581,6 +592,9 @@ where
     /// Soft reset (0x18): stop, flush, banner. In motion the position is
     /// lost (`ALARM:3`; `ALARM:6` during homing).
     fn soft_reset(&mut self) {
+        if self.pending.is_some() {
+            self.owed_ok = true;
+        }
         let moving = self.homing.is_some()
             || matches!(self.state, State::Run | State::Jog | State::Hold1) && self.exec.is_some();
         if moving {
@@ -593,7 +607,18 @@ where
         if self.state != State::Alarm {
             self.state = State::Idle;
         }
+        self.pay_owed_ok();
         self.reinit();
+    }
+
+    /// Stock GRBL answers a line that was executing (waiting for planner
+    /// room, a sync, a dwell or homing) with `ok` once a reset aborts it,
+    /// just before the banner.
+    fn pay_owed_ok(&mut self) {
+        if self.owed_ok {
+            self.owed_ok = false;
+            self.out_line("ok");
+        }
     }
 
     /// Common re-initialisation after any reset: flush everything, LED off,
@@ -966,7 +991,7 @@ where
             let (rate, dist) = match phase {
                 HomingPhase::Seek => (st.homing_seek_mm_per_min, 1.5 * a.max_travel_mm),
                 HomingPhase::Locate => (st.homing_feed_mm_per_min, 5.0 * st.homing_pulloff_mm),
-                _ => (st.homing_feed_mm_per_min, st.homing_pulloff_mm),
+                _ => (st.homing_seek_mm_per_min, st.homing_pulloff_mm),
             };
             h.rate_steps_per_s[i] = rate / 60.0 * a.steps_per_mm;
             h.max[i] = libm::roundf(dist * a.steps_per_mm) as u32;
@@ -1044,7 +1069,8 @@ where
                 t_end = t_end.max(h.t0_us + ti);
             }
         }
-        let t_end = t_end.min(now);
+        // Then the switch debounce delay ($26) before the next phase.
+        let t_end = t_end.min(now) + self.settings.homing_debounce_ms as u64 * 1000;
         match next {
             Some(p) => {
                 self.start_homing_phase(p, t_end);
@@ -1286,8 +1312,9 @@ where
                             && self.settings.soft_limits
                             && self.beyond_soft_limits(&m.target_mm)
                         {
-                            self.pending = None;
                             if self.exec.is_some() && !matches!(self.state, State::Hold0) {
+                                self.pending = None;
+                                self.owed_ok = true;
                                 self.soft_limit_pending = true;
                                 self.begin_hold(now);
                             } else {

@@ -121,6 +121,10 @@ fn line_cleaning_and_replies() {
     // Every line gets exactly one reply.
     b.send("G90\nG21\n\nG91\n");
     assert_eq!(b.out(), "ok\r\nok\r\nok\r\nok\r\n");
+    // Both \r and \n end a line (stock 1.1h), so CR LF is a line and an
+    // empty line: two replies. Hosts send \n only.
+    b.send("G90\r\n");
+    assert_eq!(b.out(), "ok\r\nok\r\n");
 }
 
 #[test]
@@ -399,6 +403,14 @@ fn soft_reset_in_motion_loses_position_idle_keeps_it() {
     assert_eq!(b.out(), BANNER_TEXT);
     assert_eq!(b.fw.state(), State::Idle);
     assert_eq!(b.fw.mpos_mm(), pos);
+    // A line waiting for motion to finish is answered ok by the reset
+    // (stock GRBL: the aborted line returns STATUS_OK), after ALARM:3.
+    b.send("G1 X-40 F3000\nG4 P0\n");
+    assert_eq!(b.out(), "ok\r\n");
+    b.run_s(0.3);
+    b.send("\x18");
+    assert_eq!(b.out(), format!("ALARM:3\r\nok\r\n{BANNER_TEXT}{UNLOCK}"));
+    assert_eq!(b.cmd("$X", 0.1), "[MSG:Caution: Unlocked]\r\nok\r\n");
     // Lines queued before a reset are flushed unanswered.
     b.fw.feed(b"G0 X-1\n");
     b.send("\x18");
@@ -467,7 +479,8 @@ fn homing_errors() {
     b.dt_us = 5000;
     assert_eq!(b.cmd("$130=10", 0.1), "ok\r\n");
     let r = b.cmd("$H", 30.0);
-    assert_eq!(r, format!("ALARM:9\r\n{BANNER_TEXT}{UNLOCK}"));
+    // Stock GRBL answers the aborted $H line with ok before the banner.
+    assert_eq!(r, format!("ALARM:9\r\nok\r\n{BANNER_TEXT}{UNLOCK}"));
     assert_eq!(b.fw.state(), State::Alarm);
     assert!(!b.fw.homed());
     // Reset during homing: ALARM:6.
@@ -477,7 +490,7 @@ fn homing_errors() {
     b.run_s(0.5);
     assert_eq!(b.status().split('|').next(), Some("<Home"));
     b.send("\x18");
-    assert_eq!(b.out(), format!("ALARM:6\r\n{BANNER_TEXT}{UNLOCK}"));
+    assert_eq!(b.out(), format!("ALARM:6\r\nok\r\n{BANNER_TEXT}{UNLOCK}"));
 }
 
 fn homed_bench() -> Bench {
@@ -496,13 +509,16 @@ fn soft_limit_alarm_keeps_position_and_locks_until_reset() {
     assert_eq!(r, "ALARM:2\r\n[MSG:Reset to continue]\r\n");
     assert_eq!(b.fw.state(), State::Alarm);
     assert!(b.fw.homed(), "ALARM:2 keeps the position");
-    // Locked: lines get no reply at all; status still answers.
+    // Locked: lines get no reply at all, nor does `?` (stock 1.1h spins in
+    // its critical-event loop).
     b.send("$X\nG0 X-5\n");
     b.run_s(0.2);
     assert_eq!(b.out(), "");
-    assert!(b.status().starts_with("<Alarm|MPos:-2.000,"));
+    assert_eq!(b.status(), "");
+    // The reset answers the offending line with ok, then the banner.
     b.send("\x18");
-    assert_eq!(b.out(), format!("{BANNER_TEXT}{UNLOCK}"));
+    assert_eq!(b.out(), format!("ok\r\n{BANNER_TEXT}{UNLOCK}"));
+    assert!(b.status().starts_with("<Alarm|MPos:-2.000,"));
     assert_eq!(b.cmd("$X", 0.1), "[MSG:Caution: Unlocked]\r\nok\r\n");
     assert!(b.fw.homed());
     // Beyond -travel, during motion: decelerate, then the alarm.
@@ -516,6 +532,9 @@ fn soft_limit_alarm_keeps_position_and_locks_until_reset() {
     assert_eq!(b.out(), "ALARM:2\r\n[MSG:Reset to continue]\r\n");
     let x = b.fw.mpos_mm()[0] as f64;
     assert!(close(x, -2.0 - 50.0, 2.0 * STEP), "{x}");
+    b.send("\x18");
+    assert_eq!(b.out(), format!("ok\r\n{BANNER_TEXT}{UNLOCK}"));
+    assert!(b.fw.homed());
 }
 
 #[test]
@@ -535,9 +554,9 @@ fn hard_limit_alarm_loses_position() {
     assert!(!b.fw.homed());
     assert!(close(b.rail_mm(0), 0.0, 1e-9), "stopped on the switch");
     assert!(close(b.fw.mpos_mm()[0] as f64, -x0, 1e-3));
-    assert!(b.status().contains("|Pn:X"));
     b.send("\x18");
     assert_eq!(b.out(), format!("{BANNER_TEXT}{UNLOCK}"));
+    assert!(b.status().contains("|Pn:X"));
     // Unlocked, moving off the pressed switch does not re-trigger.
     assert_eq!(b.cmd("$X", 0.1), "[MSG:Caution: Unlocked]\r\nok\r\n");
     assert_eq!(b.cmd("G91 G0 X5", 0.1), "ok\r\n");

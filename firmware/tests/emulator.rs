@@ -363,6 +363,12 @@ fn limit_trigger_raises_a_hard_limit_alarm() {
     assert_eq!(s.state, State::Alarm);
     assert!(!s.homed);
     assert!(s.mpos_mm[3] > -100.0, "stopped before the target");
+    // Stock 1.1h does not answer `?` in the critical-event lock.
+    port.send("?");
+    let (st, _) = port.read_until(">\r\n", Duration::from_millis(200));
+    assert_eq!(st, "");
+    port.send("\x18");
+    port.expect(&format!("{BANNER}{UNLOCK}"));
     port.send("?");
     let (st, _) = port.read_until(">\r\n", Duration::from_secs(2));
     assert!(st.starts_with("<Alarm|"), "{st}");
