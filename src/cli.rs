@@ -25,6 +25,31 @@ pub enum Command {
     /// Render one view of a scene with the image-formation model: D, A, B,
     /// E, noise-free and noisy I, face ids and depth.
     Render(RenderArgs),
+    /// Operate the rig by hand.
+    Rig {
+        #[command(subcommand)]
+        command: RigCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum RigCommand {
+    /// Run the plotter firmware emulator on a pseudo-terminal until Ctrl-C
+    /// (a stock GRBL 1.1h board with axes X Y Z A B; see firmware/README.md).
+    Emulate(EmulateArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct EmulateArgs {
+    /// Symlink to create to the pseudo-terminal (removed on exit).
+    #[arg(long, default_value = "/tmp/ttyNBUV")]
+    pub link: PathBuf,
+    /// Emulated seconds per real second.
+    #[arg(long, default_value_t = 1.0)]
+    pub time_scale: f64,
+    /// Start as if `$H` had completed.
+    #[arg(long)]
+    pub start_homed: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -50,7 +75,31 @@ pub struct RenderArgs {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(a) => render_cmd(a),
+        Command::Rig {
+            command: RigCommand::Emulate(a),
+        } => emulate_cmd(a),
     }
+}
+
+fn emulate_cmd(a: EmulateArgs) -> Result<()> {
+    use nbuv_firmware::emulator::{Emulator, EmulatorConfig};
+    let emu = Emulator::spawn(EmulatorConfig {
+        link: Some(a.link.clone()),
+        time_scale: a.time_scale,
+        start_homed: a.start_homed,
+        ..EmulatorConfig::default()
+    })
+    .with_context(|| format!("starting the firmware emulator at {}", a.link.display()))?;
+    println!(
+        "nbuv rig emulate: GRBL 1.1h emulator on {} (pty {}), time scale {}; Ctrl-C to stop",
+        emu.port_path().display(),
+        emu.slave_path().display(),
+        a.time_scale
+    );
+    emu.wait_for_interrupt();
+    emu.stop();
+    println!("nbuv rig emulate: stopped");
+    Ok(())
 }
 
 fn render_cmd(a: RenderArgs) -> Result<()> {

@@ -422,6 +422,29 @@ impl EmulatorHandle {
     }
 }
 
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_interrupt(_sig: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::Relaxed);
+}
+
+impl EmulatorHandle {
+    /// Block until SIGINT (Ctrl-C) or SIGTERM arrives or the emulator
+    /// disconnects (a `DisconnectAtLine` fault); for command-line use.
+    /// Installs process-wide signal handlers.
+    pub fn wait_for_interrupt(&self) {
+        // SAFETY: the handler is async-signal-safe (it only stores an atomic).
+        unsafe {
+            let h = on_interrupt as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t;
+            libc::signal(libc::SIGINT, h);
+            libc::signal(libc::SIGTERM, h);
+        }
+        while !INTERRUPTED.load(Ordering::Relaxed) && self.snapshot().connected {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
 impl Drop for EmulatorHandle {
     fn drop(&mut self) {
         self.shutdown();

@@ -730,3 +730,18 @@ fn assume_homed_matches_a_real_homing_cycle() {
     assert_eq!(fw.state(), State::Idle);
     homed.out();
 }
+
+#[test]
+fn machine_zero_is_the_home_switch_trigger_point() {
+    // After homing towards positive, MPos 0 is exactly where the home switch
+    // trips: soft limits allow a target of 0, but reaching it raises a hard
+    // limit alarm (as on a real machine). Hosts keep their envelope inside.
+    let mut b = homed_bench();
+    assert_eq!(b.cmd("G0 X-0.0125", 0.1), "ok\r\n");
+    assert_eq!(b.cmd("G4 P0", 5.0), "ok\r\n");
+    assert_eq!(b.fw.state(), State::Idle);
+    b.send("G0 X0\n");
+    b.run_s(0.5);
+    assert_eq!(b.out(), "ok\r\nALARM:1\r\n[MSG:Reset to continue]\r\n");
+    assert!(!b.fw.homed());
+}

@@ -6,16 +6,8 @@
 //! ```
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
 
 use nbuv_firmware::emulator::{Emulator, EmulatorConfig};
-
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_sig: libc::c_int) {
-    STOP.store(true, Ordering::Relaxed);
-}
 
 const USAGE: &str = "usage: nbuv-emulator [--link PATH] [--time-scale F] [--start-homed]\n\
   --link PATH      create a symlink PATH to the pseudo-terminal (e.g. /tmp/ttyNBUV)\n\
@@ -68,28 +60,12 @@ fn main() {
             std::process::exit(1);
         }
     };
-    // SAFETY: installing an async-signal-safe handler that only stores an atomic.
-    unsafe {
-        libc::signal(
-            libc::SIGINT,
-            on_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t,
-        );
-        libc::signal(
-            libc::SIGTERM,
-            on_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t,
-        );
-    }
     println!(
         "nbuv-emulator: GRBL 1.1h emulator on {} (pty {}), time scale {scale}; Ctrl-C to stop",
         emu.port_path().display(),
         emu.slave_path().display()
     );
-    while !STOP.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(100));
-        if !emu.snapshot().connected {
-            break;
-        }
-    }
+    emu.wait_for_interrupt();
     emu.stop();
     println!("nbuv-emulator: stopped");
 }
