@@ -135,7 +135,8 @@ impl Exec {
         self.seg_s0_mm + self.profile.distance_at(self.elapsed_s(now_us))
     }
     fn end_us(&self) -> u64 {
-        self.seg_t0_us + libm::ceilf(self.profile.duration_s() * 1e6) as u64
+        self.seg_t0_us
+            .saturating_add(libm::ceilf(self.profile.duration_s() * 1e6) as u64)
     }
 }
 
@@ -1066,7 +1067,7 @@ where
         for i in 0..N_AXIS {
             if h.rate_steps_per_s[i] > 0.0 {
                 let ti = (h.done[i] as f32 / h.rate_steps_per_s[i] * 1e6) as u64;
-                t_end = t_end.max(h.t0_us + ti);
+                t_end = t_end.max(h.t0_us.saturating_add(ti));
             }
         }
         // Then the switch debounce delay ($26) before the next phase.
@@ -1295,7 +1296,7 @@ where
                     }
                     stage = match dwell_s {
                         Some(d) => Stage::Dwell {
-                            until_us: now + libm::roundf(d * 1e6) as u64,
+                            until_us: now.saturating_add(libm::roundf(d * 1e6) as u64),
                         },
                         None => Stage::Queue,
                     };

@@ -745,3 +745,67 @@ fn machine_zero_is_the_home_switch_trigger_point() {
     assert_eq!(b.out(), "ok\r\nALARM:1\r\n[MSG:Reset to continue]\r\n");
     assert!(!b.fw.homed());
 }
+
+/// Deterministic pseudo-random bytes (xorshift64*).
+fn noise(seed: u64, n: usize) -> Vec<u8> {
+    let mut x = seed | 1;
+    (0..n)
+        .map(|_| {
+            x ^= x >> 12;
+            x ^= x << 25;
+            x ^= x >> 27;
+            (x.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 56) as u8
+        })
+        .collect()
+}
+
+#[test]
+fn arbitrary_input_never_panics_and_output_stays_line_structured() {
+    // Random bytes biased towards G-code characters, including real-time
+    // bytes and huge numbers; the firmware must keep answering.
+    let alphabet = b"GXYZABFSPMJH$=.-0123456789 \n\n\n?!~\x18\x85()%;";
+    for seed in 1..=40u64 {
+        let mut p = DEFAULT_PROFILE;
+        if seed % 2 == 0 {
+            p.homing = false;
+            p.soft_limits = false;
+        }
+        let mut b = Bench::new(p);
+        b.dt_us = 20_000;
+        let raw = noise(seed, 3000);
+        let mut out = String::new();
+        for chunk in raw.chunks(37) {
+            let bytes: Vec<u8> = chunk
+                .iter()
+                .map(|&r| {
+                    if r < 8 {
+                        r.wrapping_mul(37)
+                    } else {
+                        alphabet[r as usize % alphabet.len()]
+                    }
+                })
+                .collect();
+            b.fw.feed(&bytes);
+            b.run_s(0.2);
+            out.push_str(&b.out());
+        }
+        b.fw.feed(b"\x18");
+        b.run_s(0.01);
+        out.push_str(&b.out());
+        assert!(
+            out.ends_with("]\r\n") || out.ends_with("['$' for help]\r\n"),
+            "seed {seed}: {:?}",
+            &out[out.len().saturating_sub(80)..]
+        );
+        for line in out.split("\r\n").filter(|l| !l.is_empty()) {
+            let known = line == "ok"
+                || line.starts_with("error:")
+                || line.starts_with("ALARM:")
+                || line.starts_with('<') && line.ends_with('>')
+                || line.starts_with('[') && line.ends_with(']')
+                || line.starts_with('$')
+                || line == "Grbl 1.1h ['$' for help]";
+            assert!(known, "seed {seed}: unexpected line {line:?}");
+        }
+    }
+}
