@@ -50,6 +50,9 @@ pub struct EmulateArgs {
     /// Start as if `$H` had completed.
     #[arg(long)]
     pub start_homed: bool,
+    /// Axes X Y Z [A [B]]: 5 (default), or 3 for a stock 3-axis GRBL board.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u8).range(3..=5))]
+    pub axes: u8,
 }
 
 #[derive(Debug, clap::Args)]
@@ -83,12 +86,15 @@ pub fn run(cli: Cli) -> Result<()> {
 
 fn emulate_cmd(a: EmulateArgs) -> Result<()> {
     use nbuv_firmware::emulator::{Emulator, EmulatorConfig};
-    let emu = Emulator::spawn(EmulatorConfig {
-        link: Some(a.link.clone()),
-        time_scale: a.time_scale,
-        start_homed: a.start_homed,
-        ..EmulatorConfig::default()
-    })
+    let emu = Emulator::spawn_with_axes(
+        EmulatorConfig {
+            link: Some(a.link.clone()),
+            time_scale: a.time_scale,
+            start_homed: a.start_homed,
+            ..EmulatorConfig::default()
+        },
+        a.axes as usize,
+    )
     .with_context(|| format!("starting the firmware emulator at {}", a.link.display()))?;
     println!(
         "nbuv rig emulate: GRBL 1.1h emulator on {} (pty {}), time scale {}; Ctrl-C to stop",

@@ -160,6 +160,9 @@ pub enum EmulatorError {
     /// `time_scale` is not a finite positive number.
     #[error("time_scale must be finite and > 0, got {0}")]
     TimeScale(f64),
+    /// The axis count is not 3..=5.
+    #[error("axis count must be 3..=5, got {0}")]
+    AxisCount(usize),
     /// A fault names an axis that does not exist.
     #[error("fault {0:?}: axis must be 0..4")]
     BadAxis(Fault),
@@ -267,6 +270,19 @@ impl Emulator {
     /// Create the pty, start the firmware in its own thread and return a
     /// handle.
     pub fn spawn(cfg: EmulatorConfig) -> Result<EmulatorHandle, EmulatorError> {
+        Self::spawn_with_axes(cfg, N_AXIS)
+    }
+
+    /// Like [`Emulator::spawn`] for a board with only the first `n_axes`
+    /// axes (3..=5; 3 emulates a stock 3-axis GRBL board: `MPos:x,y,z`,
+    /// `$100`-`$132`, no `[AXS:..]`).
+    pub fn spawn_with_axes(
+        cfg: EmulatorConfig,
+        n_axes: usize,
+    ) -> Result<EmulatorHandle, EmulatorError> {
+        if !(3..=N_AXIS).contains(&n_axes) {
+            return Err(EmulatorError::AxisCount(n_axes));
+        }
         if !(cfg.time_scale.is_finite() && cfg.time_scale > 0.0) {
             return Err(EmulatorError::TimeScale(cfg.time_scale));
         }
@@ -278,7 +294,7 @@ impl Emulator {
             make_link(link, &slave_path)?;
         }
         let rig = SimRig::new(&cfg.profile);
-        let mut fw = SimFirmware::new(rig.pins(), cfg.profile);
+        let mut fw = SimFirmware::with_axes(rig.pins(), cfg.profile, n_axes);
         let mut tx_backlog = Vec::new();
         if cfg.start_homed {
             // A board that was homed before the host connected: its last

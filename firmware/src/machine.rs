@@ -213,6 +213,7 @@ impl Parser {
 pub struct Firmware<S, D, L, P> {
     pins: Pins<S, D, L, P>,
     settings: RigProfile,
+    n_axes: usize,
     state: State,
     critical_lock: bool,
     homed: bool,
@@ -262,7 +263,16 @@ where
     /// Power up with `settings` (read from the board's EEPROM or the rig's
     /// defaults). Queues the banner; starts in Alarm when homing is enabled.
     pub fn new(pins: Pins<S, D, L, P>, settings: RigProfile) -> Self {
+        Self::with_axes(pins, settings, N_AXIS)
+    }
+
+    /// Like [`Firmware::new`] for a board with only the first `n_axes` axes
+    /// (3 = a stock 3-axis GRBL board: X Y Z; clamped to 3..=5). The other
+    /// axes' pins are never driven and their words (`A`, `B`) give
+    /// `error:20`; `MPos`, `$$` and homing cover the first `n_axes` only.
+    pub fn with_axes(pins: Pins<S, D, L, P>, settings: RigProfile, n_axes: usize) -> Self {
         let mut fw = Self {
+            n_axes: n_axes.clamp(3, N_AXIS),
             pins,
             settings,
             state: State::Idle,
@@ -355,6 +365,10 @@ where
 
     // ------------------------------------------------------------ queries
 
+    /// Axes this board has (3..=5).
+    pub fn axis_count(&self) -> usize {
+        self.n_axes
+    }
     /// Current state.
     pub fn state(&self) -> State {
         self.state
@@ -448,7 +462,7 @@ where
     /// Mark the firmware homed at its post-homing position (as if `$H` had
     /// just completed), for an emulator that starts homed.
     pub fn assume_homed(&mut self) {
-        for i in 0..N_AXIS {
+        for i in 0..self.n_axes {
             if self.settings.axes[i].max_travel_mm > 0.0 {
                 self.sys_steps[i] = self.home_position_steps(i);
             }
@@ -516,7 +530,7 @@ where
     }
 
     fn write_axes(&mut self, v: &[f32; N_AXIS]) {
-        for (i, x) in v.iter().enumerate() {
+        for (i, x) in v.iter().take(self.n_axes).enumerate() {
             if i > 0 {
                 let _ = self.tx.write_str(",");
             }
@@ -678,7 +692,7 @@ where
 
     fn limit_mask(&mut self) -> u8 {
         let mut m = 0;
-        for i in 0..N_AXIS {
+        for i in 0..self.n_axes {
             if self.limit_pressed(i) {
                 m |= 1 << i;
             }
@@ -982,7 +996,7 @@ where
             max: [0; N_AXIS],
             rate_steps_per_s: [0.0; N_AXIS],
         };
-        for i in 0..N_AXIS {
+        for i in 0..self.n_axes {
             let a = &st.axes[i];
             if a.max_travel_mm <= 0.0 {
                 continue;
@@ -1190,6 +1204,9 @@ where
     /// return its actions.
     fn gcode_line(&mut self, line: &[u8]) -> Result<Pending, u8> {
         let g: GcLine = gcode::parse_line(line, false)?;
+        if g.axes[self.n_axes..].iter().any(Option::is_some) {
+            return Err(status::UNSUPPORTED_COMMAND);
+        }
         let mut p = self.parser;
         if let Some(inc) = g.incremental {
             p.incremental = inc;
@@ -1258,7 +1275,7 @@ where
     }
 
     fn beyond_soft_limits(&self, target: &[f32; N_AXIS]) -> bool {
-        (0..N_AXIS).any(|i| {
+        (0..self.n_axes).any(|i| {
             let t = self.settings.axes[i].max_travel_mm;
             target[i] > 0.0 || target[i] < -t
         })
@@ -1379,7 +1396,7 @@ where
                         return Some(status::IDLE_ERROR);
                     }
                     let st = self.settings;
-                    for (n, v) in st.settings() {
+                    for (n, v) in st.settings_for_axes(self.n_axes) {
                         let _ = write!(self.tx, "${}=", n);
                         let dec = if RigProfile::is_integer_setting(n) {
                             0
@@ -1465,7 +1482,11 @@ where
                     PLANNER_BLOCKS - 1,
                     RX_BUFFER_SIZE
                 );
-                self.out_line("[AXS:5:XYZAB]");
+                if self.n_axes > 3 {
+                    // grblHAL's axis report; stock 3-axis GRBL has none.
+                    let letters = core::str::from_utf8(&AXIS_LETTERS[..self.n_axes]).unwrap_or("");
+                    let _ = write!(self.tx, "[AXS:{}:{}]\r\n", self.n_axes, letters);
+                }
                 Some(0)
             }
             b'N' if line.len() == 2 => {
@@ -1503,6 +1524,9 @@ where
         if n > 255.0 || libm::truncf(n) != n {
             return status::INVALID_STATEMENT;
         }
+        if n >= 100.0 && (n as u16 % 10) as usize >= self.n_axes {
+            return status::INVALID_STATEMENT;
+        }
         let homing_before = self.settings.homing;
         match self.settings.set(n as u16, value) {
             Ok(()) => {
@@ -1521,6 +1545,9 @@ where
             Ok(g) => g,
             Err(c) => return Some(c),
         };
+        if g.axes[self.n_axes..].iter().any(Option::is_some) {
+            return Some(status::UNSUPPORTED_COMMAND);
+        }
         let Some(f) = g.f else {
             return Some(status::UNDEFINED_FEED_RATE);
         };

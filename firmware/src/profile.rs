@@ -241,6 +241,13 @@ impl RigProfile {
             .filter_map(move |&n| self.get(n).map(|v| (n, v)))
     }
 
+    /// The settings a board with the first `n_axes` axes lists for `$$`
+    /// (3 = stock 3-axis GRBL: no `$103`, `$104`, ...).
+    pub fn settings_for_axes(&self, n_axes: usize) -> impl Iterator<Item = (u16, f32)> + '_ {
+        self.settings()
+            .filter(move |&(n, _)| n < 100 || ((n % 10) as usize) < n_axes)
+    }
+
     /// Set setting `number` to `value` with GRBL 1.1h's checks.
     pub fn set(&mut self, number: u16, value: f32) -> Result<(), SettingError> {
         if self.get(number).is_none() {

@@ -809,3 +809,38 @@ fn arbitrary_input_never_panics_and_output_stays_line_structured() {
         }
     }
 }
+
+#[test]
+fn three_axis_board_reports_like_stock_grbl() {
+    let rig = SimRig::new(&DEFAULT_PROFILE);
+    let fw = SimFirmware::with_axes(rig.pins(), DEFAULT_PROFILE, 3);
+    let mut b = Bench {
+        fw,
+        rig,
+        t_us: 0,
+        dt_us: 5000,
+    };
+    assert_eq!(b.out(), format!("{BANNER_TEXT}{UNLOCK}"));
+    assert_eq!(b.fw.axis_count(), 3);
+    let r = b.cmd("$$", 0.1);
+    let lines: Vec<&str> = r.split("\r\n").filter(|l| !l.is_empty()).collect();
+    assert_eq!(lines.len(), 22 + 12 + 1);
+    assert!(lines.contains(&"$132=100.000"));
+    assert!(!r.contains("$103="));
+    assert_eq!(
+        b.cmd("$I", 0.1),
+        "[VER:1.1h.20190830:nbuv]\r\n[OPT:V,15,128]\r\nok\r\n"
+    );
+    assert_eq!(b.cmd("$103=10", 0.1), "error:3\r\n");
+    assert_eq!(b.cmd("$H", 60.0), "ok\r\n");
+    assert_eq!(b.fw.mpos_mm(), [-2.0, -2.0, -2.0, 0.0, 0.0]);
+    assert_eq!(b.cmd("G0 A-1", 0.1), "error:20\r\n");
+    assert_eq!(b.cmd("$J=G91 B-1 F100", 0.1), "error:20\r\n");
+    assert_eq!(
+        b.status(),
+        "<Idle|MPos:-2.000,-2.000,-2.000|FS:0,0|WCO:0.000,0.000,0.000>\r\n"
+    );
+    // The A and B carriages never moved.
+    let mid = (600.0 + RAIL_MARGIN_MM) / 2.0;
+    assert!(close(b.rail_mm(3), mid, 1e-9));
+}

@@ -354,7 +354,7 @@ fn disconnect_closes_the_port() {
 #[test]
 fn limit_trigger_raises_a_hard_limit_alarm() {
     let (emu, mut port) = spawn(true, vec![Fault::TriggerLimitAtLine { line: 2, axis: 3 }]);
-    assert_eq!(port.cmd("G1 A-100 F3000"), "ok\r\n");
+    assert_eq!(port.cmd("G1 A-500 F3000"), "ok\r\n");
     port.send("G4 P0\n");
     let want = "ALARM:1\r\n[MSG:Reset to continue]\r\n";
     let (got, _) = port.read_until(want, Duration::from_secs(2));
@@ -362,7 +362,7 @@ fn limit_trigger_raises_a_hard_limit_alarm() {
     let s = emu.snapshot();
     assert_eq!(s.state, State::Alarm);
     assert!(!s.homed);
-    assert!(s.mpos_mm[3] > -100.0, "stopped before the target");
+    assert!(s.mpos_mm[3] > -500.0, "stopped before the target");
     // Stock 1.1h does not answer `?` in the critical-event lock.
     port.send("?");
     let (st, _) = port.read_until(">\r\n", Duration::from_millis(200));
@@ -372,4 +372,27 @@ fn limit_trigger_raises_a_hard_limit_alarm() {
     port.send("?");
     let (st, _) = port.read_until(">\r\n", Duration::from_secs(2));
     assert!(st.starts_with("<Alarm|"), "{st}");
+}
+
+#[test]
+fn three_axis_emulator_looks_like_a_stock_board() {
+    let emu = Emulator::spawn_with_axes(
+        EmulatorConfig {
+            time_scale: 50.0,
+            start_homed: true,
+            ..EmulatorConfig::default()
+        },
+        3,
+    )
+    .unwrap();
+    let mut port = Port::open(emu.port_path());
+    port.expect(BANNER);
+    port.send("?");
+    let (st, _) = port.read_until(">\r\n", Duration::from_secs(2));
+    assert_eq!(
+        st,
+        "<Idle|MPos:-2.000,-2.000,-2.000|FS:0,0|WCO:0.000,0.000,0.000>\r\n"
+    );
+    assert_eq!(port.cmd("G0 A-5"), "error:20\r\n");
+    assert!(Emulator::spawn_with_axes(EmulatorConfig::default(), 6).is_err());
 }
