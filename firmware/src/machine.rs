@@ -77,6 +77,8 @@ pub enum State {
     Alarm,
     /// Homing cycle running.
     Home,
+    /// Check mode (`$C`): G-code is parsed and answered, nothing moves.
+    Check,
 }
 
 impl State {
@@ -90,6 +92,7 @@ impl State {
             State::Jog => "Jog",
             State::Alarm => "Alarm",
             State::Home => "Home",
+            State::Check => "Check",
         }
     }
 }
@@ -659,7 +662,7 @@ where
         self.parser = Parser::new(pos);
         if matches!(
             self.state,
-            State::Hold0 | State::Hold1 | State::Run | State::Jog | State::Home
+            State::Hold0 | State::Hold1 | State::Run | State::Jog | State::Home | State::Check
         ) {
             self.state = State::Idle;
         }
@@ -1183,6 +1186,7 @@ where
             self.reply(status::SYSTEM_GC_LOCK);
         } else {
             match self.gcode_line(line) {
+                Ok(p) if self.state == State::Check => self.check_line(p),
                 Ok(p) => {
                     self.pending = Some(p);
                     self.advance_pending(now);
@@ -1190,6 +1194,22 @@ where
                 Err(code) => self.reply(code),
             }
         }
+    }
+
+    /// Check mode: the line was parsed and its modes committed; nothing
+    /// runs, but soft limits still alarm (stock GRBL).
+    fn check_line(&mut self, p: Pending) {
+        if let Pending::Gcode {
+            motion: Some(m), ..
+        } = p
+        {
+            if self.settings.soft_limits && self.beyond_soft_limits(&m.target_mm) {
+                self.owed_ok = true;
+                self.raise_alarm(2);
+                return;
+            }
+        }
+        self.reply(0);
     }
 
     fn to_mm(&self, v: f32, inches: bool) -> f32 {
@@ -1454,7 +1474,22 @@ where
                     let _ = self.tx.write_str(":0]\r\n");
                     Some(0)
                 }
-                _ => Some(status::UNSUPPORTED_COMMAND), // $C check mode is not implemented
+                b'C' => {
+                    if self.state == State::Check {
+                        // Leaving check mode resets (stock: message, ok, banner).
+                        self.out_line("[MSG:Disabled]");
+                        self.reply(0);
+                        self.soft_reset();
+                        None
+                    } else if self.state != State::Idle {
+                        Some(status::IDLE_ERROR)
+                    } else {
+                        self.state = State::Check;
+                        self.out_line("[MSG:Enabled]");
+                        Some(0)
+                    }
+                }
+                _ => Some(status::INVALID_STATEMENT),
             },
             b'$' | b'G' | b'C' | b'X' | b'#' => Some(status::INVALID_STATEMENT),
             _ if !idle_or_alarm => Some(status::IDLE_ERROR),

@@ -844,3 +844,64 @@ fn three_axis_board_reports_like_stock_grbl() {
     let mid = (600.0 + RAIL_MARGIN_MM) / 2.0;
     assert!(close(b.rail_mm(3), mid, 1e-9));
 }
+
+#[test]
+fn hold_with_queued_blocks_resumes_them_all() {
+    let mut b = Bench::free();
+    b.out();
+    b.send("G1 X-20 F3000\nG1 Y-20\nG1 A-20\n");
+    assert_eq!(b.out(), "ok\r\nok\r\nok\r\n");
+    b.run_s(0.3);
+    b.send("!");
+    assert_eq!(b.fw.state(), State::Hold1);
+    // Resume is ignored until the hold is complete (Hold:0).
+    b.send("~");
+    assert_eq!(b.fw.state(), State::Hold1);
+    b.run_s(0.5);
+    assert_eq!(b.fw.state(), State::Hold0);
+    let held = b.fw.mpos_mm();
+    b.run_s(1.0);
+    assert_eq!(b.fw.mpos_mm(), held);
+    assert_eq!(b.fw.planner_len(), 3);
+    b.send("~");
+    b.run_s(3.0);
+    assert_eq!(b.fw.state(), State::Idle);
+    assert_eq!(b.fw.mpos_mm(), [-20.0, -20.0, 0.0, -20.0, 0.0]);
+}
+
+#[test]
+fn check_mode_parses_without_moving() {
+    let mut b = Bench::new(DEFAULT_PROFILE);
+    b.out();
+    assert_eq!(b.cmd("$C", 0.1), "error:8\r\n", "not from Alarm");
+    assert_eq!(b.cmd("$X", 0.1), "[MSG:Caution: Unlocked]\r\nok\r\n");
+    assert_eq!(b.cmd("$C", 0.1), "[MSG:Enabled]\r\nok\r\n");
+    assert!(b.status().starts_with("<Check|"));
+    let x0 = b.rail_mm(0);
+    assert_eq!(b.cmd("G1 X-10 F100 M3 S1000", 0.1), "ok\r\n");
+    assert_eq!(b.cmd("G4 P5", 0.1), "ok\r\n", "dwell skipped");
+    assert_eq!(b.cmd("G2 X1", 0.1), "error:20\r\n");
+    assert_eq!(b.cmd("$H", 0.1), "error:8\r\n");
+    b.run_s(1.0);
+    assert_eq!(b.rail_mm(0), x0);
+    assert_eq!(b.rig.led_duty(), 0.0);
+    assert_eq!(
+        b.cmd("$C", 0.1),
+        format!("[MSG:Disabled]\r\nok\r\n{BANNER_TEXT}")
+    );
+    assert_eq!(b.fw.state(), State::Idle);
+    assert_eq!(b.fw.mpos_mm(), [0.0; 5]);
+    assert_eq!(
+        b.cmd("$G", 0.1),
+        "[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]\r\nok\r\n"
+    );
+    // Soft limits still alarm in check mode.
+    let mut b = homed_bench();
+    assert_eq!(b.cmd("$C", 0.1), "[MSG:Enabled]\r\nok\r\n");
+    assert_eq!(
+        b.cmd("G0 X5", 0.1),
+        "ALARM:2\r\n[MSG:Reset to continue]\r\n"
+    );
+    b.send("\x18");
+    assert_eq!(b.out(), format!("ok\r\n{BANNER_TEXT}{UNLOCK}"));
+}
