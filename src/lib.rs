@@ -7,6 +7,7 @@
 
 pub mod cli;
 pub mod geometry;
+pub mod hw;
 pub mod io;
 pub mod math;
 pub mod optics;

@@ -1,0 +1,154 @@
+//! The one error type of the hardware layer.
+//!
+//! Every backend (GRBL plotter, V4L2 camera, simulated devices) reports
+//! failures as a [`HwError`]: a machine-readable [`ErrorKind`] for the code
+//! that decides what to do next, and a message in operator language for the
+//! person at the rig (what happened, what it means, what to do).
+
+use std::fmt;
+
+/// What class of failure a [`HwError`] is; callers branch on this.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ErrorKind {
+    /// An operating-system I/O error (open, read, write, ioctl).
+    Io,
+    /// A device did not answer within the allowed time.
+    Timeout,
+    /// The device answered something that does not fit the protocol
+    /// (garbled line, unexpected reply, `error:N` from the controller).
+    Protocol,
+    /// The motion controller is in an alarm state (`ALARM:N`).
+    Alarm,
+    /// A target outside the configured travel envelope was refused before
+    /// anything was sent.
+    OutOfLimits,
+    /// Motion was refused because the machine position is not known
+    /// (not homed since connect, or lost by a reset or an alarm).
+    NotHomed,
+    /// The device vanished (port closed, read/write error, end of file).
+    Disconnected,
+    /// The controller reset itself (a banner arrived mid-run).
+    Reset,
+    /// The device's configuration does not match the rig's profile, or a
+    /// configuration value is invalid.
+    Config,
+    /// The device cannot do what was asked (format, control, command).
+    Unsupported,
+    /// The operation was interrupted on purpose (safe stop, Ctrl-C).
+    Interrupted,
+}
+
+impl fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s = match self {
+            ErrorKind::Io => "I/O error",
+            ErrorKind::Timeout => "time-out",
+            ErrorKind::Protocol => "protocol error",
+            ErrorKind::Alarm => "alarm",
+            ErrorKind::OutOfLimits => "outside the travel envelope",
+            ErrorKind::NotHomed => "not homed",
+            ErrorKind::Disconnected => "disconnected",
+            ErrorKind::Reset => "controller reset",
+            ErrorKind::Config => "configuration error",
+            ErrorKind::Unsupported => "unsupported",
+            ErrorKind::Interrupted => "interrupted",
+        };
+        f.write_str(s)
+    }
+}
+
+/// A hardware failure: its [`ErrorKind`] and a message for the operator.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{kind}: {message}")]
+pub struct HwError {
+    kind: ErrorKind,
+    message: String,
+}
+
+impl HwError {
+    /// A new error of `kind` with an operator-language `message`.
+    pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
+        HwError {
+            kind,
+            message: message.into(),
+        }
+    }
+
+    /// What class of failure this is.
+    pub fn kind(&self) -> ErrorKind {
+        self.kind
+    }
+
+    /// What happened, in operator language (without the kind prefix).
+    pub fn message(&self) -> &str {
+        &self.message
+    }
+
+    /// Shorthand for an [`ErrorKind::Protocol`] error.
+    pub fn protocol(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Protocol, message)
+    }
+
+    /// Shorthand for an [`ErrorKind::Timeout`] error.
+    pub fn timeout(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Timeout, message)
+    }
+
+    /// Shorthand for an [`ErrorKind::Config`] error.
+    pub fn config(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Config, message)
+    }
+
+    /// Shorthand for an [`ErrorKind::Disconnected`] error.
+    pub fn disconnected(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Disconnected, message)
+    }
+
+    /// Prefix the message with context (e.g. the device path), keeping the kind.
+    pub fn context(self, ctx: impl fmt::Display) -> Self {
+        HwError {
+            kind: self.kind,
+            message: format!("{ctx}: {}", self.message),
+        }
+    }
+}
+
+impl From<std::io::Error> for HwError {
+    fn from(e: std::io::Error) -> Self {
+        use std::io::ErrorKind as K;
+        let kind = match e.kind() {
+            K::TimedOut | K::WouldBlock => ErrorKind::Timeout,
+            K::BrokenPipe | K::ConnectionAborted | K::ConnectionReset | K::NotConnected => {
+                ErrorKind::Disconnected
+            }
+            K::UnexpectedEof => ErrorKind::Disconnected,
+            K::Interrupted => ErrorKind::Interrupted,
+            K::Unsupported => ErrorKind::Unsupported,
+            _ => ErrorKind::Io,
+        };
+        HwError::new(kind, e.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn io_errors_map_to_kinds() {
+        let e: HwError = std::io::Error::new(std::io::ErrorKind::BrokenPipe, "gone").into();
+        assert_eq!(e.kind(), ErrorKind::Disconnected);
+        let e: HwError = std::io::Error::new(std::io::ErrorKind::TimedOut, "slow").into();
+        assert_eq!(e.kind(), ErrorKind::Timeout);
+        let e: HwError = std::io::Error::new(std::io::ErrorKind::PermissionDenied, "no").into();
+        assert_eq!(e.kind(), ErrorKind::Io);
+    }
+
+    #[test]
+    fn display_has_kind_and_message_and_context() {
+        let e = HwError::new(ErrorKind::Alarm, "hard limit").context("/dev/ttyUSB0");
+        assert_eq!(e.kind(), ErrorKind::Alarm);
+        assert_eq!(e.message(), "/dev/ttyUSB0: hard limit");
+        assert_eq!(e.to_string(), "alarm: /dev/ttyUSB0: hard limit");
+    }
+}
