@@ -20,3 +20,6 @@ pub use plotter::{
 };
 pub use transport::{SerialTransport, Transport};
 
+
+#[cfg(test)]
+mod tests;

@@ -612,6 +612,22 @@ impl Controller {
         if let Err(e) = self.links[c].drain() {
             return Err(self.link_err(e));
         }
+        let state = match self.links[c].fresh_status() {
+            Ok(s) => s.state,
+            Err(e) => return Err(self.link_err(e)),
+        };
+        if state == GrblState::Alarm {
+            // Every GRBL alarm is entered through a reset, which stops the
+            // spindle PWM: the light is already off.
+            if duty == 0.0 {
+                self.light_duty = 0.0;
+                return Ok(());
+            }
+            return Err(HwError::new(
+                ErrorKind::Alarm,
+                "the light's controller is locked in Alarm: home (or unlock) before switching the light on",
+            ));
+        }
         let line = if duty == 0.0 {
             "M5".to_string()
         } else {
