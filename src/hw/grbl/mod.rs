@@ -23,3 +23,5 @@ pub use transport::{SerialTransport, Transport};
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod pty_tests;
