@@ -16,7 +16,7 @@
 //! in front of any plotter. Physics, estimation and planning never import
 //! this module; only the scan loop and the CLI join the two sides.
 
-// pub mod decode;
+pub mod decode;
 pub mod envelope;
 pub mod error;
 pub mod grbl;
