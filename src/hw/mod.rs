@@ -20,7 +20,7 @@ pub mod decode;
 pub mod envelope;
 pub mod error;
 pub mod grbl;
-// pub mod sim;
+pub mod sim;
 #[cfg(feature = "v4l2")]
 pub mod v4l2;
 
