@@ -218,7 +218,9 @@ pub fn decode_frame(bytes: &[u8], layout: &FrameLayout) -> Result<Vec<f32>, Deco
                     .map(|c| finish(u16::from_le_bytes([c[0], c[1]]) as f32, layout, lut)),
             ),
             // Y0 U Y1 V: luma at even bytes.
-            PixelFormat::Yuyv => out.extend(r.iter().step_by(2).map(|&v| finish(v as f32, layout, lut))),
+            PixelFormat::Yuyv => {
+                out.extend(r.iter().step_by(2).map(|&v| finish(v as f32, layout, lut)))
+            }
             PixelFormat::Mjpg => {} // decoded above
         }
     }
@@ -249,9 +251,10 @@ fn decode_mjpg(
         None => v as f32,
     };
     let out: Vec<f32> = match info.pixel_format {
-        jpeg_decoder::PixelFormat::L8 if pixels.len() == n => {
-            pixels.iter().map(|&v| lin(v) - layout.black_level_dn).collect()
-        }
+        jpeg_decoder::PixelFormat::L8 if pixels.len() == n => pixels
+            .iter()
+            .map(|&v| lin(v) - layout.black_level_dn)
+            .collect(),
         // Relative luminance from linear RGB (Rec. 709 / sRGB primaries).
         jpeg_decoder::PixelFormat::RGB24 if pixels.len() == 3 * n => pixels
             .chunks_exact(3)
@@ -371,7 +374,10 @@ mod tests {
         // Y0 U Y1 V per pixel pair.
         let bytes = [0, 128, 255, 128, 128, 1, 200, 2];
         let l = layout(PixelFormat::Yuyv, 4, 1);
-        assert_eq!(decode_frame(&bytes, &l).unwrap(), vec![0.0, 255.0, 128.0, 200.0]);
+        assert_eq!(
+            decode_frame(&bytes, &l).unwrap(),
+            vec![0.0, 255.0, 128.0, 200.0]
+        );
         let mut s = l;
         s.transfer = Transfer::Srgb;
         let v = decode_frame(&bytes, &s).unwrap();
@@ -424,7 +430,11 @@ mod tests {
         s.transfer = Transfer::Srgb;
         s.black_level_dn = 5.0;
         let v = decode_frame(&jpg, &s).unwrap();
-        assert!(v.iter().all(|x| (x - (55.04 - 5.0)).abs() <= 1.0), "{}", v[0]);
+        assert!(
+            v.iter().all(|x| (x - (55.04 - 5.0)).abs() <= 1.0),
+            "{}",
+            v[0]
+        );
         // Size other than negotiated.
         let e = decode_frame(&jpg, &layout(PixelFormat::Mjpg, 16, 16)).unwrap_err();
         assert!(e.to_string().contains("negotiated"), "{e}");
@@ -454,7 +464,12 @@ mod tests {
 
     #[test]
     fn fourcc_round_trip_and_averaging() {
-        for f in [PixelFormat::Grey, PixelFormat::Y16, PixelFormat::Yuyv, PixelFormat::Mjpg] {
+        for f in [
+            PixelFormat::Grey,
+            PixelFormat::Y16,
+            PixelFormat::Yuyv,
+            PixelFormat::Mjpg,
+        ] {
             assert_eq!(PixelFormat::from_fourcc(f.fourcc()), Some(f));
         }
         assert_eq!(PixelFormat::from_fourcc(*b"RGB3"), None);

@@ -229,7 +229,8 @@ mod tests {
             env(),
         );
         // Inside: passes through.
-        p.move_to(&Target::both([100.0, 0.0], [10.0, 40.0])).unwrap();
+        p.move_to(&Target::both([100.0, 0.0], [10.0, 40.0]))
+            .unwrap();
         // Light x below 10 mm, camera y above 50 mm, NaN, bad feed.
         for t in [
             Target::light([9.999, 20.0]),

@@ -110,7 +110,7 @@ impl SimRigGeometry {
     pub fn camera_at(&self, xy_mm: [f64; 2]) -> PinholeCamera {
         let eye = self.camera_origin_m + Vec3::new(xy_mm[0] * 1e-3, xy_mm[1] * 1e-3, 0.0);
         PinholeCamera::new(
-            self.intrinsics.clone(),
+            self.intrinsics,
             Pose::looking(eye, self.camera_direction, self.camera_up),
         )
     }
@@ -118,7 +118,12 @@ impl SimRigGeometry {
     /// The light (at full duty) at carriage position `xy_mm`.
     pub fn light_at(&self, xy_mm: [f64; 2]) -> SpotLight {
         let p = self.light_origin_m + Vec3::new(xy_mm[0] * 1e-3, xy_mm[1] * 1e-3, 0.0);
-        SpotLight::new(p, self.light_direction, self.light_half_angle_rad, self.light_c0_full)
+        SpotLight::new(
+            p,
+            self.light_direction,
+            self.light_half_angle_rad,
+            self.light_c0_full,
+        )
     }
 }
 
@@ -163,13 +168,17 @@ impl<P: PoseSource> SimCamera<P> {
         duty: SharedDuty,
         seed: u64,
     ) -> Result<Self, HwError> {
-        sensor.validate().map_err(|e| HwError::config(format!("simulated sensor: {e}")))?;
+        sensor
+            .validate()
+            .map_err(|e| HwError::config(format!("simulated sensor: {e}")))?;
         geometry
             .intrinsics
             .validate()
             .map_err(|e| HwError::config(format!("simulated camera intrinsics: {e}")))?;
         if !(geometry.reference_exposure_s.is_finite() && geometry.reference_exposure_s > 0.0) {
-            return Err(HwError::config("simulated camera: reference_exposure_s must be > 0"));
+            return Err(HwError::config(
+                "simulated camera: reference_exposure_s must be > 0",
+            ));
         }
         let bvh = Bvh::new(&surface.mesh);
         Ok(SimCamera {
@@ -293,10 +302,7 @@ mod tests {
         }
     }
 
-    fn camera(
-        pose: impl PoseSource,
-        duty: SharedDuty,
-    ) -> SimCamera<impl PoseSource> {
+    fn camera(pose: impl PoseSource, duty: SharedDuty) -> SimCamera<impl PoseSource> {
         let mesh = plane(Vec3::new(0.0, 0.0, 0.0), 0.6, 0.6, 6, 6);
         SimCamera::new(
             Surface::new(mesh, Albedo::Uniform(0.5)),

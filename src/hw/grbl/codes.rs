@@ -79,7 +79,10 @@ pub const ALARM_CODES: &[(u16, &str, &str)] = &[
     (13, "Probe protection triggered", "Probe protection triggered. Clear before continuing."),
 ];
 
-fn lookup(table: &'static [(u16, &'static str, &'static str)], code: u16) -> Option<(&'static str, &'static str)> {
+fn lookup(
+    table: &'static [(u16, &'static str, &'static str)],
+    code: u16,
+) -> Option<(&'static str, &'static str)> {
     table.iter().find(|e| e.0 == code).map(|e| (e.1, e.2))
 }
 
@@ -178,12 +181,18 @@ mod tests {
             "G-code commands are locked out during alarm or jog state."
         );
         assert_eq!(alarm_meaning(1).unwrap().0, "Hard limit");
-        assert!(alarm_meaning(2).unwrap().1.contains("Machine position retained"));
+        assert!(alarm_meaning(2)
+            .unwrap()
+            .1
+            .contains("Machine position retained"));
         assert!(error_meaning(49).is_none());
         for t in [ERROR_CODES, ALARM_CODES] {
             assert!(t.windows(2).all(|w| w[0].0 < w[1].0));
         }
-        assert_eq!(ERROR_CODES.iter().filter(|e| e.0 <= 38).count(), 38 - 20 + 1 + 17 + 2);
+        assert_eq!(
+            ERROR_CODES.iter().filter(|e| e.0 <= 38).count(),
+            38 - 20 + 1 + 17 + 2
+        );
     }
 
     #[test]

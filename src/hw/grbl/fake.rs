@@ -273,15 +273,11 @@ impl FakeState {
                 self.status_queries.push(Instant::now());
                 self.status();
             }
-            b'!' => {
-                if self.state == "Run" || self.state == "Idle" {
-                    self.state = "Hold:0".into();
-                }
+            b'!' if self.state == "Run" || self.state == "Idle" => {
+                self.state = "Hold:0".into();
             }
-            b'~' => {
-                if self.state == "Hold:0" {
-                    self.state = if self.moving { "Run" } else { "Idle" }.into();
-                }
+            b'~' if self.state == "Hold:0" => {
+                self.state = if self.moving { "Run" } else { "Idle" }.into();
             }
             0x18 => {
                 self.reset_state(true);
@@ -383,22 +379,26 @@ impl FakeState {
         for &(c, v) in &words {
             match (c, v) {
                 ('G', v) if v == 0.0 || v == 1.0 => motion = true,
-                ('G', v) if v == 4.0 => dwell = true,
-                ('G', v) if v == 21.0 => {}
-                ('G', v) if v == 90.0 => self.absolute = true,
-                ('G', v) if v == 91.0 => self.absolute = false,
-                ('G', v) if v == 53.0 => g53 = true,
+                ('G', 4.0) => dwell = true,
+                ('G', 21.0) => {}
+                ('G', 90.0) => self.absolute = true,
+                ('G', 91.0) => self.absolute = false,
+                ('G', 53.0) => g53 = true,
                 ('M', v) if v == 3.0 || v == 5.0 => {}
                 ('S', v) => self.spindle = v,
                 ('F', _) | ('P', _) => {}
                 (a, v) if self.axes.contains(&a) => {
                     let k = self.axes.iter().position(|x| *x == a).unwrap_or(0);
-                    target[k] = if self.absolute || g53 { v } else { self.pos[k] + v };
+                    target[k] = if self.absolute || g53 {
+                        v
+                    } else {
+                        self.pos[k] + v
+                    };
                 }
                 _ => return Some("error:20\r\n".into()),
             }
         }
-        if words.iter().any(|w| *w == ('M', 5.0)) {
+        if words.contains(&('M', 5.0)) {
             self.spindle = 0.0;
         }
         if dwell {
@@ -442,7 +442,10 @@ impl Transport for FakeGrbl {
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), HwError> {
         let mut st = self.state.lock().unwrap_or_else(|e| e.into_inner());
         if st.disconnected {
-            return Err(HwError::disconnected(format!("{}: write failed: device vanished", self.name)));
+            return Err(HwError::disconnected(format!(
+                "{}: write failed: device vanished",
+                self.name
+            )));
         }
         for &b in bytes {
             match b {
@@ -467,7 +470,10 @@ impl Transport for FakeGrbl {
         {
             let mut st = self.state.lock().unwrap_or_else(|e| e.into_inner());
             if st.disconnected {
-                return Err(HwError::disconnected(format!("{}: read failed: device vanished", self.name)));
+                return Err(HwError::disconnected(format!(
+                    "{}: read failed: device vanished",
+                    self.name
+                )));
             }
             if !st.output.is_empty() {
                 let n = buf.len().min(st.output.len());

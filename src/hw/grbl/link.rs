@@ -109,7 +109,10 @@ impl Link {
         };
         HwError::new(
             ErrorKind::Disconnected,
-            format!("{}; {last}; reconnect, then home before moving", e.message()),
+            format!(
+                "{}; {last}; reconnect, then home before moving",
+                e.message()
+            ),
         )
     }
 
@@ -168,7 +171,9 @@ impl Link {
                 Err(e) => {
                     return Err(self.err(
                         ErrorKind::Protocol,
-                        format!("garbled reply ({e}); cannot tell whether the last line was accepted"),
+                        format!(
+                            "garbled reply ({e}); cannot tell whether the last line was accepted"
+                        ),
                     ))
                 }
             }
@@ -362,12 +367,13 @@ impl Link {
     /// Machine position of the last status, mm (WPos converted with the
     /// remembered WCO).
     pub fn machine_position(&self, s: &StatusReport) -> Result<Vec<f64>, HwError> {
-        s.machine_position_mm(self.wco_mm.as_deref()).ok_or_else(|| {
-            self.err(
+        s.machine_position_mm(self.wco_mm.as_deref())
+            .ok_or_else(|| {
+                self.err(
                 ErrorKind::Protocol,
                 "status reports WPos but no WCO has been received yet; set $10=1 to report MPos",
             )
-        })
+            })
     }
 
     /// Wait for a banner for up to `timeout`; garbage before it is ignored
@@ -433,14 +439,14 @@ impl Link {
             self.last_poll_at = None;
             let banner = self.wait_banner(self.timing.reset_banner_timeout)?;
             if banner.is_none() {
-                return Err(self.err(
-                    ErrorKind::Timeout,
-                    "no startup banner after the soft reset",
-                ));
+                return Err(self.err(ErrorKind::Timeout, "no startup banner after the soft reset"));
             }
             self.queue.clear();
             Ok(StopOutcome {
-                position_kept: held && self.last_alarm.is_none_or(super::codes::alarm_keeps_position),
+                position_kept: held
+                    && self
+                        .last_alarm
+                        .is_none_or(super::codes::alarm_keeps_position),
             })
         })();
         self.timing.interrupt = saved_interrupt;

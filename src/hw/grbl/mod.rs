@@ -15,13 +15,12 @@ pub mod protocol;
 pub mod transport;
 
 pub use plotter::{
-    AxisMap, AxisRef, GrblLight, GrblOptions, GrblPlotter, LightChannel, PortSpec,
-    SettingsProfile, GRBL_AXIS_ORDER,
+    AxisMap, AxisRef, GrblLight, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile,
+    GRBL_AXIS_ORDER,
 };
 pub use transport::{SerialTransport, Transport};
 
-
-#[cfg(test)]
-mod tests;
 #[cfg(test)]
 mod pty_tests;
+#[cfg(test)]
+mod tests;

@@ -65,10 +65,26 @@ impl AxisMap {
     pub fn single_controller() -> AxisMap {
         AxisMap {
             axes: [
-                AxisRef { controller: 0, letter: 'X', mpos_index: 0 },
-                AxisRef { controller: 0, letter: 'Y', mpos_index: 1 },
-                AxisRef { controller: 0, letter: 'A', mpos_index: 3 },
-                AxisRef { controller: 0, letter: 'B', mpos_index: 4 },
+                AxisRef {
+                    controller: 0,
+                    letter: 'X',
+                    mpos_index: 0,
+                },
+                AxisRef {
+                    controller: 0,
+                    letter: 'Y',
+                    mpos_index: 1,
+                },
+                AxisRef {
+                    controller: 0,
+                    letter: 'A',
+                    mpos_index: 3,
+                },
+                AxisRef {
+                    controller: 0,
+                    letter: 'B',
+                    mpos_index: 4,
+                },
             ],
         }
     }
@@ -78,10 +94,26 @@ impl AxisMap {
     pub fn two_controllers() -> AxisMap {
         AxisMap {
             axes: [
-                AxisRef { controller: 0, letter: 'X', mpos_index: 0 },
-                AxisRef { controller: 0, letter: 'Y', mpos_index: 1 },
-                AxisRef { controller: 1, letter: 'X', mpos_index: 0 },
-                AxisRef { controller: 1, letter: 'Y', mpos_index: 1 },
+                AxisRef {
+                    controller: 0,
+                    letter: 'X',
+                    mpos_index: 0,
+                },
+                AxisRef {
+                    controller: 0,
+                    letter: 'Y',
+                    mpos_index: 1,
+                },
+                AxisRef {
+                    controller: 1,
+                    letter: 'X',
+                    mpos_index: 0,
+                },
+                AxisRef {
+                    controller: 1,
+                    letter: 'Y',
+                    mpos_index: 1,
+                },
             ],
         }
     }
@@ -109,7 +141,9 @@ impl AxisMap {
                 )));
             }
             for (j, b) in self.axes.iter().enumerate().take(i) {
-                if a.controller == b.controller && (a.letter == b.letter || a.mpos_index == b.mpos_index) {
+                if a.controller == b.controller
+                    && (a.letter == b.letter || a.mpos_index == b.mpos_index)
+                {
                     return Err(HwError::config(format!(
                         "axis map: {name} and {} both use axis {} of controller {}",
                         LogicalAxis::ALL[j].name(),
@@ -139,7 +173,9 @@ impl SettingsProfile {
     pub fn check(&self, actual: &BTreeMap<u32, f64>, port: &str) -> Result<(), HwError> {
         let mut bad = Vec::new();
         for (&n, &want) in &self.expected {
-            let name = setting_name(n).map(|s| format!(" ({s})")).unwrap_or_default();
+            let name = setting_name(n)
+                .map(|s| format!(" ({s})"))
+                .unwrap_or_default();
             match actual.get(&n) {
                 None => bad.push(format!("${n}{name} is missing (expected {want})")),
                 Some(&got) if (got - want).abs() > self.tolerance || !got.is_finite() => bad.push(
@@ -296,12 +332,13 @@ impl Controller {
         let kind = e.kind();
         let mut kept = match kind {
             ErrorKind::Protocol | ErrorKind::Interrupted | ErrorKind::Config => true,
-            ErrorKind::Alarm => self
-                .links
-                .iter()
-                .filter_map(|l| l.last_alarm)
-                .all(super::codes::alarm_keeps_position)
-                && self.links.iter().any(|l| l.last_alarm.is_some()),
+            ErrorKind::Alarm => {
+                self.links
+                    .iter()
+                    .filter_map(|l| l.last_alarm)
+                    .all(super::codes::alarm_keeps_position)
+                    && self.links.iter().any(|l| l.last_alarm.is_some())
+            }
             _ => false,
         };
         let mut notes = Vec::new();
@@ -434,7 +471,9 @@ impl Controller {
     fn move_to(&mut self, target: &Target) -> Result<RigPosition, HwError> {
         self.refuse_if_faulted()?;
         if self.links.iter().any(|l| !l.alive) {
-            return Err(HwError::disconnected("refused: a controller is disconnected"));
+            return Err(HwError::disconnected(
+                "refused: a controller is disconnected",
+            ));
         }
         if !self.homed {
             return Err(HwError::new(
@@ -509,7 +548,9 @@ impl Controller {
         }
         let (_, states) = self.read_position()?;
         if let Some(s) = states.iter().find(|s| **s != GrblState::Idle) {
-            let e = HwError::protocol(format!("after homing the controller reports {s:?}, not Idle"));
+            let e = HwError::protocol(format!(
+                "after homing the controller reports {s:?}, not Idle"
+            ));
             return Err(self.fail(e));
         }
         self.homed = true;
@@ -527,7 +568,10 @@ impl Controller {
             if !f.position_kept {
                 return Err(HwError::new(
                     ErrorKind::NotHomed,
-                    format!("cannot clear by unlocking: the position was lost ({}); home the machine", f.message),
+                    format!(
+                        "cannot clear by unlocking: the position was lost ({}); home the machine",
+                        f.message
+                    ),
                 ));
             }
         }
@@ -555,9 +599,7 @@ impl Controller {
     }
 
     fn status(&mut self) -> Result<PlotterStatus, HwError> {
-        if let Err(e) = self.drain_all() {
-            return Err(e);
-        }
+        self.drain_all()?;
         let (position, states) = self.read_position()?;
         Ok(PlotterStatus {
             states: states.iter().map(|s| s.machine_state()).collect(),
@@ -584,7 +626,8 @@ impl Controller {
         if !kept {
             self.homed = false;
         }
-        let mut message = "stopped by a safe stop (feed hold, then reset); the light is off".to_string();
+        let mut message =
+            "stopped by a safe stop (feed hold, then reset); the light is off".to_string();
         if !errors.is_empty() {
             message.push_str("; ");
             message.push_str(&errors.join("; "));
@@ -607,7 +650,9 @@ impl Controller {
             self.refuse_if_faulted()?;
         }
         if !self.links[c].alive {
-            return Err(HwError::disconnected("the light's controller is disconnected"));
+            return Err(HwError::disconnected(
+                "the light's controller is disconnected",
+            ));
         }
         if let Err(e) = self.links[c].drain() {
             return Err(self.link_err(e));
@@ -670,7 +715,10 @@ impl std::fmt::Debug for GrblPlotter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let c = self.inner.borrow();
         f.debug_struct("GrblPlotter")
-            .field("ports", &c.links.iter().map(|l| l.name.clone()).collect::<Vec<_>>())
+            .field(
+                "ports",
+                &c.links.iter().map(|l| l.name.clone()).collect::<Vec<_>>(),
+            )
             .field("homed", &c.homed)
             .finish()
     }
@@ -786,12 +834,10 @@ impl GrblPlotter {
     /// A handle to the LED on the controller named in
     /// [`GrblOptions::light`], sharing this plotter's link.
     pub fn light(&self) -> Result<GrblLight, HwError> {
-        let ch = self
-            .inner
-            .borrow()
-            .options
-            .light
-            .ok_or_else(|| HwError::config("no light channel is configured on the controllers"))?;
+        let ch =
+            self.inner.borrow().options.light.ok_or_else(|| {
+                HwError::config("no light channel is configured on the controllers")
+            })?;
         Ok(GrblLight {
             inner: Rc::clone(&self.inner),
             channel: ch,
@@ -800,7 +846,12 @@ impl GrblPlotter {
 
     /// Settings each controller reported at connect (`$$`).
     pub fn settings(&self) -> Vec<BTreeMap<u32, f64>> {
-        self.inner.borrow().links.iter().map(|l| l.settings.clone()).collect()
+        self.inner
+            .borrow()
+            .links
+            .iter()
+            .map(|l| l.settings.clone())
+            .collect()
     }
 
     /// Banner version and `[VER:]` text of each controller.
@@ -809,13 +860,25 @@ impl GrblPlotter {
             .borrow()
             .links
             .iter()
-            .map(|l| (l.banner.as_ref().map(|b| format!("{} {}", b.flavour, b.version)), l.version.clone()))
+            .map(|l| {
+                (
+                    l.banner
+                        .as_ref()
+                        .map(|b| format!("{} {}", b.flavour, b.version)),
+                    l.version.clone(),
+                )
+            })
             .collect()
     }
 
     /// `[MSG:...]` texts received so far, per controller.
     pub fn messages(&self) -> Vec<Vec<String>> {
-        self.inner.borrow().links.iter().map(|l| l.messages.clone()).collect()
+        self.inner
+            .borrow()
+            .links
+            .iter()
+            .map(|l| l.messages.clone())
+            .collect()
     }
 
     /// Whether the machine position is known.
@@ -864,7 +927,9 @@ pub struct GrblLight {
 
 impl std::fmt::Debug for GrblLight {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GrblLight").field("channel", &self.channel).finish()
+        f.debug_struct("GrblLight")
+            .field("channel", &self.channel)
+            .finish()
     }
 }
 

@@ -326,7 +326,11 @@ fn parse_banner(line: &str) -> Option<Banner> {
     if !help.starts_with('[') || !help.ends_with("for help]") {
         return None;
     }
-    if version.is_empty() || !version.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'.') {
+    if version.is_empty()
+        || !version
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'.')
+    {
         return None;
     }
     Some(Banner {
@@ -551,8 +555,14 @@ mod tests {
         assert_eq!(s.state, GrblState::Hold(0));
         assert_eq!(s.overrides, Some([100, 100, 100]));
         assert_eq!(s.accessories.as_deref(), Some("SF"));
-        assert_eq!(status("<Hold:1|MPos:0,0,0|FS:0,0>").state, GrblState::Hold(1));
-        assert_eq!(status("<Door:2|MPos:0,0,0|FS:0,0>").state, GrblState::Door(2));
+        assert_eq!(
+            status("<Hold:1|MPos:0,0,0|FS:0,0>").state,
+            GrblState::Hold(1)
+        );
+        assert_eq!(
+            status("<Door:2|MPos:0,0,0|FS:0,0>").state,
+            GrblState::Door(2)
+        );
         for (t, st) in [
             ("Alarm", GrblState::Alarm),
             ("Jog", GrblState::Jog),
@@ -560,7 +570,10 @@ mod tests {
             ("Check", GrblState::Check),
             ("Sleep", GrblState::Sleep),
         ] {
-            assert_eq!(status(&format!("<{t}|MPos:0.000,0.000,0.000|FS:0,0>")).state, st);
+            assert_eq!(
+                status(&format!("<{t}|MPos:0.000,0.000,0.000|FS:0,0>")).state,
+                st
+            );
         }
     }
 
@@ -603,13 +616,18 @@ mod tests {
         );
         assert_eq!(
             parse_line("[GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]"),
-            Ok(Reply::ParserState("G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0".into()))
+            Ok(Reply::ParserState(
+                "G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0".into()
+            ))
         );
         assert_eq!(
             parse_line("[VER:1.1h.20190830:]"),
             Ok(Reply::Version("1.1h.20190830:".into()))
         );
-        assert_eq!(parse_line("[OPT:V,15,128]"), Ok(Reply::Options("V,15,128".into())));
+        assert_eq!(
+            parse_line("[OPT:V,15,128]"),
+            Ok(Reply::Options("V,15,128".into()))
+        );
         assert_eq!(
             parse_line("[PRB:0.000,0.000,1.492:1]"),
             Ok(Reply::Feedback("PRB".into(), "0.000,0.000,1.492:1".into()))
@@ -621,9 +639,14 @@ mod tests {
                 value: "250.000".into()
             })
         );
-        assert_eq!(parse_line("$100=250.000").unwrap().setting_value(), Some((100, 250.0)));
         assert_eq!(
-            parse_line("$0=10 (step pulse, usec)").unwrap().setting_value(),
+            parse_line("$100=250.000").unwrap().setting_value(),
+            Some((100, 250.0))
+        );
+        assert_eq!(
+            parse_line("$0=10 (step pulse, usec)")
+                .unwrap()
+                .setting_value(),
             Some((0, 10.0))
         );
         assert!(parse_line("$=1").is_err());

@@ -2,7 +2,7 @@
 //! controller answers on the master side of a `libc::openpty` pair, and
 //! [`GrblPlotter::open`] opens the slave by its path like any tty.
 
-use std::os::fd::{FromRawFd, OwnedFd, AsRawFd};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -131,7 +131,9 @@ fn grbl_plotter_opens_a_pty_path_homes_moves_and_lights() {
     );
     p.home().unwrap();
     h.state().polls_per_move = 2;
-    let pos = p.move_to(&Target::both([12.0, 34.0], [56.0, 78.0])).unwrap();
+    let pos = p
+        .move_to(&Target::both([12.0, 34.0], [56.0, 78.0]))
+        .unwrap();
     assert_eq!(pos.camera_xy_mm, [12.0, 34.0]);
     assert_eq!(pos.light_xy_mm, [56.0, 78.0]);
     let mut light = p.light().unwrap();
@@ -158,9 +160,6 @@ fn closing_the_pty_master_is_a_disconnect() {
     stop.store(true, Ordering::SeqCst);
     j.join().unwrap();
     let e = p.move_to(&Target::camera([5.0, 5.0])).unwrap_err();
-    assert!(
-        e.kind() == ErrorKind::Disconnected,
-        "{e}"
-    );
+    assert!(e.kind() == ErrorKind::Disconnected, "{e}");
     assert!(p.move_to(&Target::camera([5.0, 5.0])).is_err());
 }

@@ -68,7 +68,12 @@ fn motion_lines(h: &FakeHandle) -> Vec<String> {
 }
 
 fn realtime(h: &FakeHandle) -> Vec<u8> {
-    h.state().realtime.iter().map(|r| r.0).filter(|b| *b != b'?').collect()
+    h.state()
+        .realtime
+        .iter()
+        .map(|r| r.0)
+        .filter(|b| *b != b'?')
+        .collect()
 }
 
 #[test]
@@ -126,7 +131,10 @@ fn settings_mismatch_is_a_config_error_listing_each_setting() {
     let e = connect_with(FakeFaults::default(), Some(profile.clone()), fast_options()).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Config);
     let m = e.message();
-    assert!(m.contains("$100 (x steps/mm) is 80, the rig profile expects 250"), "{m}");
+    assert!(
+        m.contains("$100 (x steps/mm) is 80, the rig profile expects 250"),
+        "{m}"
+    );
     assert!(m.contains("$133 (a max travel, mm) is missing"), "{m}");
     assert!(!m.contains("$130"), "{m}");
     // Within tolerance: accepted.
@@ -189,12 +197,17 @@ fn out_of_envelope_targets_are_refused_before_anything_is_written() {
 fn a_move_is_done_after_g4_p0_ok_and_idle() {
     let (mut p, h) = homed(FakeFaults::default());
     h.state().polls_per_move = 4;
-    let pos = p.move_to(&Target::both([10.0, 20.0], [30.5, 40.25])).unwrap();
+    let pos = p
+        .move_to(&Target::both([10.0, 20.0], [30.5, 40.25]))
+        .unwrap();
     assert_eq!(pos.camera_xy_mm, [10.0, 20.0]);
     assert_eq!(pos.light_xy_mm, [30.5, 40.25]);
     let st = h.state();
     let n = st.lines.len();
-    assert_eq!(st.lines[n - 2], "G21 G90 G53 G0 X10.000 Y20.000 A30.500 B40.250");
+    assert_eq!(
+        st.lines[n - 2],
+        "G21 G90 G53 G0 X10.000 Y20.000 A30.500 B40.250"
+    );
     assert_eq!(st.lines[n - 1], "G4 P0");
     assert_eq!(st.pos, vec![10.0, 20.0, 0.0, 30.5, 40.25]);
     assert_eq!(st.state, "Idle");
@@ -203,7 +216,8 @@ fn a_move_is_done_after_g4_p0_ok_and_idle() {
     assert!(s.homed && s.fault.is_none());
     assert_eq!(s.last_acknowledged[0].as_deref(), Some("G4 P0"));
     // Feed moves use G1 with F.
-    p.move_to(&Target::camera([1.0, 2.0]).with_feed(600.0)).unwrap();
+    p.move_to(&Target::camera([1.0, 2.0]).with_feed(600.0))
+        .unwrap();
     assert!(motion_lines(&h)
         .last()
         .unwrap()
@@ -237,7 +251,11 @@ fn error_mid_move_stops_locks_and_unlocks_with_clear() {
     p.move_to(&Target::camera([5.0, 5.0])).unwrap();
     let e = p.move_to(&Target::camera([6.0, 6.0])).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Protocol);
-    assert!(e.message().contains("error:33 (Invalid gcode ID:33: Motion command target is invalid.)"), "{e}");
+    assert!(
+        e.message()
+            .contains("error:33 (Invalid gcode ID:33: Motion command target is invalid.)"),
+        "{e}"
+    );
     // Stopped: feed hold then soft reset.
     assert_eq!(realtime(&h), vec![b'!', 0x18]);
     let n = motion_lines(&h).len();
@@ -264,10 +282,16 @@ fn hard_limit_alarm_mid_move_needs_rehoming() {
     assert!(e.message().contains("home the machine"), "{e}");
     assert!(!p.is_homed());
     let n = motion_lines(&h).len();
-    assert_eq!(p.move_to(&Target::camera([1.0, 1.0])).unwrap_err().kind(), ErrorKind::Alarm);
+    assert_eq!(
+        p.move_to(&Target::camera([1.0, 1.0])).unwrap_err().kind(),
+        ErrorKind::Alarm
+    );
     let e = p.clear_alarm().unwrap_err();
     assert_eq!(e.kind(), ErrorKind::NotHomed);
-    assert!(!h.state().lines.iter().any(|l| l == "$X"), "no unlock of a lost position");
+    assert!(
+        !h.state().lines.iter().any(|l| l == "$X"),
+        "no unlock of a lost position"
+    );
     assert_eq!(motion_lines(&h).len(), n);
     p.home().unwrap();
     p.move_to(&Target::camera([1.0, 1.0])).unwrap();
@@ -317,7 +341,10 @@ fn banner_between_moves_is_caught_before_the_next_line() {
     let e = p.move_to(&Target::camera([1.0, 1.0])).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Reset);
     assert_eq!(motion_lines(&h).len(), n);
-    assert_eq!(p.move_to(&Target::camera([1.0, 1.0])).unwrap_err().kind(), ErrorKind::Reset);
+    assert_eq!(
+        p.move_to(&Target::camera([1.0, 1.0])).unwrap_err().kind(),
+        ErrorKind::Reset
+    );
 }
 
 #[test]
@@ -329,8 +356,14 @@ fn vanished_port_is_disconnected_with_the_last_acknowledged_line() {
     });
     let e = p.move_to(&Target::camera([5.0, 5.0])).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Disconnected);
-    assert!(e.message().contains("last acknowledged line: \"$H\""), "{e}");
-    assert_eq!(p.move_to(&Target::camera([5.0, 5.0])).unwrap_err().kind(), ErrorKind::Disconnected);
+    assert!(
+        e.message().contains("last acknowledged line: \"$H\""),
+        "{e}"
+    );
+    assert_eq!(
+        p.move_to(&Target::camera([5.0, 5.0])).unwrap_err().kind(),
+        ErrorKind::Disconnected
+    );
     assert_eq!(p.home().unwrap_err().kind(), ErrorKind::Disconnected);
     assert_eq!(p.clear_alarm().unwrap_err().kind(), ErrorKind::Disconnected);
     assert!(p.status().is_err());
@@ -408,7 +441,10 @@ fn light_duty_maps_to_spindle_pwm() {
     assert_eq!(h.state().spindle, 0.0);
     let n = h.state().lines.len();
     for d in [-0.1, 1.01, f64::NAN] {
-        assert_eq!(light.set_duty(d).unwrap_err().kind(), ErrorKind::OutOfLimits);
+        assert_eq!(
+            light.set_duty(d).unwrap_err().kind(),
+            ErrorKind::OutOfLimits
+        );
     }
     assert_eq!(h.state().lines.len(), n);
 }
@@ -425,7 +461,10 @@ fn interrupt_flag_aborts_a_move_with_a_safe_stop() {
     assert_eq!(e.kind(), ErrorKind::Interrupted);
     assert!(realtime(&h).ends_with(&[b'!', 0x18]));
     flag.store(false, Ordering::SeqCst);
-    assert_eq!(p.move_to(&Target::camera([5.0, 5.0])).unwrap_err().kind(), ErrorKind::Interrupted);
+    assert_eq!(
+        p.move_to(&Target::camera([5.0, 5.0])).unwrap_err().kind(),
+        ErrorKind::Interrupted
+    );
     p.clear_alarm().unwrap();
     p.move_to(&Target::camera([5.0, 5.0])).unwrap();
 }
@@ -442,7 +481,9 @@ fn two_controllers_each_get_their_carriage_on_x_y() {
     )
     .unwrap();
     p.home().unwrap();
-    let pos = p.move_to(&Target::both([10.0, 20.0], [30.0, 40.0])).unwrap();
+    let pos = p
+        .move_to(&Target::both([10.0, 20.0], [30.0, 40.0]))
+        .unwrap();
     assert_eq!(pos.camera_xy_mm, [10.0, 20.0]);
     assert_eq!(pos.light_xy_mm, [30.0, 40.0]);
     assert_eq!(h0.state().pos, vec![10.0, 20.0, 0.0]);
@@ -451,23 +492,39 @@ fn two_controllers_each_get_their_carriage_on_x_y() {
     let n0 = h0.state().lines.len();
     p.move_to(&Target::light([1.0, 2.0])).unwrap();
     assert_eq!(h0.state().lines.len(), n0);
-    assert_eq!(motion_lines(&h1).last().unwrap(), "G21 G90 G53 G0 X1.000 Y2.000");
+    assert_eq!(
+        motion_lines(&h1).last().unwrap(),
+        "G21 G90 G53 G0 X1.000 Y2.000"
+    );
 }
 
 #[test]
 fn axis_map_is_validated() {
     assert!(AxisMap::single_controller().validate(1).is_ok());
-    assert_eq!(AxisMap::two_controllers().validate(1).unwrap_err().kind(), ErrorKind::Config);
+    assert_eq!(
+        AxisMap::two_controllers().validate(1).unwrap_err().kind(),
+        ErrorKind::Config
+    );
     let mut m = AxisMap::single_controller();
     m.axes[2] = AxisRef::grbl(0, 'x').unwrap();
-    assert!(m.validate(1).unwrap_err().message().contains("both use axis X"));
+    assert!(m
+        .validate(1)
+        .unwrap_err()
+        .message()
+        .contains("both use axis X"));
     assert!(AxisRef::grbl(0, 'Q').is_err());
     assert_eq!(AxisRef::grbl(1, 'b').unwrap().mpos_index, 4);
 }
 
 #[test]
 fn open_refuses_polling_faster_than_5_hz() {
-    let e = GrblPlotter::open(&[], AxisMap::single_controller(), envelope(), fast_options()).unwrap_err();
+    let e = GrblPlotter::open(
+        &[],
+        AxisMap::single_controller(),
+        envelope(),
+        fast_options(),
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Config);
     assert!(e.message().contains("5 Hz"), "{e}");
 }
@@ -518,7 +575,14 @@ fn interpreter_tracks_relative_moves() {
     ];
     assert_eq!(
         targets_of(&lines, "XY"),
-        vec![('X', 10.0), ('Y', 5.0), ('X', 12.5), ('X', 11.5), ('Y', 6.0), ('X', 3.0)]
+        vec![
+            ('X', 10.0),
+            ('Y', 5.0),
+            ('X', 12.5),
+            ('X', 11.5),
+            ('Y', 6.0),
+            ('X', 3.0)
+        ]
     );
 }
 

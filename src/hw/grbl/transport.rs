@@ -74,10 +74,7 @@ impl SerialTransport {
     }
 
     fn lost(&self, e: impl std::fmt::Display) -> HwError {
-        HwError::disconnected(format!(
-            "serial port {} vanished or failed: {e}",
-            self.path
-        ))
+        HwError::disconnected(format!("serial port {} vanished or failed: {e}", self.path))
     }
 }
 

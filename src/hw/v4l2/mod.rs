@@ -58,7 +58,12 @@ impl Default for V4l2Options {
         V4l2Options {
             width: 640,
             height: 480,
-            formats: vec![PixelFormat::Y16, PixelFormat::Grey, PixelFormat::Yuyv, PixelFormat::Mjpg],
+            formats: vec![
+                PixelFormat::Y16,
+                PixelFormat::Grey,
+                PixelFormat::Yuyv,
+                PixelFormat::Mjpg,
+            ],
             buffer_count: 4,
             exposure_s: 0.01,
             gain: None,
@@ -140,7 +145,9 @@ impl V4l2Camera {
     /// Open `path`, negotiate the format, set manual exposure and gain.
     pub fn open(path: &str, options: V4l2Options) -> Result<V4l2Camera, HwError> {
         let dev = Device::with_path(path).map_err(|e| io_err(path, "cannot open", e))?;
-        let caps = dev.query_caps().map_err(|e| io_err(path, "query capabilities", e))?;
+        let caps = dev
+            .query_caps()
+            .map_err(|e| io_err(path, "query capabilities", e))?;
         use v4l::capability::Flags as C;
         if !caps.capabilities.contains(C::VIDEO_CAPTURE | C::STREAMING) {
             return Err(HwError::new(
@@ -159,13 +166,20 @@ impl V4l2Camera {
                 ErrorKind::Unsupported,
                 format!(
                     "camera {path} offers {:?}, none of the requested {:?}",
-                    offered.iter().map(|c| String::from_utf8_lossy(c).into_owned()).collect::<Vec<_>>(),
+                    offered
+                        .iter()
+                        .map(|c| String::from_utf8_lossy(c).into_owned())
+                        .collect::<Vec<_>>(),
                     options.formats
                 ),
             )
         })?;
         let got = dev
-            .set_format(&Format::new(options.width, options.height, FourCC::new(&want.fourcc())))
+            .set_format(&Format::new(
+                options.width,
+                options.height,
+                FourCC::new(&want.fourcc()),
+            ))
             .map_err(|e| io_err(path, "set format", e))?;
         // Read back what the driver chose.
         let got_format = PixelFormat::from_fourcc(got.fourcc.repr).ok_or_else(|| {
@@ -185,7 +199,9 @@ impl V4l2Camera {
             transfer: options.transfer.unwrap_or(got_format.default_transfer()),
             black_level_dn: options.black_level_dn,
         };
-        let controls = dev.query_controls().map_err(|e| io_err(path, "list controls", e))?;
+        let controls = dev
+            .query_controls()
+            .map_err(|e| io_err(path, "list controls", e))?;
         let has = |id: u32| controls.iter().any(|c| c.id == id);
         if has(CID_EXPOSURE_AUTO) {
             dev.set_control(Control {
@@ -201,7 +217,9 @@ impl V4l2Camera {
             })
             .map_err(|e| io_err(path, "switch gain to manual", e))?;
         }
-        let gain_id = [CID_ANALOGUE_GAIN, CID_GAIN].into_iter().find(|id| has(*id));
+        let gain_id = [CID_ANALOGUE_GAIN, CID_GAIN]
+            .into_iter()
+            .find(|id| has(*id));
         let mut cam = V4l2Camera {
             path: path.to_string(),
             dev,
@@ -246,7 +264,10 @@ impl V4l2Camera {
             if v < lo || v > hi {
                 return Err(HwError::new(
                     ErrorKind::OutOfLimits,
-                    format!("camera {}: {what} {v} is outside the device range [{lo}, {hi}]", self.path),
+                    format!(
+                        "camera {}: {what} {v} is outside the device range [{lo}, {hi}]",
+                        self.path
+                    ),
                 ));
             }
         }
@@ -273,12 +294,16 @@ impl Camera for V4l2Camera {
         }
         let t_call = monotonic_now_s();
         if self.stream.is_none() {
-            let mut s = MmapStream::with_buffers(&self.dev, Type::VideoCapture, self.options.buffer_count)
-                .map_err(|e| io_err(&self.path, "allocate MMAP buffers", e))?;
+            let mut s =
+                MmapStream::with_buffers(&self.dev, Type::VideoCapture, self.options.buffer_count)
+                    .map_err(|e| io_err(&self.path, "allocate MMAP buffers", e))?;
             s.set_timeout(self.options.frame_timeout);
             self.stream = Some(s);
         }
-        let stream = self.stream.as_mut().ok_or_else(|| HwError::config("no stream"))?;
+        let stream = self
+            .stream
+            .as_mut()
+            .ok_or_else(|| HwError::config("no stream"))?;
         let mut avg = FrameAverager::new();
         // Without usable time stamps drop as many buffers as can be queued.
         let mut blind_drops = self.options.buffer_count as usize + 1;
@@ -292,7 +317,8 @@ impl Camera for V4l2Camera {
                     self.path
                 )));
             }
-            let (buf, meta) = CaptureStream::next(stream).map_err(|e| io_err(&self.path, "dequeue a buffer", e))?;
+            let (buf, meta) = CaptureStream::next(stream)
+                .map_err(|e| io_err(&self.path, "dequeue a buffer", e))?;
             let flags: u32 = meta.flags.into();
             if meta.flags.contains(BufFlags::ERROR) {
                 continue;
@@ -331,7 +357,11 @@ impl Camera for V4l2Camera {
                 format!("exposure {exposure_s} s must be finite and > 0"),
             ));
         }
-        let got = self.set_int(CID_EXPOSURE_ABSOLUTE, exposure_units(exposure_s).max(1), "exposure (100 us units)")?;
+        let got = self.set_int(
+            CID_EXPOSURE_ABSOLUTE,
+            exposure_units(exposure_s).max(1),
+            "exposure (100 us units)",
+        )?;
         self.exposure_s = got as f64 * 100e-6;
         Ok(())
     }
@@ -360,7 +390,10 @@ mod tests {
     fn format_choice_follows_preference() {
         let offered = [*b"YUYV", *b"MJPG"];
         assert_eq!(
-            choose_format(&[PixelFormat::Y16, PixelFormat::Mjpg, PixelFormat::Yuyv], &offered),
+            choose_format(
+                &[PixelFormat::Y16, PixelFormat::Mjpg, PixelFormat::Yuyv],
+                &offered
+            ),
             Some(PixelFormat::Mjpg)
         );
         assert_eq!(choose_format(&[PixelFormat::Grey], &offered), None);
