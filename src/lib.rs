@@ -8,6 +8,7 @@
 pub mod calibrate;
 pub mod cli;
 pub mod geometry;
+pub mod hw;
 pub mod io;
 pub mod math;
 pub mod optics;
