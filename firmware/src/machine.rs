@@ -512,6 +512,17 @@ where
         }
     }
 
+    /// Only the motion part of [`Firmware::tick`]: issue the steps due up
+    /// to `now_us` and watch the limit switches. A board may call this from
+    /// a fast timer interrupt and `tick` from its main loop (both need the
+    /// same `&mut`, so share the firmware through a critical-section mutex).
+    pub fn step_until(&mut self, now_us: u64) {
+        self.now_us = self.now_us.max(now_us);
+        let now = self.now_us;
+        self.run_motion(now);
+        self.check_limits_idle();
+    }
+
     // ------------------------------------------------------------- output
 
     fn out_line(&mut self, s: &str) {
