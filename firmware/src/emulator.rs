@@ -174,6 +174,9 @@ pub enum EmulatorError {
 struct Shared {
     snapshot: Mutex<Snapshot>,
     injected: Mutex<Vec<Fault>>,
+    /// Set after a push to `injected`; checked before every received byte,
+    /// so a fault injected before the host writes applies to those bytes.
+    has_injected: AtomicBool,
     stop: AtomicBool,
 }
 
@@ -310,6 +313,7 @@ impl Emulator {
         let shared = Arc::new(Shared {
             snapshot: Mutex::new(snapshot_of(&fw, &rig, 0, 0, 0.0, true)),
             injected: Mutex::new(Vec::new()),
+            has_injected: AtomicBool::new(false),
             stop: AtomicBool::new(false),
         });
         let runner = Runner {
@@ -330,6 +334,7 @@ impl Emulator {
             rx_backlog: Vec::new(),
             stalled_until: None,
             limit_release: Vec::new(),
+            sim_us: 0.0,
         };
         let thread = std::thread::Builder::new()
             .name("nbuv-emulator".into())
@@ -419,6 +424,7 @@ impl EmulatorHandle {
         }
         if let Ok(mut v) = self.shared.injected.lock() {
             v.push(f);
+            self.shared.has_injected.store(true, Ordering::SeqCst);
         }
     }
     /// Stop the thread, close the pty and remove the symlink.
@@ -481,6 +487,7 @@ struct Runner {
     rx_backlog: Vec<u8>,
     stalled_until: Option<Instant>,
     limit_release: Vec<(usize, Instant)>,
+    sim_us: f64,
 }
 
 /// Cap on output kept for a host that does not read, bytes.
@@ -488,14 +495,10 @@ const TX_BACKLOG_MAX: usize = 1 << 16;
 
 impl Runner {
     fn run(mut self) {
-        let mut sim_us: f64 = 0.0;
         let mut last = Instant::now();
         self.fw.tick(0);
         while !self.shared.stop.load(Ordering::Relaxed) && self.master.is_some() {
-            if let Ok(mut v) = self.shared.injected.lock() {
-                let now = Instant::now();
-                self.faults.extend(v.drain(..).map(|f| (f, now)));
-            }
+            self.take_injected();
             let now = Instant::now();
             if let Some(until) = self.stalled_until {
                 if now < until {
@@ -505,7 +508,7 @@ impl Runner {
                 }
                 self.stalled_until = None;
             }
-            sim_us += (now - last).as_secs_f64() * 1e6 * self.time_scale;
+            self.sim_us += (now - last).as_secs_f64() * 1e6 * self.time_scale;
             last = now;
             self.timed_faults(now);
             // Bytes held back by a stall first, then fresh ones.
@@ -520,24 +523,35 @@ impl Runner {
                     }
                 }
             }
-            self.feed(&input, sim_us as u64);
+            self.feed(&input, self.sim_us as u64);
             if self.master.is_none() {
                 break;
             }
             if self.stalled_until.is_some() {
                 continue;
             }
-            self.fw.tick(sim_us as u64);
+            self.fw.tick(self.sim_us as u64);
             self.flush_tx();
-            self.publish(sim_us, true);
             self.wait_input(Duration::from_millis(1));
         }
-        self.publish(sim_us, false);
+        self.publish(false);
         self.master = None;
         self.slave = None;
     }
 
-    fn publish(&self, sim_us: f64, connected: bool) {
+    /// Update the snapshot. Called before any output reaches the host, so
+    /// a host that has read a reply sees a snapshot at least that recent.
+    fn take_injected(&mut self) {
+        if self.shared.has_injected.swap(false, Ordering::SeqCst) {
+            if let Ok(mut v) = self.shared.injected.lock() {
+                let now = Instant::now();
+                self.faults.extend(v.drain(..).map(|f| (f, now)));
+            }
+        }
+    }
+
+    fn publish(&self, connected: bool) {
+        let sim_us = self.sim_us;
         let s = snapshot_of(
             &self.fw,
             &self.rig,
@@ -635,6 +649,7 @@ impl Runner {
         while i < input.len() {
             let raw = input[i];
             i += 1;
+            self.take_injected();
             let (drop, garble) = self.byte_fault(self.bytes);
             self.bytes += 1;
             if drop {
@@ -686,6 +701,7 @@ impl Runner {
     }
 
     fn flush_tx(&mut self) {
+        self.publish(true);
         let mut buf = [0u8; 256];
         loop {
             let n = self.fw.drain_tx(&mut buf);

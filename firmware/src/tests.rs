@@ -905,3 +905,23 @@ fn check_mode_parses_without_moving() {
     b.send("\x18");
     assert_eq!(b.out(), format!("ok\r\n{BANNER_TEXT}{UNLOCK}"));
 }
+
+#[test]
+fn offsets_startup_lines_and_help_texts() {
+    let mut b = Bench::free();
+    b.out();
+    let z = "0.000,0.000,0.000,0.000,0.000";
+    let mut want = String::new();
+    for n in [
+        "G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92",
+    ] {
+        want.push_str(&format!("[{n}:{z}]\r\n"));
+    }
+    want.push_str(&format!("[TLO:0.000]\r\n[PRB:{z}:0]\r\nok\r\n"));
+    assert_eq!(b.cmd("$#", 0.1), want);
+    assert_eq!(b.cmd("$N", 0.1), "$N0=\r\n$N1=\r\nok\r\n");
+    assert_eq!(
+        b.cmd("$", 0.1),
+        "[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]\r\nok\r\n"
+    );
+}
