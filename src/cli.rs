@@ -58,7 +58,7 @@ pub struct EmulateArgs {
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
     /// Scene file (TOML); see README.md for the format.
-    #[arg(long, default_value = "rig.toml")]
+    #[arg(long, default_value = "scenes/tank-v0.toml")]
     pub scene: PathBuf,
     /// Output folder (created if needed).
     #[arg(long, default_value = "out/render")]

@@ -7,11 +7,13 @@
 
 pub mod calibrate;
 pub mod cli;
+pub mod config;
 pub mod geometry;
 pub mod hw;
 pub mod io;
 pub mod math;
 pub mod optics;
 pub mod render;
+pub mod rig;
 pub mod scene_file;
 pub mod scenes;

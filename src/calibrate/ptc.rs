@@ -20,12 +20,24 @@ use serde::{Deserialize, Serialize};
 use super::linalg::weighted_lstsq;
 use super::{CalibrationError, Estimate};
 
-/// Two frames of the same scene at the same exposure, raw DN.
+/// Two frames of the same scene at the same exposure, DN (raw, or with a
+/// black level already subtracted: the fit then reports what is left of it).
 #[derive(Debug, Clone)]
 pub struct FramePair {
     pub width: usize,
-    pub a: Vec<u16>,
-    pub b: Vec<u16>,
+    pub a: Vec<f32>,
+    pub b: Vec<f32>,
+}
+
+impl FramePair {
+    /// A pair of raw 16-bit frames.
+    pub fn from_raw(width: usize, a: &[u16], b: &[u16]) -> Self {
+        FramePair {
+            width,
+            a: a.iter().map(|&v| v as f32).collect(),
+            b: b.iter().map(|&v| v as f32).collect(),
+        }
+    }
 }
 
 /// How the photon transfer curve is measured.
@@ -33,8 +45,9 @@ pub struct FramePair {
 pub struct PtcOptions {
     /// Tile side, pixels. Default 16.
     pub tile: usize,
-    /// ADC maximum, DN (tiles touching it are saturated). Default 65535.
-    pub max_dn: u16,
+    /// Values at or above this are saturated (tiles touching it are left
+    /// out), DN. Default 65535.
+    pub max_dn: f64,
     /// Points above this fraction of the PTC peak's signal are left out of
     /// the line fit (the curve bends before it breaks). Default 0.7.
     pub linear_fraction: f64,
@@ -44,7 +57,7 @@ impl Default for PtcOptions {
     fn default() -> Self {
         PtcOptions {
             tile: 16,
-            max_dn: u16::MAX,
+            max_dn: 65535.0,
             linear_fraction: 0.7,
         }
     }
@@ -109,7 +122,7 @@ fn tile_stats(p: &FramePair, black: f64, opts: &PtcOptions) -> Vec<PtcPoint> {
                 for i in tx..tx + t {
                     let k = j * p.width + i;
                     let (a, b) = (p.a[k], p.b[k]);
-                    saturated |= a >= opts.max_dn || b >= opts.max_dn;
+                    saturated |= a as f64 >= opts.max_dn || b as f64 >= opts.max_dn;
                     sum += a as f64 + b as f64;
                     let d = a as f64 - b as f64;
                     dsum += d;
@@ -162,10 +175,16 @@ pub fn photon_transfer(
         }
     }
     let black = s / n as f64;
+    // A black level too low clips the read noise: values pile up at the
+    // smallest code.
+    let lowest = darks
+        .iter()
+        .flat_map(|p| p.a.iter().chain(&p.b))
+        .fold(f32::INFINITY, |m, &v| m.min(v));
     let zeros = darks
         .iter()
         .flat_map(|p| p.a.iter().chain(&p.b))
-        .filter(|&&v| v == 0)
+        .filter(|&&v| v <= lowest)
         .count();
     let black_sd = ((s2 / n as f64 - black * black).max(0.0)).sqrt();
     // Read noise: dark temporal variance, all tiles pooled.
@@ -193,7 +212,7 @@ pub fn photon_transfer(
     let mut warnings = Vec::new();
     if zeros as f64 > 0.001 * n as f64 {
         warnings.push(format!(
-            "{:.1}% of the dark pixels read 0 DN: the black level clips the read noise, so \
+            "{:.1}% of the dark pixels read the lowest code: the black level clips the read noise, so \
              black level and read noise are biased; raise the camera's black level (offset)",
             100.0 * zeros as f64 / n as f64
         ));
@@ -317,8 +336,8 @@ mod tests {
     fn pair(s: &Sensor, clean: &[f64], w: usize, seed: u64) -> FramePair {
         FramePair {
             width: w,
-            a: s.expose(clean, w, seed).dn,
-            b: s.expose(clean, w, seed + 1).dn,
+            a: s.expose(clean, w, seed).dn.iter().map(|&v| v as f32).collect(),
+            b: s.expose(clean, w, seed + 1).dn.iter().map(|&v| v as f32).collect(),
         }
     }
 

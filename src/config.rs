@@ -1,0 +1,748 @@
+//! `rig.toml`: what the rig is. Raw serde structs (unknown fields refused)
+//! are checked into a [`RigConfig`]; every error names the file and the
+//! field. Relative paths are resolved against the file's folder.
+//!
+//! The file describes the plotter (backend `sim` or `grbl`, ports, axis
+//! wiring, travel envelope), how carriage positions map to world poses,
+//! the camera (backend `sim` or `v4l2`, intrinsics, exposure), the LED,
+//! the calibration files and the white-sheet states, and the simulated
+//! rig's true medium and sensor (`[sim]`). See the commented `rig.toml`.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::calibrate::medium::Sheet;
+use crate::geometry::{Intrinsics, SpotLight};
+use crate::hw::envelope::Envelope;
+use crate::hw::sim::SimRigGeometry;
+use crate::math::Vec3;
+use crate::optics::{Medium, Sensor};
+
+/// A `rig.toml` that could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: field `{field}`: {message}")]
+    Field {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
+}
+
+// ---------------------------------------------------------------- raw ----
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRig {
+    rig: RawMeta,
+    plotter: RawPlotter,
+    geometry: RawGeometry,
+    camera: RawCamera,
+    light: RawLight,
+    #[serde(default)]
+    calibration: RawCalibration,
+    sim: Option<RawSim>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMeta {
+    name: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlotter {
+    backend: String,
+    #[serde(default)]
+    ports: Vec<String>,
+    #[serde(default = "default_baud")]
+    baud: u32,
+    /// "single" (one board: X Y camera, A B light) or "two" (two boards).
+    #[serde(default = "default_wiring")]
+    wiring: String,
+    #[serde(default = "default_feed")]
+    feed_mm_per_min: f64,
+    #[serde(default = "default_true")]
+    check_settings: bool,
+    #[serde(default)]
+    settle_s: f64,
+    envelope: RawEnvelope,
+    #[serde(default = "default_time_scale")]
+    sim_time_scale: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEnvelope {
+    camera_x_mm: [f64; 2],
+    camera_y_mm: [f64; 2],
+    light_x_mm: [f64; 2],
+    light_y_mm: [f64; 2],
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGeometry {
+    camera_origin_m: [f64; 3],
+    light_origin_m: [f64; 3],
+    #[serde(default = "down")]
+    camera_direction: [f64; 3],
+    #[serde(default = "north")]
+    camera_up: [f64; 3],
+    #[serde(default = "down")]
+    light_direction: [f64; 3],
+    light_half_angle_deg: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    backend: String,
+    device: Option<String>,
+    pixel_format: Option<String>,
+    intrinsics: Option<String>,
+    width: Option<u32>,
+    height: Option<u32>,
+    hfov_deg: Option<f64>,
+    exposure_s: f64,
+    #[serde(default = "one")]
+    gain: f64,
+    #[serde(default = "one_u")]
+    frames_averaged: usize,
+    #[serde(default = "default_stale")]
+    drop_stale_frames: usize,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLight {
+    #[serde(default = "one")]
+    duty: f64,
+    s_max: Option<f64>,
+    #[serde(default)]
+    controller: usize,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCalibration {
+    sensor: Option<String>,
+    medium: Option<String>,
+    sheet: Option<RawSheet>,
+    #[serde(default)]
+    ptc_exposures_s: Vec<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSheet {
+    center_m: [f64; 3],
+    half_size_m: [f64; 2],
+    albedo: f64,
+    #[serde(default = "one_u")]
+    frames_averaged: usize,
+    states: Vec<RawState>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawState {
+    camera_mm: [f64; 2],
+    light_mm: [f64; 2],
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSim {
+    scene: String,
+    beta_per_m: f64,
+    g: f64,
+    #[serde(default = "one")]
+    omega: f64,
+    c0: f64,
+    #[serde(default)]
+    sensor: Sensor,
+    #[serde(default = "one_u64")]
+    seed: u64,
+}
+
+fn default_baud() -> u32 {
+    115_200
+}
+fn default_wiring() -> String {
+    "single".into()
+}
+fn default_feed() -> f64 {
+    3000.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_time_scale() -> f64 {
+    20.0
+}
+fn down() -> [f64; 3] {
+    [0.0, 0.0, -1.0]
+}
+fn north() -> [f64; 3] {
+    [0.0, 1.0, 0.0]
+}
+fn one() -> f64 {
+    1.0
+}
+fn one_u() -> usize {
+    1
+}
+fn one_u64() -> u64 {
+    1
+}
+fn default_stale() -> usize {
+    2
+}
+
+// ---------------------------------------------------------- validated ----
+
+/// Which plotter backend drives the carriages.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlotterBackend {
+    /// The firmware emulator behind a pseudo-terminal (the real GRBL
+    /// backend talks to it), `time_scale` emulated seconds per second.
+    Sim { time_scale: f64 },
+    /// Real GRBL / grblHAL boards on serial ports.
+    Grbl { ports: Vec<String>, baud: u32 },
+}
+
+/// How the carriages are wired to controllers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wiring {
+    /// One board: camera on X Y, light on A B.
+    Single,
+    /// Two stock 3-axis boards: camera on X Y of the first, light on X Y
+    /// of the second.
+    Two,
+}
+
+/// The plotter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotterConfig {
+    pub backend: PlotterBackend,
+    pub wiring: Wiring,
+    /// Travel envelope, machine coordinates (GRBL MPos), mm.
+    pub envelope: Envelope,
+    /// Feed of every move, mm/min.
+    pub feed_mm_per_min: f64,
+    /// Compare the boards' `$$` with the firmware profile after connecting.
+    pub check_settings: bool,
+    /// Wait after a move before capturing, s.
+    pub settle_s: f64,
+}
+
+/// Which camera captures frames.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraBackend {
+    /// Renders the scene at the reported carriage positions.
+    Sim,
+    /// A V4L2 device (cargo feature `v4l2`).
+    V4l2 {
+        device: String,
+        pixel_format: Option<String>,
+    },
+}
+
+/// The camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    pub backend: CameraBackend,
+    pub intrinsics: Intrinsics,
+    /// Exposure time, s.
+    pub exposure_s: f64,
+    /// Analogue gain (1 = the sensor's base gain).
+    pub gain: f64,
+    /// Frames averaged per capture.
+    pub frames_averaged: usize,
+    /// Frames dropped after a move (stale buffers).
+    pub drop_stale_frames: usize,
+}
+
+/// The LED.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LightConfig {
+    /// Duty used for captures, 0..=1.
+    pub duty: f64,
+    /// `S` value of full duty (`None`: the controller's `$30`).
+    pub s_max: Option<f64>,
+    /// Controller whose PWM drives the LED.
+    pub controller: usize,
+}
+
+/// One white-sheet calibration state: carriage positions, mm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SheetState {
+    pub camera_mm: [f64; 2],
+    pub light_mm: [f64; 2],
+}
+
+/// The white sheet and where to look at it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SheetConfig {
+    pub sheet: Sheet,
+    pub states: Vec<SheetState>,
+    pub frames_averaged: usize,
+}
+
+/// Calibration files and procedures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationConfig {
+    /// Sensor calibration (photon transfer), read and written.
+    pub sensor: PathBuf,
+    /// Medium calibration (white sheet), read and written.
+    pub medium: PathBuf,
+    pub sheet: Option<SheetConfig>,
+    /// Exposure ladder of the photon transfer curve, s.
+    pub ptc_exposures_s: Vec<f64>,
+}
+
+/// The truth of the simulated rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// Built-in scene in the tank (`hills`, `cube`, `tank`).
+    pub scene: String,
+    pub medium: Medium,
+    /// True LED intensity at full duty and the configured exposure,
+    /// e- m^2/sr (see [`SpotLight::c0`]).
+    pub c0: f64,
+    pub sensor: Sensor,
+    pub seed: u64,
+}
+
+/// A validated `rig.toml`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigConfig {
+    /// The file it came from.
+    pub path: PathBuf,
+    pub name: String,
+    pub plotter: PlotterConfig,
+    pub camera: CameraConfig,
+    pub light: LightConfig,
+    /// Carriage positions to world poses.
+    pub geometry: SimRigGeometry,
+    pub calibration: CalibrationConfig,
+    pub sim: Option<SimConfig>,
+}
+
+impl RigConfig {
+    /// Read and check `path`.
+    pub fn load(path: impl AsRef<Path>) -> Result<RigConfig, ConfigError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Check the text of a rig file; `path` names it in errors and anchors
+    /// relative paths.
+    pub fn parse(text: &str, path: &Path) -> Result<RigConfig, ConfigError> {
+        let raw: RawRig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        let resolve = |p: &str| -> PathBuf {
+            let p = PathBuf::from(p);
+            if p.is_absolute() {
+                p
+            } else {
+                base.join(p)
+            }
+        };
+        let field = |f: &str, m: String| ConfigError::Field {
+            path: path.to_path_buf(),
+            field: f.to_string(),
+            message: m,
+        };
+        let finite_pos = |f: &str, v: f64| -> Result<f64, ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(field(f, format!("must be a positive number, got {v}")))
+            }
+        };
+
+        // plotter
+        let p = &raw.plotter;
+        let backend = match p.backend.as_str() {
+            "sim" => PlotterBackend::Sim {
+                time_scale: finite_pos("plotter.sim_time_scale", p.sim_time_scale)?,
+            },
+            "grbl" => {
+                if p.ports.is_empty() {
+                    return Err(field(
+                        "plotter.ports",
+                        "the grbl backend needs the serial port(s), e.g. [\"/dev/ttyUSB0\"]".into(),
+                    ));
+                }
+                PlotterBackend::Grbl {
+                    ports: p.ports.clone(),
+                    baud: p.baud,
+                }
+            }
+            other => {
+                return Err(field(
+                    "plotter.backend",
+                    format!("unknown backend {other:?}: use \"sim\" or \"grbl\""),
+                ))
+            }
+        };
+        let wiring = match p.wiring.as_str() {
+            "single" => Wiring::Single,
+            "two" => Wiring::Two,
+            other => {
+                return Err(field(
+                    "plotter.wiring",
+                    format!("unknown wiring {other:?}: use \"single\" (X Y A B on one board) or \"two\" (two boards)"),
+                ))
+            }
+        };
+        if let PlotterBackend::Grbl { ports, .. } = &backend {
+            let want = if wiring == Wiring::Single { 1 } else { 2 };
+            if ports.len() != want {
+                return Err(field(
+                    "plotter.ports",
+                    format!(
+                        "wiring {:?} needs {want} port(s), {} given",
+                        p.wiring,
+                        ports.len()
+                    ),
+                ));
+            }
+        }
+        let e = &p.envelope;
+        let envelope = Envelope::new(
+            [
+                e.camera_x_mm[0],
+                e.camera_y_mm[0],
+                e.light_x_mm[0],
+                e.light_y_mm[0],
+            ],
+            [
+                e.camera_x_mm[1],
+                e.camera_y_mm[1],
+                e.light_x_mm[1],
+                e.light_y_mm[1],
+            ],
+        )
+        .map_err(|err| field("plotter.envelope", err.to_string()))?;
+        let plotter = PlotterConfig {
+            backend,
+            wiring,
+            envelope,
+            feed_mm_per_min: finite_pos("plotter.feed_mm_per_min", p.feed_mm_per_min)?,
+            check_settings: p.check_settings,
+            settle_s: if p.settle_s.is_finite() && p.settle_s >= 0.0 {
+                p.settle_s
+            } else {
+                return Err(field("plotter.settle_s", format!("must be >= 0, got {}", p.settle_s)));
+            },
+        };
+
+        // camera
+        let c = &raw.camera;
+        let intrinsics = match (&c.intrinsics, c.width, c.height, c.hfov_deg) {
+            (Some(file), ..) => {
+                let f = resolve(file);
+                crate::geometry::load_intrinsics(&f)
+                    .map_err(|err| field("camera.intrinsics", err.to_string()))?
+            }
+            (None, Some(w), Some(h), Some(fov)) => {
+                if !(fov > 1.0 && fov < 179.0) {
+                    return Err(field(
+                        "camera.hfov_deg",
+                        format!("must be in (1, 179), got {fov}"),
+                    ));
+                }
+                Intrinsics::from_hfov(w, h, fov.to_radians())
+            }
+            _ => {
+                return Err(field(
+                    "camera",
+                    "give either `intrinsics` (an OpenCV or ROS YAML file) or `width`, `height` and `hfov_deg`".into(),
+                ))
+            }
+        };
+        intrinsics
+            .validate()
+            .map_err(|m| field("camera.intrinsics", m))?;
+        let cam_backend = match c.backend.as_str() {
+            "sim" => CameraBackend::Sim,
+            "v4l2" => CameraBackend::V4l2 {
+                device: c.device.clone().ok_or_else(|| {
+                    field("camera.device", "the v4l2 backend needs a device, e.g. \"/dev/video0\"".into())
+                })?,
+                pixel_format: c.pixel_format.clone(),
+            },
+            other => {
+                return Err(field(
+                    "camera.backend",
+                    format!("unknown backend {other:?}: use \"sim\" or \"v4l2\""),
+                ))
+            }
+        };
+        if c.frames_averaged == 0 {
+            return Err(field("camera.frames_averaged", "must be at least 1".into()));
+        }
+        let camera = CameraConfig {
+            backend: cam_backend,
+            intrinsics,
+            exposure_s: finite_pos("camera.exposure_s", c.exposure_s)?,
+            gain: finite_pos("camera.gain", c.gain)?,
+            frames_averaged: c.frames_averaged,
+            drop_stale_frames: c.drop_stale_frames,
+        };
+
+        // light
+        let l = &raw.light;
+        if !(l.duty.is_finite() && l.duty > 0.0 && l.duty <= 1.0) {
+            return Err(field("light.duty", format!("must be in (0, 1], got {}", l.duty)));
+        }
+        let n_boards = if plotter.wiring == Wiring::Single { 1 } else { 2 };
+        if l.controller >= n_boards {
+            return Err(field(
+                "light.controller",
+                format!("controller {} does not exist ({n_boards} board(s))", l.controller),
+            ));
+        }
+        if let Some(s) = l.s_max {
+            finite_pos("light.s_max", s)?;
+        }
+        let light = LightConfig {
+            duty: l.duty,
+            s_max: l.s_max,
+            controller: l.controller,
+        };
+
+        // geometry
+        let g = &raw.geometry;
+        let unit = |f: &str, v: [f64; 3]| -> Result<Vec3, ConfigError> {
+            let v = Vec3::from_array(v);
+            let n = v.norm();
+            if n.is_finite() && n > 0.0 {
+                Ok(v / n)
+            } else {
+                Err(field(f, "must be a non-zero direction".into()))
+            }
+        };
+        let point = |f: &str, v: [f64; 3]| -> Result<Vec3, ConfigError> {
+            if v.iter().all(|x| x.is_finite()) {
+                Ok(Vec3::from_array(v))
+            } else {
+                Err(field(f, "must be finite".into()))
+            }
+        };
+        let half = g.light_half_angle_deg;
+        if !(half > 0.0 && half.to_radians() <= SpotLight::MAX_HALF_ANGLE_RAD) {
+            return Err(field(
+                "geometry.light_half_angle_deg",
+                format!("must be in (0, 80], got {half}"),
+            ));
+        }
+        let geometry = SimRigGeometry {
+            camera_origin_m: point("geometry.camera_origin_m", g.camera_origin_m)?,
+            light_origin_m: point("geometry.light_origin_m", g.light_origin_m)?,
+            camera_direction: unit("geometry.camera_direction", g.camera_direction)?,
+            camera_up: unit("geometry.camera_up", g.camera_up)?,
+            light_direction: unit("geometry.light_direction", g.light_direction)?,
+            intrinsics,
+            light_half_angle_rad: half.to_radians(),
+            light_c0_full: raw.sim.as_ref().map_or(1.0, |s| s.c0),
+            reference_exposure_s: camera.exposure_s,
+        };
+        if geometry.camera_direction.cross(geometry.camera_up).norm() < 1e-6 {
+            return Err(field(
+                "geometry.camera_up",
+                "must not be parallel to camera_direction".into(),
+            ));
+        }
+
+        // calibration
+        let cal = &raw.calibration;
+        let sheet = match &cal.sheet {
+            None => None,
+            Some(s) => {
+                if !(s.albedo > 0.0 && s.albedo <= 1.5) {
+                    return Err(field(
+                        "calibration.sheet.albedo",
+                        format!("must be in (0, 1.5], got {}", s.albedo),
+                    ));
+                }
+                if s.half_size_m.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                    return Err(field(
+                        "calibration.sheet.half_size_m",
+                        "must be positive".into(),
+                    ));
+                }
+                if s.states.is_empty() {
+                    return Err(field(
+                        "calibration.sheet.states",
+                        "list at least one camera/light state (several baselines condition the fit)".into(),
+                    ));
+                }
+                let mut states = Vec::new();
+                for (k, st) in s.states.iter().enumerate() {
+                    let t = crate::hw::Target::both(st.camera_mm, st.light_mm);
+                    envelope.check(&t).map_err(|err| {
+                        field(&format!("calibration.sheet.states[{k}]"), err.to_string())
+                    })?;
+                    states.push(SheetState {
+                        camera_mm: st.camera_mm,
+                        light_mm: st.light_mm,
+                    });
+                }
+                Some(SheetConfig {
+                    sheet: Sheet {
+                        center_m: s.center_m,
+                        half_size_m: s.half_size_m,
+                        albedo: s.albedo,
+                    },
+                    states,
+                    frames_averaged: s.frames_averaged.max(1),
+                })
+            }
+        };
+        for (k, &t) in cal.ptc_exposures_s.iter().enumerate() {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(field(
+                    &format!("calibration.ptc_exposures_s[{k}]"),
+                    format!("must be > 0, got {t}"),
+                ));
+            }
+        }
+        let calibration = CalibrationConfig {
+            sensor: resolve(cal.sensor.as_deref().unwrap_or("calibration/sensor.toml")),
+            medium: resolve(cal.medium.as_deref().unwrap_or("calibration/medium.toml")),
+            sheet,
+            ptc_exposures_s: cal.ptc_exposures_s.clone(),
+        };
+
+        // sim
+        let sim = match &raw.sim {
+            None => None,
+            Some(s) => {
+                if crate::scenes::builtin(&s.scene).is_none() {
+                    return Err(field(
+                        "sim.scene",
+                        format!(
+                            "unknown scene {:?}: use one of {:?}",
+                            s.scene,
+                            crate::scenes::BUILTIN_NAMES
+                        ),
+                    ));
+                }
+                let medium = Medium {
+                    beta_per_m: s.beta_per_m,
+                    g: s.g,
+                    omega: s.omega,
+                };
+                medium.validate().map_err(|m| field("sim", m))?;
+                s.sensor.validate().map_err(|m| field("sim.sensor", m))?;
+                Some(SimConfig {
+                    scene: s.scene.clone(),
+                    medium,
+                    c0: finite_pos("sim.c0", s.c0)?,
+                    sensor: s.sensor,
+                    seed: s.seed,
+                })
+            }
+        };
+        let needs_sim = matches!(plotter.backend, PlotterBackend::Sim { .. })
+            || matches!(camera.backend, CameraBackend::Sim);
+        if needs_sim && sim.is_none() {
+            return Err(field(
+                "sim",
+                "a simulated plotter or camera needs the [sim] section (scene, medium, c0, sensor)"
+                    .into(),
+            ));
+        }
+        Ok(RigConfig {
+            path: path.to_path_buf(),
+            name: raw.rig.name,
+            plotter,
+            camera,
+            light,
+            geometry,
+            calibration,
+            sim,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn repo_rig() -> String {
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/rig.toml")).unwrap()
+    }
+
+    #[test]
+    fn the_default_rig_file_is_valid() {
+        let c = RigConfig::parse(&repo_rig(), Path::new("rig.toml")).unwrap();
+        assert!(matches!(c.plotter.backend, PlotterBackend::Sim { .. }));
+        assert_eq!(c.camera.backend, CameraBackend::Sim);
+        let sheet = c.calibration.sheet.as_ref().unwrap();
+        assert!(sheet.states.len() >= 3);
+        assert!(c.sim.is_some());
+    }
+
+    #[test]
+    fn errors_name_the_file_and_field() {
+        let text = repo_rig().replace("backend = \"sim\"\nports", "backend = \"usb\"\nports");
+        let cases = [
+            (
+                repo_rig().replacen("feed_mm_per_min = 3000.0", "feed_mm_per_min = -1.0", 1),
+                "plotter.feed_mm_per_min",
+            ),
+            (
+                repo_rig().replacen("camera_x_mm = [-595.0, -5.0]", "camera_x_mm = [-5.0, -595.0]", 1),
+                "plotter.envelope",
+            ),
+            (
+                repo_rig().replacen("light_half_angle_deg = 30.0", "light_half_angle_deg = 95.0", 1),
+                "geometry.light_half_angle_deg",
+            ),
+            (
+                repo_rig().replacen("scene = \"tank\"", "scene = \"moon\"", 1),
+                "sim.scene",
+            ),
+            (
+                repo_rig().replacen("camera_mm = [-300.0, -200.0]", "camera_mm = [-300.0, 20.0]", 1),
+                "calibration.sheet.states[0]",
+            ),
+            (text, "plotter.backend"),
+        ];
+        for (text, fieldname) in cases {
+            let e = RigConfig::parse(&text, Path::new("my/rig.toml")).unwrap_err();
+            let s = e.to_string();
+            assert!(s.contains("my/rig.toml") && s.contains(fieldname), "{fieldname}: {s}");
+        }
+        let e = RigConfig::parse(&format!("{}\nbogus = 1\n", repo_rig()), Path::new("r.toml"))
+            .unwrap_err();
+        assert!(e.to_string().contains("bogus"), "{e}");
+    }
+
+    #[test]
+    fn relative_paths_resolve_against_the_file() {
+        let c = RigConfig::parse(&repo_rig(), Path::new("/some/where/rig.toml")).unwrap();
+        assert!(c.calibration.medium.starts_with("/some/where"));
+    }
+}

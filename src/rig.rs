@@ -1,0 +1,365 @@
+//! The rig a [`RigConfig`] describes, assembled from real or simulated
+//! backends behind the [`crate::hw`] traits.
+//!
+//! The simulated rig goes through the real code paths: the plotter is the
+//! GRBL backend talking over a pseudo-terminal to the firmware emulator
+//! (one board with axes X Y Z A B, or two 3-axis boards), the LED is that
+//! controller's PWM (`M3 S` / `M5`), and the camera renders the scene at
+//! the carriage positions the emulator's steppers reached, lit by the duty
+//! its PWM output holds.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Duration;
+
+use nbuv_firmware::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Fault};
+use nbuv_firmware::profile::DEFAULT_PROFILE;
+
+use crate::config::{CameraBackend, PlotterBackend, RigConfig, Wiring};
+use crate::geometry::{Albedo, Camera as PinholeCamera, SpotLight, Surface};
+use crate::hw::grbl::{
+    AxisMap, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile,
+};
+use crate::hw::sim::{SharedDuty, SimCamera, SimRigGeometry};
+use crate::hw::{
+    Camera, CapturedFrame, EnvelopeLimited, ErrorKind, HwError, Light, Plotter, RigPosition,
+    Target,
+};
+use crate::math::Vec3;
+use crate::render::RenderSettings;
+
+/// What the simulated camera sees in the tank.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TankContents {
+    /// The `[sim]` scene (the relief model).
+    Model,
+    /// The calibration sheet of `[calibration.sheet]`.
+    Sheet,
+}
+
+/// How to open the rig.
+#[derive(Debug, Clone)]
+pub struct RigOptions {
+    /// What the simulated camera sees.
+    pub contents: TankContents,
+    /// Faults armed in each simulated board at spawn (tests).
+    pub faults: Vec<Vec<Fault>>,
+    /// Set by a Ctrl-C handler: waits abort and the plotter stops safely.
+    pub interrupt: Option<Arc<AtomicBool>>,
+    /// Renderer settings of the simulated camera.
+    pub render: RenderSettings,
+    /// Overrides the file's emulated time scale (tests run fast).
+    pub time_scale: Option<f64>,
+}
+
+impl Default for RigOptions {
+    fn default() -> Self {
+        RigOptions {
+            contents: TankContents::Model,
+            faults: Vec::new(),
+            interrupt: None,
+            render: RenderSettings::default(),
+            time_scale: None,
+        }
+    }
+}
+
+/// An open rig.
+pub struct Rig {
+    pub config: RigConfig,
+    /// The plotter, limited to the configured envelope (the backend also
+    /// checks it).
+    pub plotter: EnvelopeLimited<GrblPlotter>,
+    pub light: Box<dyn Light>,
+    pub camera: Box<dyn Camera>,
+    /// The simulated boards (empty on a real rig), kept alive with the rig.
+    pub emulators: Vec<Arc<EmulatorHandle>>,
+}
+
+impl std::fmt::Debug for Rig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Rig")
+            .field("name", &self.config.name)
+            .field("emulators", &self.emulators.len())
+            .finish()
+    }
+}
+
+/// The motion settings (`$100`.., `$110`.., `$120`.., `$130`.., soft/hard
+/// limits, homing) a board must match, from the firmware's profile.
+fn expected_settings(n_axes: usize) -> SettingsProfile {
+    let mut expected = BTreeMap::new();
+    for (n, v) in DEFAULT_PROFILE.settings_for_axes(n_axes) {
+        let n = n as u32;
+        let motion = (100..100 + n_axes as u32).contains(&n)
+            || (110..110 + n_axes as u32).contains(&n)
+            || (120..120 + n_axes as u32).contains(&n)
+            || (130..130 + n_axes as u32).contains(&n)
+            || matches!(n, 20..=22);
+        if motion {
+            expected.insert(n, v as f64);
+        }
+    }
+    SettingsProfile {
+        expected,
+        tolerance: 1e-3,
+    }
+}
+
+/// Where the carriages are in world coordinates.
+pub fn world_camera(geometry: &SimRigGeometry, camera_mm: [f64; 2]) -> PinholeCamera {
+    geometry.camera_at(camera_mm)
+}
+
+/// The light at `light_mm` with intensity `c0`.
+pub fn world_light(geometry: &SimRigGeometry, light_mm: [f64; 2], c0: f64) -> SpotLight {
+    SpotLight {
+        c0,
+        ..geometry.light_at(light_mm)
+    }
+}
+
+impl Rig {
+    /// Connect to (or, for the simulated rig, start and connect to) the
+    /// boards, check their settings, and open the camera. Does not home.
+    pub fn open(config: &RigConfig, opts: RigOptions) -> Result<Rig, HwError> {
+        let (n_boards, n_axes, axes) = match config.plotter.wiring {
+            Wiring::Single => (1, 5, AxisMap::single_controller()),
+            Wiring::Two => (2, 3, AxisMap::two_controllers()),
+        };
+        let mut emulators = Vec::new();
+        let ports: Vec<PortSpec> = match &config.plotter.backend {
+            PlotterBackend::Sim { time_scale } => {
+                let ts = opts.time_scale.unwrap_or(*time_scale);
+                let mut ports = Vec::new();
+                for b in 0..n_boards {
+                    let cfg = EmulatorConfig {
+                        time_scale: ts,
+                        faults: opts.faults.get(b).cloned().unwrap_or_default(),
+                        ..EmulatorConfig::default()
+                    };
+                    let h = Emulator::spawn_with_axes(cfg, n_axes).map_err(|e| {
+                        HwError::new(ErrorKind::Io, format!("cannot start the firmware emulator: {e}"))
+                    })?;
+                    ports.push(PortSpec {
+                        path: h.port_path().display().to_string(),
+                        baud: 115_200,
+                        profile: config
+                            .plotter
+                            .check_settings
+                            .then(|| expected_settings(n_axes)),
+                    });
+                    emulators.push(Arc::new(h));
+                }
+                ports
+            }
+            PlotterBackend::Grbl { ports, baud } => ports
+                .iter()
+                .map(|p| PortSpec {
+                    path: p.clone(),
+                    baud: *baud,
+                    profile: config
+                        .plotter
+                        .check_settings
+                        .then(|| expected_settings(n_axes)),
+                })
+                .collect(),
+        };
+        let options = GrblOptions {
+            light: Some(LightChannel {
+                controller: config.light.controller,
+                s_max: config.light.s_max,
+            }),
+            interrupt: opts.interrupt.clone(),
+            // an emulator at many times real time still answers at wall-clock pace
+            progress_timeout: Duration::from_secs(10),
+            ..GrblOptions::default()
+        };
+        let grbl = GrblPlotter::open(&ports, axes, config.plotter.envelope, options)?;
+        let light: Box<dyn Light> = Box::new(grbl.light()?);
+        let plotter = EnvelopeLimited::new(grbl, config.plotter.envelope);
+
+        let camera: Box<dyn Camera> = match &config.camera.backend {
+            CameraBackend::Sim => {
+                let sim = config.sim.as_ref().ok_or_else(|| {
+                    HwError::config(format!(
+                        "{}: the simulated camera needs the [sim] section",
+                        config.path.display()
+                    ))
+                })?;
+                let surface = match opts.contents {
+                    TankContents::Model => {
+                        crate::scenes::builtin(&sim.scene)
+                            .ok_or_else(|| {
+                                HwError::config(format!("unknown built-in scene {:?}", sim.scene))
+                            })?
+                            .surface
+                    }
+                    TankContents::Sheet => {
+                        let s = config.calibration.sheet.as_ref().ok_or_else(|| {
+                            HwError::config(format!(
+                                "{}: no [calibration.sheet] to put in the simulated tank",
+                                config.path.display()
+                            ))
+                        })?;
+                        let c = s.sheet.center_m;
+                        Surface::new(
+                            crate::scenes::plane(
+                                Vec3::new(c[0], c[1], c[2]),
+                                2.0 * s.sheet.half_size_m[0],
+                                2.0 * s.sheet.half_size_m[1],
+                                4,
+                                4,
+                            ),
+                            Albedo::Uniform(s.sheet.albedo),
+                        )
+                    }
+                };
+                let mut geometry = config.geometry.clone();
+                geometry.light_c0_full = sim.c0;
+                geometry.reference_exposure_s = config.camera.exposure_s;
+                let duty = SharedDuty::new();
+                let duty_in = duty.clone();
+                let boards: Vec<Arc<EmulatorHandle>> = emulators.clone();
+                if boards.is_empty() {
+                    return Err(HwError::config(
+                        "the simulated camera needs the simulated plotter (plotter.backend = \"sim\"): \
+                         it renders where the emulated carriages are",
+                    ));
+                }
+                let light_board = config.light.controller;
+                let wiring = config.plotter.wiring;
+                let pose = move || -> Result<RigPosition, HwError> {
+                    let snaps: Vec<_> = boards.iter().map(|b| b.snapshot()).collect();
+                    if snaps.iter().any(|s| !s.connected) {
+                        return Err(HwError::new(
+                            ErrorKind::Disconnected,
+                            "the simulated board is disconnected",
+                        ));
+                    }
+                    duty_in.set(snaps[light_board.min(snaps.len() - 1)].led_duty);
+                    Ok(match wiring {
+                        Wiring::Single => RigPosition {
+                            camera_xy_mm: [snaps[0].mpos_mm[0], snaps[0].mpos_mm[1]],
+                            light_xy_mm: [snaps[0].mpos_mm[3], snaps[0].mpos_mm[4]],
+                        },
+                        Wiring::Two => RigPosition {
+                            camera_xy_mm: [snaps[0].mpos_mm[0], snaps[0].mpos_mm[1]],
+                            light_xy_mm: [snaps[1].mpos_mm[0], snaps[1].mpos_mm[1]],
+                        },
+                    })
+                };
+                let mut cam = SimCamera::new(
+                    surface,
+                    sim.medium,
+                    sim.sensor,
+                    opts.render,
+                    geometry,
+                    pose,
+                    duty,
+                    sim.seed,
+                )?;
+                cam.set_exposure_s(config.camera.exposure_s)?;
+                cam.set_gain(config.camera.gain)?;
+                Box::new(cam)
+            }
+            CameraBackend::V4l2 {
+                device,
+                pixel_format,
+            } => open_v4l2(config, device, pixel_format.as_deref())?,
+        };
+        Ok(Rig {
+            config: config.clone(),
+            plotter,
+            light,
+            camera,
+            emulators,
+        })
+    }
+
+    /// Move both carriages (mm) and wait until the controller reports the
+    /// move done, then settle. Returns the reported position.
+    pub fn move_to(&mut self, camera_mm: [f64; 2], light_mm: [f64; 2]) -> Result<RigPosition, HwError> {
+        let t = Target::both(camera_mm, light_mm).with_feed(self.config.plotter.feed_mm_per_min);
+        let pos = self.plotter.move_to(&t)?;
+        if self.config.plotter.settle_s > 0.0 {
+            std::thread::sleep(Duration::from_secs_f64(self.config.plotter.settle_s));
+        }
+        Ok(pos)
+    }
+
+    /// Capture with the LED at the configured duty, then switch it off.
+    pub fn capture_lit(&mut self) -> Result<CapturedFrame, HwError> {
+        self.light.set_duty(self.config.light.duty)?;
+        let frame = self.camera.capture(self.config.camera.frames_averaged);
+        let off = self.light.off();
+        let frame = frame?;
+        off?;
+        Ok(frame)
+    }
+
+    /// Capture with the LED off (a dark frame).
+    pub fn capture_dark(&mut self) -> Result<CapturedFrame, HwError> {
+        self.light.off()?;
+        self.camera.capture(self.config.camera.frames_averaged)
+    }
+
+    /// Switch the LED off and stop the plotter safely (after a fault or on
+    /// Ctrl-C). Errors are collected, not raised: this is the last resort.
+    pub fn safe_shutdown(&mut self) -> Vec<HwError> {
+        let mut errs = Vec::new();
+        if let Err(e) = self.light.off() {
+            errs.push(e);
+        }
+        if let Err(e) = self.plotter.safe_stop() {
+            errs.push(e);
+        }
+        errs
+    }
+}
+
+#[cfg(feature = "v4l2")]
+fn open_v4l2(
+    config: &RigConfig,
+    device: &str,
+    pixel_format: Option<&str>,
+) -> Result<Box<dyn Camera>, HwError> {
+    use crate::hw::decode::PixelFormat;
+    use crate::hw::v4l2::{V4l2Camera, V4l2Options};
+    let mut options = V4l2Options {
+        width: config.camera.intrinsics.width,
+        height: config.camera.intrinsics.height,
+        exposure_s: config.camera.exposure_s,
+        gain: Some(config.camera.gain),
+        ..V4l2Options::default()
+    };
+    if let Some(f) = pixel_format {
+        let mut code = [b' '; 4];
+        for (c, b) in code.iter_mut().zip(f.bytes()) {
+            *c = b;
+        }
+        let pf = PixelFormat::from_fourcc(code).ok_or_else(|| {
+            HwError::config(format!(
+                "{}: camera.pixel_format {f:?} is not one of GREY, Y16, YUYV, MJPG",
+                config.path.display()
+            ))
+        })?;
+        options.formats = vec![pf];
+    }
+    Ok(Box::new(V4l2Camera::open(device, options)?))
+}
+
+#[cfg(not(feature = "v4l2"))]
+fn open_v4l2(
+    _config: &RigConfig,
+    device: &str,
+    _pixel_format: Option<&str>,
+) -> Result<Box<dyn Camera>, HwError> {
+    Err(HwError::new(
+        ErrorKind::Unsupported,
+        format!(
+            "camera {device}: this nbuv was built without V4L2 support; rebuild with `--features v4l2`"
+        ),
+    ))
+}
