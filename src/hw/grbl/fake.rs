@@ -35,6 +35,12 @@ pub struct FakeFaults {
     pub stop_status_on_motion: Option<usize>,
     /// The n-th motion never progresses (stalled: `Run` at the same place).
     pub stall_on_motion: Option<usize>,
+    /// Answer the n-th motion line with a garbled `ok` (`oj`).
+    pub garble_ok_on_motion: Option<usize>,
+    /// Drop the `ok` of the n-th motion line (lost on the line).
+    pub drop_ok_on_motion: Option<usize>,
+    /// Drop this many status reports (as if `?` bytes were lost), once.
+    pub drop_status_reports: u32,
     /// Vanish (every read and write fails) once this many lines were received.
     pub disconnect_after_lines: Option<usize>,
 }
@@ -199,6 +205,10 @@ impl FakeState {
 
     fn status(&mut self) {
         if self.status_dead {
+            return;
+        }
+        if self.faults.drop_status_reports > 0 {
+            self.faults.drop_status_reports -= 1;
             return;
         }
         if let Some(code) = self.pending_alarm.take() {
@@ -432,6 +442,12 @@ impl FakeState {
             }
             if self.faults.stop_status_on_motion == Some(k) {
                 self.status_dead = true;
+            }
+            if self.faults.garble_ok_on_motion == Some(k) {
+                return Some("oj\r\n".into());
+            }
+            if self.faults.drop_ok_on_motion == Some(k) {
+                return None;
             }
         }
         Some("ok\r\n".into())

@@ -64,6 +64,8 @@ pub(crate) struct Link {
     last_status_at: Option<Instant>,
     /// Time the outstanding `?` was sent (at most one).
     poll_sent_at: Option<Instant>,
+    /// Consecutive `?` that went unanswered (a lost byte is re-asked).
+    unanswered_polls: u32,
     /// Time the last `?` was sent (for the rate limit).
     last_poll_at: Option<Instant>,
     pub last_ack: Option<String>,
@@ -73,6 +75,9 @@ pub(crate) struct Link {
 }
 
 impl Link {
+    /// Unanswered `?` in a row that make the status stale.
+    pub const MAX_UNANSWERED_POLLS: u32 = 3;
+
     pub fn new(t: Box<dyn Transport>, timing: Timing) -> Link {
         let name = t.name();
         Link {
@@ -89,6 +94,7 @@ impl Link {
             last_status: None,
             last_status_at: None,
             poll_sent_at: None,
+            unanswered_polls: 0,
             last_poll_at: None,
             last_ack: None,
             last_alarm: None,
@@ -156,6 +162,7 @@ impl Link {
                 Ok(Reply::Empty) => {}
                 Ok(Reply::Status(s)) => {
                     self.poll_sent_at = None;
+                    self.unanswered_polls = 0;
                     self.last_status_at = Some(Instant::now());
                     if let Some(w) = &s.wco_mm {
                         self.wco_mm = Some(w.clone());
@@ -187,13 +194,22 @@ impl Link {
         let now = Instant::now();
         if let Some(sent) = self.poll_sent_at {
             if now.duration_since(sent) > self.timing.status_timeout {
-                return Err(self.err(
-                    ErrorKind::Timeout,
-                    format!(
-                        "no status report within {:.1} s of asking: the controller stopped answering",
-                        self.timing.status_timeout.as_secs_f64()
-                    ),
-                ));
+                self.unanswered_polls += 1;
+                if self.unanswered_polls >= Self::MAX_UNANSWERED_POLLS {
+                    return Err(self.err(
+                        ErrorKind::Timeout,
+                        format!(
+                            "no status report to {} requests, {:.1} s each: the controller stopped answering",
+                            self.unanswered_polls,
+                            self.timing.status_timeout.as_secs_f64()
+                        ),
+                    ));
+                }
+                // The `?` or its report may have been lost on the line:
+                // count that one as gone and ask again.
+                self.write(b"?")?;
+                self.poll_sent_at = Some(now);
+                self.last_poll_at = Some(now);
             }
             return Ok(());
         }

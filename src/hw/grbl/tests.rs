@@ -17,7 +17,7 @@ fn fast_options() -> GrblOptions {
         reset_banner_timeout: Duration::from_millis(300),
         reply_timeout: Duration::from_millis(500),
         status_interval: Duration::from_millis(2),
-        status_timeout: Duration::from_millis(150),
+        status_timeout: Duration::from_millis(60),
         progress_timeout: Duration::from_millis(300),
         hold_timeout: Duration::from_millis(300),
         position_tolerance_mm: 0.01,
@@ -384,6 +384,44 @@ fn stale_status_is_a_timeout_fault() {
     let n = motion_lines(&h).len();
     assert!(p.move_to(&Target::camera([5.0, 5.0])).is_err());
     assert_eq!(motion_lines(&h).len(), n);
+}
+
+#[test]
+fn a_lost_status_report_is_asked_again_not_a_fault() {
+    let (mut p, h) = homed(FakeFaults::default());
+    h.state().faults.drop_status_reports = 2;
+    p.move_to(&Target::camera([5.0, 5.0])).unwrap();
+    assert!(p.status().unwrap().fault.is_none());
+}
+
+#[test]
+fn garbled_ok_is_a_protocol_fault() {
+    let (mut p, h) = homed(FakeFaults {
+        garble_ok_on_motion: Some(1),
+        ..Default::default()
+    });
+    let e = p.move_to(&Target::camera([5.0, 5.0])).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Protocol);
+    assert!(e.message().contains("garbled reply"), "{e}");
+    assert!(e.message().contains("\"oj\""), "{e}");
+    assert_eq!(realtime(&h), vec![b'!', 0x18]);
+    let n = motion_lines(&h).len();
+    assert!(p.move_to(&Target::camera([5.0, 5.0])).is_err());
+    assert_eq!(motion_lines(&h).len(), n);
+}
+
+#[test]
+fn a_lost_ok_trips_the_watchdog() {
+    let (mut p, h) = homed(FakeFaults {
+        drop_ok_on_motion: Some(1),
+        ..Default::default()
+    });
+    let e = p.move_to(&Target::camera([5.0, 5.0])).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Timeout);
+    assert!(e.message().contains("no progress"), "{e}");
+    // The G4 P0 was never sent: the host waits for each line's reply.
+    assert!(!h.state().lines.iter().any(|l| l == "G4 P0"));
+    assert!(p.move_to(&Target::camera([5.0, 5.0])).is_err());
 }
 
 #[test]
