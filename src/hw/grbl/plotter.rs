@@ -785,6 +785,25 @@ impl GrblPlotter {
             }
             links.push(link);
         }
+        // Every mapped axis must exist in its controller's MPos list.
+        for a in LogicalAxis::ALL {
+            let r = axes.get(a);
+            let link = &links[r.controller];
+            let n = link
+                .last_status
+                .as_ref()
+                .and_then(|s| s.machine_position_mm(link.wco_mm.as_deref()))
+                .map_or(0, |p| p.len());
+            if r.mpos_index >= n {
+                return Err(HwError::config(format!(
+                    "axis map: {} is axis {} (MPos entry {}), but the controller on {} reports {n} axes",
+                    a.name(),
+                    r.letter,
+                    r.mpos_index + 1,
+                    link.name
+                )));
+            }
+        }
         Ok(GrblPlotter {
             envelope,
             inner: Rc::new(RefCell::new(Controller {

@@ -537,6 +537,22 @@ fn two_controllers_each_get_their_carriage_on_x_y() {
 }
 
 #[test]
+fn axis_map_beyond_the_reported_axes_is_refused_at_connect() {
+    // A stock 3-axis GRBL cannot carry the light on A B.
+    let (fake, _h) = FakeGrbl::new("XYZ", FakeFaults::default());
+    let e = GrblPlotter::connect(
+        vec![(Box::new(fake), None)],
+        AxisMap::single_controller(),
+        envelope(),
+        fast_options(),
+    )
+    .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Config);
+    assert!(e.message().contains("light x is axis A"), "{e}");
+    assert!(e.message().contains("reports 3 axes"), "{e}");
+}
+
+#[test]
 fn axis_map_is_validated() {
     assert!(AxisMap::single_controller().validate(1).is_ok());
     assert_eq!(
