@@ -168,6 +168,15 @@ pub struct SettingsProfile {
 }
 
 impl SettingsProfile {
+    /// A profile from `($N, value)` pairs (e.g. the firmware's
+    /// `RigProfile::settings()`, converted) and an absolute tolerance.
+    pub fn new(expected: impl IntoIterator<Item = (u32, f64)>, tolerance: f64) -> Self {
+        SettingsProfile {
+            expected: expected.into_iter().collect(),
+            tolerance,
+        }
+    }
+
     /// Compare `actual` (from `$$`) with the profile; the error lists every
     /// mismatch with the setting's name.
     pub fn check(&self, actual: &BTreeMap<u32, f64>, port: &str) -> Result<(), HwError> {

@@ -138,14 +138,9 @@ fn settings_mismatch_is_a_config_error_listing_each_setting() {
     assert!(m.contains("$133 (a max travel, mm) is missing"), "{m}");
     assert!(!m.contains("$130"), "{m}");
     // Within tolerance: accepted.
-    let mut ok = BTreeMap::new();
-    ok.insert(100, 80.0005);
     connect_with(
         FakeFaults::default(),
-        Some(SettingsProfile {
-            expected: ok,
-            tolerance: 1e-3,
-        }),
+        Some(SettingsProfile::new([(100, 80.0005), (22, 1.0)], 1e-3)),
         fast_options(),
     )
     .unwrap();
