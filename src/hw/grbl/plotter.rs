@@ -168,6 +168,15 @@ pub struct SettingsProfile {
 }
 
 impl SettingsProfile {
+    /// A profile from `($N, value)` pairs (e.g. the firmware's
+    /// `RigProfile::settings()`, converted) and an absolute tolerance.
+    pub fn new(expected: impl IntoIterator<Item = (u32, f64)>, tolerance: f64) -> Self {
+        SettingsProfile {
+            expected: expected.into_iter().collect(),
+            tolerance,
+        }
+    }
+
     /// Compare `actual` (from `$$`) with the profile; the error lists every
     /// mismatch with the setting's name.
     pub fn check(&self, actual: &BTreeMap<u32, f64>, port: &str) -> Result<(), HwError> {
@@ -784,6 +793,25 @@ impl GrblPlotter {
                 )));
             }
             links.push(link);
+        }
+        // Every mapped axis must exist in its controller's MPos list.
+        for a in LogicalAxis::ALL {
+            let r = axes.get(a);
+            let link = &links[r.controller];
+            let n = link
+                .last_status
+                .as_ref()
+                .and_then(|s| s.machine_position_mm(link.wco_mm.as_deref()))
+                .map_or(0, |p| p.len());
+            if r.mpos_index >= n {
+                return Err(HwError::config(format!(
+                    "axis map: {} is axis {} (MPos entry {}), but the controller on {} reports {n} axes",
+                    a.name(),
+                    r.letter,
+                    r.mpos_index + 1,
+                    link.name
+                )));
+            }
         }
         Ok(GrblPlotter {
             envelope,

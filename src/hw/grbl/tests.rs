@@ -17,7 +17,7 @@ fn fast_options() -> GrblOptions {
         reset_banner_timeout: Duration::from_millis(300),
         reply_timeout: Duration::from_millis(500),
         status_interval: Duration::from_millis(2),
-        status_timeout: Duration::from_millis(150),
+        status_timeout: Duration::from_millis(60),
         progress_timeout: Duration::from_millis(300),
         hold_timeout: Duration::from_millis(300),
         position_tolerance_mm: 0.01,
@@ -138,14 +138,9 @@ fn settings_mismatch_is_a_config_error_listing_each_setting() {
     assert!(m.contains("$133 (a max travel, mm) is missing"), "{m}");
     assert!(!m.contains("$130"), "{m}");
     // Within tolerance: accepted.
-    let mut ok = BTreeMap::new();
-    ok.insert(100, 80.0005);
     connect_with(
         FakeFaults::default(),
-        Some(SettingsProfile {
-            expected: ok,
-            tolerance: 1e-3,
-        }),
+        Some(SettingsProfile::new([(100, 80.0005), (22, 1.0)], 1e-3)),
         fast_options(),
     )
     .unwrap();
@@ -387,6 +382,44 @@ fn stale_status_is_a_timeout_fault() {
 }
 
 #[test]
+fn a_lost_status_report_is_asked_again_not_a_fault() {
+    let (mut p, h) = homed(FakeFaults::default());
+    h.state().faults.drop_status_reports = 2;
+    p.move_to(&Target::camera([5.0, 5.0])).unwrap();
+    assert!(p.status().unwrap().fault.is_none());
+}
+
+#[test]
+fn garbled_ok_is_a_protocol_fault() {
+    let (mut p, h) = homed(FakeFaults {
+        garble_ok_on_motion: Some(1),
+        ..Default::default()
+    });
+    let e = p.move_to(&Target::camera([5.0, 5.0])).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Protocol);
+    assert!(e.message().contains("garbled reply"), "{e}");
+    assert!(e.message().contains("\"oj\""), "{e}");
+    assert_eq!(realtime(&h), vec![b'!', 0x18]);
+    let n = motion_lines(&h).len();
+    assert!(p.move_to(&Target::camera([5.0, 5.0])).is_err());
+    assert_eq!(motion_lines(&h).len(), n);
+}
+
+#[test]
+fn a_lost_ok_trips_the_watchdog() {
+    let (mut p, h) = homed(FakeFaults {
+        drop_ok_on_motion: Some(1),
+        ..Default::default()
+    });
+    let e = p.move_to(&Target::camera([5.0, 5.0])).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Timeout);
+    assert!(e.message().contains("no progress"), "{e}");
+    // The G4 P0 was never sent: the host waits for each line's reply.
+    assert!(!h.state().lines.iter().any(|l| l == "G4 P0"));
+    assert!(p.move_to(&Target::camera([5.0, 5.0])).is_err());
+}
+
+#[test]
 fn stalled_motion_trips_the_progress_watchdog() {
     let (mut p, h) = homed(FakeFaults {
         stall_on_motion: Some(1),
@@ -496,6 +529,22 @@ fn two_controllers_each_get_their_carriage_on_x_y() {
         motion_lines(&h1).last().unwrap(),
         "G21 G90 G53 G0 X1.000 Y2.000"
     );
+}
+
+#[test]
+fn axis_map_beyond_the_reported_axes_is_refused_at_connect() {
+    // A stock 3-axis GRBL cannot carry the light on A B.
+    let (fake, _h) = FakeGrbl::new("XYZ", FakeFaults::default());
+    let e = GrblPlotter::connect(
+        vec![(Box::new(fake), None)],
+        AxisMap::single_controller(),
+        envelope(),
+        fast_options(),
+    )
+    .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Config);
+    assert!(e.message().contains("light x is axis A"), "{e}");
+    assert!(e.message().contains("reports 3 axes"), "{e}");
 }
 
 #[test]
