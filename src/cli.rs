@@ -30,10 +30,40 @@ pub enum Command {
         #[command(subcommand)]
         command: RigCommand,
     },
+    /// Calibrate the rig: the medium on a white sheet, the sensor, the
+    /// camera intrinsics.
+    Calibrate {
+        #[command(subcommand)]
+        command: CalibrateCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum CalibrateCommand {
+    /// Fit beta, g, C0 (and the LED cone) in situ on the white sheet of
+    /// `[calibration.sheet]`; writes calibration/medium.toml.
+    Medium(crate::cli_calibrate::CalibrateArgs),
+    /// Photon transfer curve: gain, read noise, full well; writes
+    /// calibration/sensor.toml.
+    Sensor(crate::cli_calibrate::CalibrateArgs),
+    /// Import intrinsics from an OpenCV or ROS YAML file.
+    Intrinsics(crate::cli_calibrate::IntrinsicsArgs),
 }
 
 #[derive(Debug, Subcommand)]
 pub enum RigCommand {
+    /// Connect and report the controller state and carriage positions.
+    Status(crate::cli_rig::RigFileArgs),
+    /// Home the carriages ($H).
+    Home(crate::cli_rig::RigFileArgs),
+    /// Move the carriages to absolute positions (machine mm).
+    Move(crate::cli_rig::MoveArgs),
+    /// Move a carriage by a relative amount (mm).
+    Jog(crate::cli_rig::JogArgs),
+    /// Set the LED duty (0 = off).
+    Light(crate::cli_rig::LightArgs),
+    /// Capture a frame (EXR, .npy, PNG preview, JSON metadata).
+    Capture(crate::cli_rig::CaptureArgs),
     /// Run the plotter firmware emulator on a pseudo-terminal until Ctrl-C
     /// (a stock GRBL 1.1h board with axes X Y Z A B; see firmware/README.md).
     Emulate(EmulateArgs),
@@ -78,9 +108,20 @@ pub struct RenderArgs {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(a) => render_cmd(a),
-        Command::Rig {
-            command: RigCommand::Emulate(a),
-        } => emulate_cmd(a),
+        Command::Rig { command } => match command {
+            RigCommand::Emulate(a) => emulate_cmd(a),
+            RigCommand::Status(a) => crate::cli_rig::status(a),
+            RigCommand::Home(a) => crate::cli_rig::home(a),
+            RigCommand::Move(a) => crate::cli_rig::move_cmd(a),
+            RigCommand::Jog(a) => crate::cli_rig::jog(a),
+            RigCommand::Light(a) => crate::cli_rig::light(a),
+            RigCommand::Capture(a) => crate::cli_rig::capture(a),
+        },
+        Command::Calibrate { command } => match command {
+            CalibrateCommand::Medium(a) => crate::cli_calibrate::medium(a),
+            CalibrateCommand::Sensor(a) => crate::cli_calibrate::sensor(a),
+            CalibrateCommand::Intrinsics(a) => crate::cli_calibrate::intrinsics(a),
+        },
     }
 }
 

@@ -214,8 +214,8 @@ pub fn light(a: LightArgs) -> Result<()> {
 /// JSON side file with its metadata.
 pub fn write_capture(dir: &Path, stem: &str, f: &CapturedFrame, meta: serde_json::Value) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    crate::io::exr::write_exr_gray(dir.join(format!("{stem}.exr")), f.width, f.height, &f.data)?;
-    crate::io::npy::write_npy_f32(dir.join(format!("{stem}.npy")), &[f.height, f.width], &f.data)?;
+    crate::io::exr::write_exr_f32(dir.join(format!("{stem}.exr")), f.width, f.height, &f.data)?;
+    crate::io::npy::write_npy(dir.join(format!("{stem}.npy")), f.width, f.height, &f.data)?;
     let preview = crate::io::png::preview_gray8(&f.data, f.width, f.height);
     crate::io::png::write_png_gray8(dir.join(format!("{stem}.png")), f.width, f.height, &preview)?;
     let path = dir.join(format!("{stem}.json"));

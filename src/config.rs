@@ -209,6 +209,24 @@ fn default_stale() -> usize {
     2
 }
 
+/// Intrinsics from `calibration/intrinsics.toml` (written by `nbuv
+/// calibrate intrinsics`) or an OpenCV / ROS YAML file.
+pub fn load_intrinsics_any(path: &Path) -> Result<Intrinsics, String> {
+    if path.extension().is_some_and(|e| e == "toml") {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        #[derive(Deserialize)]
+        struct File {
+            intrinsics: Intrinsics,
+        }
+        toml::from_str::<File>(&text)
+            .map(|f| f.intrinsics)
+            .map_err(|e| format!("{}: {e}", path.display()))
+    } else {
+        crate::geometry::load_intrinsics(path).map_err(|e| e.to_string())
+    }
+}
+
 // ---------------------------------------------------------- validated ----
 
 /// Which plotter backend drives the carriages.
@@ -461,8 +479,7 @@ impl RigConfig {
         let intrinsics = match (&c.intrinsics, c.width, c.height, c.hfov_deg) {
             (Some(file), ..) => {
                 let f = resolve(file);
-                crate::geometry::load_intrinsics(&f)
-                    .map_err(|err| field("camera.intrinsics", err.to_string()))?
+                load_intrinsics_any(&f).map_err(|m| field("camera.intrinsics", m))?
             }
             (None, Some(w), Some(h), Some(fov)) => {
                 if !(fov > 1.0 && fov < 179.0) {

@@ -7,6 +7,8 @@
 
 pub mod calibrate;
 pub mod cli;
+pub mod cli_calibrate;
+pub mod cli_rig;
 pub mod config;
 pub mod geometry;
 pub mod hw;
