@@ -62,11 +62,15 @@ fn load_sensor(path: &Path) -> Result<Option<SensorUse>> {
     if !path.exists() {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let f: SensorFile = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
     let s = f.sensor;
     if !(s.gain_e_per_dn > 0.0 && s.read_noise_e >= 0.0 && s.full_well_e > 0.0) {
-        bail!("{}: gain, read noise and full well must be positive", path.display());
+        bail!(
+            "{}: gain, read noise and full well must be positive",
+            path.display()
+        );
     }
     Ok(Some(SensorUse {
         gain_e_per_dn: s.gain_e_per_dn,
@@ -104,6 +108,7 @@ fn open_sheet_rig(config: &RigConfig) -> Result<Rig> {
         config,
         RigOptions {
             contents: TankContents::Sheet,
+            interrupt: Some(crate::cli_rig::interrupt_flag()),
             ..RigOptions::default()
         },
     )
@@ -204,7 +209,10 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
     let out = a.out.unwrap_or_else(|| config.calibration.medium.clone());
 
     let mut medium = toml::map::Map::new();
-    medium.insert("beta_per_m".into(), toml::Value::Float(fit.beta_per_m.value));
+    medium.insert(
+        "beta_per_m".into(),
+        toml::Value::Float(fit.beta_per_m.value),
+    );
     medium.insert("g".into(), toml::Value::Float(fit.g.value));
     medium.insert("omega".into(), toml::Value::Float(fit.medium().omega));
     medium.insert("c0".into(), toml::Value::Float(fit.c0.value));
@@ -217,8 +225,14 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
     doc.insert("standard_errors".into(), toml::Value::Table(errors));
     if let Some(h) = half_angle {
         let mut c = toml::map::Map::new();
-        c.insert("half_angle_deg".into(), toml::Value::Float(h.value.to_degrees()));
-        c.insert("std_error_deg".into(), toml::Value::Float(h.std_error.to_degrees()));
+        c.insert(
+            "half_angle_deg".into(),
+            toml::Value::Float(h.value.to_degrees()),
+        );
+        c.insert(
+            "std_error_deg".into(),
+            toml::Value::Float(h.std_error.to_degrees()),
+        );
         doc.insert("cone".into(), toml::Value::Table(c));
     }
     let fit_table = toml::Value::try_from(&fit).context("serialising the fit")?;
@@ -253,7 +267,8 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         .collect();
     crate::io::exr::write_exr_f32(dir.join("medium_residual.exr"), w, h, &resid)?;
     let row = h / 2;
-    let mut csv = String::from("# column, measured_e, model_e (row through the image centre, state 1)\n");
+    let mut csv =
+        String::from("# column, measured_e, model_e (row through the image centre, state 1)\n");
     for i in 0..w {
         csv += &format!(
             "{i},{:.3},{:.3}\n",
@@ -263,10 +278,20 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
     }
     write_text(&dir.join("medium_profile.csv"), &csv)?;
 
-    println!("medium fitted on {} states, {} pixels:", frames.len(), fit.pixels_used);
-    println!("  beta = {:.4} ± {:.4} /m", fit.beta_per_m.value, fit.beta_per_m.std_error);
+    println!(
+        "medium fitted on {} states, {} pixels:",
+        frames.len(),
+        fit.pixels_used
+    );
+    println!(
+        "  beta = {:.4} ± {:.4} /m",
+        fit.beta_per_m.value, fit.beta_per_m.std_error
+    );
     println!("  g    = {:.4} ± {:.4}", fit.g.value, fit.g.std_error);
-    println!("  C0   = {:.1} ± {:.1} e- m^2/sr", fit.c0.value, fit.c0.std_error);
+    println!(
+        "  C0   = {:.1} ± {:.1} e- m^2/sr",
+        fit.c0.value, fit.c0.std_error
+    );
     if let Some(h) = half_angle {
         println!(
             "  cone half-angle = {:.3} ± {:.3} deg",
@@ -336,8 +361,14 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
     let cal: SensorCalibration = photon_transfer(&darks, &flats, &PtcOptions::default())?;
     let out = a.out.unwrap_or_else(|| config.calibration.sensor.clone());
     let mut body = toml::map::Map::new();
-    body.insert("gain_e_per_dn".into(), toml::Value::Float(cal.gain_e_per_dn.value));
-    body.insert("read_noise_e".into(), toml::Value::Float(cal.read_noise_e.value));
+    body.insert(
+        "gain_e_per_dn".into(),
+        toml::Value::Float(cal.gain_e_per_dn.value),
+    );
+    body.insert(
+        "read_noise_e".into(),
+        toml::Value::Float(cal.read_noise_e.value),
+    );
     body.insert("full_well_e".into(), toml::Value::Float(cal.full_well_e));
     body.insert(
         "black_level_residual_dn".into(),
@@ -352,21 +383,33 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
     doc.insert("standard_errors".into(), toml::Value::Table(errs));
     let mut inputs = toml::map::Map::new();
     inputs.insert("date".into(), toml::Value::String(now_utc()));
-    inputs.insert("rig".into(), toml::Value::String(config.path.display().to_string()));
+    inputs.insert(
+        "rig".into(),
+        toml::Value::String(config.path.display().to_string()),
+    );
     inputs.insert(
         "exposures_s".into(),
         toml::Value::Array(exposures.iter().map(|&t| toml::Value::Float(t)).collect()),
     );
-    inputs.insert("points_fitted".into(), toml::Value::Integer(cal.points_fitted as i64));
+    inputs.insert(
+        "points_fitted".into(),
+        toml::Value::Integer(cal.points_fitted as i64),
+    );
     inputs.insert(
         "warnings".into(),
-        toml::Value::Array(cal.warnings.iter().map(|w| toml::Value::String(w.clone())).collect()),
+        toml::Value::Array(
+            cal.warnings
+                .iter()
+                .map(|w| toml::Value::String(w.clone()))
+                .collect(),
+        ),
     );
     doc.insert("inputs".into(), toml::Value::Table(inputs));
     let header = "# Sensor measured by photon transfer (`nbuv calibrate sensor`).\n";
     write_text(&out, &format!("{header}{}", toml::to_string(&doc)?))?;
     let dir = out.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let mut csv = String::from("# mean_dn, variance_dn2, pixels (one photon-transfer point per tile)\n");
+    let mut csv =
+        String::from("# mean_dn, variance_dn2, pixels (one photon-transfer point per tile)\n");
     for p in &cal.points {
         csv += &format!("{:.4},{:.4},{}\n", p.mean_dn, p.variance_dn2, p.pixels);
     }
@@ -422,7 +465,10 @@ pub fn intrinsics(a: IntrinsicsArgs) -> Result<()> {
         a.import.display(),
         now_utc()
     );
-    write_text(&a.out, &format!("{header}{}", toml::to_string(&File { intrinsics: &k })?))?;
+    write_text(
+        &a.out,
+        &format!("{header}{}", toml::to_string(&File { intrinsics: &k })?),
+    )?;
     println!(
         "fx {:.2} fy {:.2} cx {:.2} cy {:.2} ({} x {}); wrote {}",
         k.fx,

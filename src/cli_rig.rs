@@ -1,6 +1,8 @@
 //! `nbuv rig ...`: operating the rig by hand.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
 
 use anyhow::{bail, Context, Result};
 
@@ -87,6 +89,24 @@ pub struct CaptureArgs {
     pub out: PathBuf,
 }
 
+/// The Ctrl-C flag: set by the first Ctrl-C, which makes every wait of the
+/// plotter abort and stop safely (feed hold, then reset; LED off).
+pub fn interrupt_flag() -> Arc<AtomicBool> {
+    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    FLAG.get_or_init(|| {
+        let f = Arc::new(AtomicBool::new(false));
+        let g = f.clone();
+        if let Err(e) = ctrlc::set_handler(move || {
+            eprintln!("\ninterrupted: stopping safely ...");
+            g.store(true, Ordering::SeqCst);
+        }) {
+            eprintln!("warning: no Ctrl-C handler ({e})");
+        }
+        f
+    })
+    .clone()
+}
+
 fn open(args: &RigFileArgs) -> Result<Rig> {
     let config = RigConfig::load(&args.rig)?;
     if let PlotterBackend::Sim { .. } = config.plotter.backend {
@@ -95,8 +115,14 @@ fn open(args: &RigFileArgs) -> Result<Rig> {
             config.name
         );
     }
-    let mut rig = Rig::open(&config, RigOptions::default())
-        .with_context(|| format!("opening the rig of {}", args.rig.display()))?;
+    let mut rig = Rig::open(
+        &config,
+        RigOptions {
+            interrupt: Some(interrupt_flag()),
+            ..RigOptions::default()
+        },
+    )
+    .with_context(|| format!("opening the rig of {}", args.rig.display()))?;
     if args.home {
         eprintln!("homing ...");
         rig.plotter.home().context("homing")?;
@@ -136,7 +162,14 @@ pub fn status(args: RigFileArgs) -> Result<()> {
     let e = rig.plotter.envelope();
     println!(
         "envelope: camera x [{}, {}] y [{}, {}], light x [{}, {}] y [{}, {}] mm",
-        e.min_mm[0], e.max_mm[0], e.min_mm[1], e.max_mm[1], e.min_mm[2], e.max_mm[2], e.min_mm[3], e.max_mm[3]
+        e.min_mm[0],
+        e.max_mm[0],
+        e.min_mm[1],
+        e.max_mm[1],
+        e.min_mm[2],
+        e.max_mm[2],
+        e.min_mm[3],
+        e.max_mm[3]
     );
     Ok(())
 }
@@ -212,7 +245,12 @@ pub fn light(a: LightArgs) -> Result<()> {
 
 /// Write a captured frame: float32 EXR, NumPy .npy, a PNG preview and a
 /// JSON side file with its metadata.
-pub fn write_capture(dir: &Path, stem: &str, f: &CapturedFrame, meta: serde_json::Value) -> Result<()> {
+pub fn write_capture(
+    dir: &Path,
+    stem: &str,
+    f: &CapturedFrame,
+    meta: serde_json::Value,
+) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     crate::io::exr::write_exr_f32(dir.join(format!("{stem}.exr")), f.width, f.height, &f.data)?;
     crate::io::npy::write_npy(dir.join(format!("{stem}.npy")), f.width, f.height, &f.data)?;
@@ -236,7 +274,11 @@ pub fn capture(a: CaptureArgs) -> Result<()> {
             r.plotter.move_to(&t)?;
         }
         let pos = r.plotter.position()?;
-        let f = if a.dark { r.capture_dark()? } else { r.capture_lit()? };
+        let f = if a.dark {
+            r.capture_dark()?
+        } else {
+            r.capture_lit()?
+        };
         let meta = serde_json::json!({
             "rig": r.config.path.display().to_string(),
             "camera_mm": pos.camera_xy_mm,

@@ -470,7 +470,10 @@ impl RigConfig {
             settle_s: if p.settle_s.is_finite() && p.settle_s >= 0.0 {
                 p.settle_s
             } else {
-                return Err(field("plotter.settle_s", format!("must be >= 0, got {}", p.settle_s)));
+                return Err(field(
+                    "plotter.settle_s",
+                    format!("must be >= 0, got {}", p.settle_s),
+                ));
             },
         };
 
@@ -504,7 +507,10 @@ impl RigConfig {
             "sim" => CameraBackend::Sim,
             "v4l2" => CameraBackend::V4l2 {
                 device: c.device.clone().ok_or_else(|| {
-                    field("camera.device", "the v4l2 backend needs a device, e.g. \"/dev/video0\"".into())
+                    field(
+                        "camera.device",
+                        "the v4l2 backend needs a device, e.g. \"/dev/video0\"".into(),
+                    )
                 })?,
                 pixel_format: c.pixel_format.clone(),
             },
@@ -530,13 +536,23 @@ impl RigConfig {
         // light
         let l = &raw.light;
         if !(l.duty.is_finite() && l.duty > 0.0 && l.duty <= 1.0) {
-            return Err(field("light.duty", format!("must be in (0, 1], got {}", l.duty)));
+            return Err(field(
+                "light.duty",
+                format!("must be in (0, 1], got {}", l.duty),
+            ));
         }
-        let n_boards = if plotter.wiring == Wiring::Single { 1 } else { 2 };
+        let n_boards = if plotter.wiring == Wiring::Single {
+            1
+        } else {
+            2
+        };
         if l.controller >= n_boards {
             return Err(field(
                 "light.controller",
-                format!("controller {} does not exist ({n_boards} board(s))", l.controller),
+                format!(
+                    "controller {} does not exist ({n_boards} board(s))",
+                    l.controller
+                ),
             ));
         }
         if let Some(s) = l.s_max {
@@ -730,11 +746,19 @@ mod tests {
                 "plotter.feed_mm_per_min",
             ),
             (
-                repo_rig().replacen("camera_x_mm = [-595.0, -5.0]", "camera_x_mm = [-5.0, -595.0]", 1),
+                repo_rig().replacen(
+                    "camera_x_mm = [-595.0, -5.0]",
+                    "camera_x_mm = [-5.0, -595.0]",
+                    1,
+                ),
                 "plotter.envelope",
             ),
             (
-                repo_rig().replacen("light_half_angle_deg = 30.0", "light_half_angle_deg = 95.0", 1),
+                repo_rig().replacen(
+                    "light_half_angle_deg = 30.0",
+                    "light_half_angle_deg = 95.0",
+                    1,
+                ),
                 "geometry.light_half_angle_deg",
             ),
             (
@@ -742,7 +766,11 @@ mod tests {
                 "sim.scene",
             ),
             (
-                repo_rig().replacen("camera_mm = [-300.0, -200.0]", "camera_mm = [-300.0, 20.0]", 1),
+                repo_rig().replacen(
+                    "camera_mm = [-300.0, -200.0]",
+                    "camera_mm = [-300.0, 20.0]",
+                    1,
+                ),
                 "calibration.sheet.states[0]",
             ),
             (text, "plotter.backend"),
@@ -750,7 +778,10 @@ mod tests {
         for (text, fieldname) in cases {
             let e = RigConfig::parse(&text, Path::new("my/rig.toml")).unwrap_err();
             let s = e.to_string();
-            assert!(s.contains("my/rig.toml") && s.contains(fieldname), "{fieldname}: {s}");
+            assert!(
+                s.contains("my/rig.toml") && s.contains(fieldname),
+                "{fieldname}: {s}"
+            );
         }
         let e = RigConfig::parse(&format!("{}\nbogus = 1\n", repo_rig()), Path::new("r.toml"))
             .unwrap_err();

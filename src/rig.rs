@@ -18,13 +18,10 @@ use nbuv_firmware::profile::DEFAULT_PROFILE;
 
 use crate::config::{CameraBackend, PlotterBackend, RigConfig, Wiring};
 use crate::geometry::{Albedo, Camera as PinholeCamera, SpotLight, Surface};
-use crate::hw::grbl::{
-    AxisMap, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile,
-};
+use crate::hw::grbl::{AxisMap, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile};
 use crate::hw::sim::{SharedDuty, SimCamera, SimRigGeometry};
 use crate::hw::{
-    Camera, CapturedFrame, EnvelopeLimited, ErrorKind, HwError, Light, Plotter, RigPosition,
-    Target,
+    Camera, CapturedFrame, EnvelopeLimited, ErrorKind, HwError, Light, Plotter, RigPosition, Target,
 };
 use crate::math::Vec3;
 use crate::render::RenderSettings;
@@ -140,7 +137,10 @@ impl Rig {
                         ..EmulatorConfig::default()
                     };
                     let h = Emulator::spawn_with_axes(cfg, n_axes).map_err(|e| {
-                        HwError::new(ErrorKind::Io, format!("cannot start the firmware emulator: {e}"))
+                        HwError::new(
+                            ErrorKind::Io,
+                            format!("cannot start the firmware emulator: {e}"),
+                        )
                     })?;
                     ports.push(PortSpec {
                         path: h.port_path().display().to_string(),
@@ -280,7 +280,11 @@ impl Rig {
 
     /// Move both carriages (mm) and wait until the controller reports the
     /// move done, then settle. Returns the reported position.
-    pub fn move_to(&mut self, camera_mm: [f64; 2], light_mm: [f64; 2]) -> Result<RigPosition, HwError> {
+    pub fn move_to(
+        &mut self,
+        camera_mm: [f64; 2],
+        light_mm: [f64; 2],
+    ) -> Result<RigPosition, HwError> {
         let t = Target::both(camera_mm, light_mm).with_feed(self.config.plotter.feed_mm_per_min);
         let pos = self.plotter.move_to(&t)?;
         if self.config.plotter.settle_s > 0.0 {

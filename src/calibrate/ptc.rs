@@ -336,8 +336,16 @@ mod tests {
     fn pair(s: &Sensor, clean: &[f64], w: usize, seed: u64) -> FramePair {
         FramePair {
             width: w,
-            a: s.expose(clean, w, seed).dn.iter().map(|&v| v as f32).collect(),
-            b: s.expose(clean, w, seed + 1).dn.iter().map(|&v| v as f32).collect(),
+            a: s.expose(clean, w, seed)
+                .dn
+                .iter()
+                .map(|&v| v as f32)
+                .collect(),
+            b: s.expose(clean, w, seed + 1)
+                .dn
+                .iter()
+                .map(|&v| v as f32)
+                .collect(),
         }
     }
 
