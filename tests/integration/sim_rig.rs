@@ -246,3 +246,30 @@ fn an_interrupt_stops_safely_with_the_led_off() {
     // stopped part-way: a 298 mm move at 10 mm/s cannot have finished
     assert!(s.mpos_mm[0] > -290.0, "stopped early at {}", s.mpos_mm[0]);
 }
+
+#[test]
+fn two_stock_three_axis_boards_carry_camera_and_light() {
+    let mut c = config();
+    c.plotter.wiring = nbuv::config::Wiring::Two;
+    let mut rig = Rig::open(
+        &c,
+        RigOptions {
+            contents: TankContents::Sheet,
+            time_scale: Some(40.0),
+            ..RigOptions::default()
+        },
+    )
+    .expect("two simulated boards");
+    assert_eq!(rig.emulators.len(), 2);
+    rig.plotter.home().unwrap();
+    let p = rig.move_to([-250.0, -150.0], [-200.0, -120.0]).unwrap();
+    assert!((p.camera_xy_mm[0] + 250.0).abs() < 0.02 && (p.light_xy_mm[1] + 120.0).abs() < 0.02);
+    let (a, b) = (rig.emulators[0].snapshot(), rig.emulators[1].snapshot());
+    assert!((a.mpos_mm[0] + 250.0).abs() < 0.02 && (a.mpos_mm[1] + 150.0).abs() < 0.02);
+    assert!((b.mpos_mm[0] + 200.0).abs() < 0.02 && (b.mpos_mm[1] + 120.0).abs() < 0.02);
+    // the LED is on the first board (light.controller = 0)
+    rig.light.set_duty(1.0).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    assert!(rig.emulators[0].snapshot().led_duty > 0.99);
+    rig.light.off().unwrap();
+}
