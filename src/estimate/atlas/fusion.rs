@@ -27,9 +27,10 @@
 //!    (the view samples it more coarsely than the atlas, gamma < 1) is
 //!    informed by the pixel it projects into, if its centre is visible from
 //!    the camera (an exact BVH ray to it) and that pixel sees the same
-//!    surface: of the 3 x 3 pixels around the projection the nearest one
-//!    that sees a face of the texel's chart, else the nearest pixel if its
-//!    surface point lies within two pixel footprints of the texel. So a
+//!    surface: of the 5 x 5 pixels around the projection the nearest one
+//!    that sees a face of the texel's chart within two pixel footprints
+//!    of the texel's point, else the nearest pixel if its surface point
+//!    lies that close. So a
 //!    pixel covering several texels informs each with its own variance (the
 //!    marginal noise of each texel is right; their correlation is not
 //!    kept).
@@ -401,10 +402,18 @@ impl TexelFusion {
                                 return None;
                             }
                         }
-                        // the nearest of the 3 x 3 pixels that sees this chart
+                        // the nearest of the 5 x 5 pixels that sees this
+                        // chart near the texel's point
+                        let cos = normal.dot(dir).abs().max(0.25);
+                        let tol = 2.0 * d / focal / cos + atlas.texel_size_m();
+                        let near = |p: usize| {
+                            primary.hits[p]
+                                .as_ref()
+                                .is_some_and(|hit| (hit.point - x).norm() <= tol)
+                        };
                         let mut best: Option<(f64, usize)> = None;
-                        for dj in -1..=1 {
-                            for di in -1..=1 {
+                        for dj in -2..=2 {
+                            for di in -2..=2 {
                                 let (pi, pj) = (i + di, j + dj);
                                 if pi < 0 || pj < 0 || pi >= w || pj >= h {
                                     continue;
@@ -413,7 +422,7 @@ impl TexelFusion {
                                 let Some((pf, _, _)) = usable(p) else {
                                     continue;
                                 };
-                                if atlas.face_chart(pf as usize) != chart {
+                                if atlas.face_chart(pf as usize) != chart || !near(p) {
                                     continue;
                                 }
                                 let d2 = (pi as f64 - u).powi(2) + (pj as f64 - v).powi(2);
@@ -428,10 +437,7 @@ impl TexelFusion {
                                 // another surface: only if it is right there
                                 let p = (j * w + i) as usize;
                                 usable(p)?;
-                                let seen = primary.hits[p].as_ref()?.point;
-                                let cos = normal.dot(dir).abs().max(0.25);
-                                let tol = 2.0 * d / focal / cos + atlas.texel_size_m();
-                                if (seen - x).norm() > tol {
+                                if !near(p) {
                                     return None;
                                 }
                                 p
