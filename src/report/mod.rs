@@ -95,3 +95,6 @@ pub(crate) fn check_len(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests;
