@@ -30,7 +30,10 @@ pub fn write_face_ply(
         if let Some(k) = values.iter().position(|v| !v.is_finite()) {
             return Err(ReportError::invalid(
                 what,
-                format!("face {k} has the value {}, expected a finite number", values[k]),
+                format!(
+                    "face {k} has the value {}, expected a finite number",
+                    values[k]
+                ),
             ));
         }
     }

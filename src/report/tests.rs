@@ -38,7 +38,10 @@ fn obj_uv(text: &str) -> (Vec<[f64; 2]>, Vec<[(usize, usize); 3]>, Vec<String>) 
                 assert_eq!(tok.len(), 4, "{line}");
                 let corner = |s: &str| {
                     let (a, b) = s.split_once('/').unwrap();
-                    (a.parse::<usize>().unwrap() - 1, b.parse::<usize>().unwrap() - 1)
+                    (
+                        a.parse::<usize>().unwrap() - 1,
+                        b.parse::<usize>().unwrap() - 1,
+                    )
                 };
                 faces.push([corner(tok[1]), corner(tok[2]), corner(tok[3])]);
             }
@@ -191,7 +194,10 @@ fn face_ply_carries_albedo_sigma_and_colour() {
     let msg = write_face_ply(&path, &mesh, &albedo, &bad)
         .unwrap_err()
         .to_string();
-    assert!(msg.contains("sigma_per_face") && msg.contains("face 7"), "{msg}");
+    assert!(
+        msg.contains("sigma_per_face") && msg.contains("face 7"),
+        "{msg}"
+    );
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -203,8 +209,12 @@ fn texture_maps_read_back_in_every_format() {
     let mesh = mesh();
     let atlas = Atlas::build(&mesh, 2e5).unwrap();
     let n = atlas.texel_count();
-    let albedo: Vec<f32> = (0..n).map(|t| ((t * 7919) % 1000) as f32 / 900.0 - 0.05).collect();
-    let sigma: Vec<f32> = (0..n).map(|t| 0.001 + ((t * 31) % 97) as f32 * 0.003).collect();
+    let albedo: Vec<f32> = (0..n)
+        .map(|t| ((t * 7919) % 1000) as f32 / 900.0 - 0.05)
+        .collect();
+    let sigma: Vec<f32> = (0..n)
+        .map(|t| 0.001 + ((t * 31) % 97) as f32 * 0.003)
+        .collect();
     let seen: Vec<bool> = (0..n).map(|t| t % 3 != 0).collect();
     let dir = tempfile::tempdir().unwrap();
     let maps = TextureMaps {
@@ -219,14 +229,26 @@ fn texture_maps_read_back_in_every_format() {
     let d = dir.path().join("out");
     let (w, h) = (atlas.width() as usize, atlas.height() as usize);
 
-    assert_eq!(read_exr_f32(d.join("tex_albedo.exr")).unwrap(), (w, h, albedo.clone()));
-    assert_eq!(read_exr_f32(d.join("tex_sigma.exr")).unwrap(), (w, h, sigma.clone()));
+    assert_eq!(
+        read_exr_f32(d.join("tex_albedo.exr")).unwrap(),
+        (w, h, albedo.clone())
+    );
+    assert_eq!(
+        read_exr_f32(d.join("tex_sigma.exr")).unwrap(),
+        (w, h, sigma.clone())
+    );
 
     let png = read_png(d.join("tex_albedo.png")).unwrap();
-    assert_eq!((png.bit_depth, png.channels, png.width, png.height), (16, 1, w, h));
+    assert_eq!(
+        (png.bit_depth, png.channels, png.width, png.height),
+        (16, 1, w, h)
+    );
     for (t, &s) in png.samples.iter().enumerate() {
         let want = albedo[t].clamp(0.0, 1.0) as f64;
-        assert!((s as f64 / 65535.0 - want).abs() <= 0.5 / 65535.0 + 1e-7, "texel {t}");
+        assert!(
+            (s as f64 / 65535.0 - want).abs() <= 0.5 / 65535.0 + 1e-7,
+            "texel {t}"
+        );
     }
 
     // sigma PNG: the scale from the JSON side file and from the PNG's text
@@ -234,7 +256,10 @@ fn texture_maps_read_back_in_every_format() {
     let scale = meta["scale"].as_f64().unwrap();
     assert_eq!(meta["file"], "tex_sigma.png");
     let max = sigma.iter().fold(0.0f32, |m, &s| m.max(s)) as f64;
-    assert!(scale >= max && scale < 1.01 * max, "{scale} for a maximum of {max}");
+    assert!(
+        scale >= max && scale < 1.01 * max,
+        "{scale} for a maximum of {max}"
+    );
     let raw = std::fs::read(d.join("tex_sigma.png")).unwrap();
     let key = format!("{SIGMA_SCALE_KEY}\0");
     let at = raw
@@ -250,12 +275,21 @@ fn texture_maps_read_back_in_every_format() {
     assert_eq!(png.bit_depth, 16);
     for (t, &s) in png.samples.iter().enumerate() {
         let back = s as f64 / 65535.0 * scale;
-        assert!((back - sigma[t] as f64).abs() <= 0.5 * scale / 65535.0 + 1e-7, "texel {t}");
+        assert!(
+            (back - sigma[t] as f64).abs() <= 0.5 * scale / 65535.0 + 1e-7,
+            "texel {t}"
+        );
     }
 
     // NumPy arrays
-    assert_eq!(read_npy::<f32>(d.join("tex_albedo.npy")).unwrap(), (w, h, albedo.clone()));
-    assert_eq!(read_npy::<f32>(d.join("tex_sigma.npy")).unwrap(), (w, h, sigma.clone()));
+    assert_eq!(
+        read_npy::<f32>(d.join("tex_albedo.npy")).unwrap(),
+        (w, h, albedo.clone())
+    );
+    assert_eq!(
+        read_npy::<f32>(d.join("tex_sigma.npy")).unwrap(),
+        (w, h, sigma.clone())
+    );
     let (_, _, s) = read_npy::<u8>(d.join("tex_seen.npy")).unwrap();
     assert!(s.iter().zip(&seen).all(|(&a, &b)| (a == 1) == b));
     let (_, _, owner) = read_npy::<i32>(d.join("tex_texel_face.npy")).unwrap();
@@ -277,8 +311,13 @@ fn texture_maps_read_back_in_every_format() {
         albedo: &[0.0; 3],
         ..maps
     };
-    let msg = write_texture_maps(&d, "tex", &atlas, short).unwrap_err().to_string();
-    assert!(msg.contains("albedo") && msg.contains(&n.to_string()), "{msg}");
+    let msg = write_texture_maps(&d, "tex", &atlas, short)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("albedo") && msg.contains(&n.to_string()),
+        "{msg}"
+    );
     for stem in ["", "a/b", "with space"] {
         assert!(write_texture_maps(&d, stem, &atlas, maps)
             .unwrap_err()

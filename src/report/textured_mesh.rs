@@ -71,10 +71,12 @@ pub fn write_textured_obj(
          illum 1\n\
          map_Kd {texture_name}\n"
     );
-    std::fs::write(&files.mtl, mtl).map_err(|e| ReportError::io(&files.mtl, "write the file", e))?;
+    std::fs::write(&files.mtl, mtl)
+        .map_err(|e| ReportError::io(&files.mtl, "write the file", e))?;
 
     let path = &files.obj;
-    let file = std::fs::File::create(path).map_err(|e| ReportError::io(path, "create the file", e))?;
+    let file =
+        std::fs::File::create(path).map_err(|e| ReportError::io(path, "create the file", e))?;
     let mut w = std::io::BufWriter::new(file);
     let write_all = |w: &mut std::io::BufWriter<std::fs::File>| -> std::io::Result<()> {
         writeln!(

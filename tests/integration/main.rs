@@ -3,3 +3,5 @@
 mod util;
 
 mod render_cli;
+
+mod texture_cli;

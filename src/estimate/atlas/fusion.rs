@@ -166,8 +166,7 @@ fn barycentric3(t: &[Vec3; 3], p: Vec3) -> (f64, f64) {
 impl TexelFusion {
     /// An empty fusion (every texel at the prior) with default options.
     pub fn new(atlas: Arc<Atlas>) -> Self {
-        Self::with_options(atlas, FusionOptions::default())
-            .expect("the default options are valid")
+        Self::with_options(atlas, FusionOptions::default()).expect("the default options are valid")
     }
 
     /// An empty fusion with the given options.
@@ -373,7 +372,10 @@ impl TexelFusion {
                         lo = [lo[0].min(u), lo[1].min(v)];
                         hi = [hi[0].max(u), hi[1].max(v)];
                     }
-                    hi[0] >= -2.0 && hi[1] >= -2.0 && lo[0] <= w as f64 + 1.0 && lo[1] <= h as f64 + 1.0
+                    hi[0] >= -2.0
+                        && hi[1] >= -2.0
+                        && lo[0] <= w as f64 + 1.0
+                        && lo[1] <= h as f64 + 1.0
                 })
                 .collect();
             let landed_ref = &landed;
@@ -488,7 +490,9 @@ impl TexelFusion {
     /// prior mean; outside charts: 0).
     pub fn albedo(&self) -> Vec<f32> {
         let (q, m) = (self.options.q_prior, self.options.prior_mean);
-        self.image(0.0, |s| ((q * m + self.sum_wr[s]) / (q + self.sum_w[s])) as f32)
+        self.image(0.0, |s| {
+            ((q * m + self.sum_wr[s]) / (q + self.sum_w[s])) as f32
+        })
     }
 
     /// Maximum-likelihood albedo per texel, `sum rho/sigma^2 / sum
@@ -524,4 +528,3 @@ impl TexelFusion {
         self.image(0, |s| self.views[s])
     }
 }
-

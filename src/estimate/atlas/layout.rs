@@ -633,7 +633,10 @@ impl Atlas {
                 for dj in -1i64..=1 {
                     for di in -1i64..=1 {
                         let (ni, nj) = (ci_ as i64 + di, cj as i64 + dj);
-                        if ni < bx0 as i64 || nj < by0 as i64 || ni >= bx1 as i64 || nj >= by1 as i64
+                        if ni < bx0 as i64
+                            || nj < by0 as i64
+                            || ni >= bx1 as i64
+                            || nj >= by1 as i64
                         {
                             continue;
                         }

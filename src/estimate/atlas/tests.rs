@@ -37,11 +37,7 @@ fn irregular_mesh(seed: u64) -> Mesh {
             )
         })
         .collect();
-    let mut faces: Vec<[i64; 3]> = bumps
-        .faces()
-        .iter()
-        .map(|f| f.map(|i| i as i64))
-        .collect();
+    let mut faces: Vec<[i64; 3]> = bumps.faces().iter().map(|f| f.map(|i| i as i64)).collect();
     for k in 0..40 {
         let base = Vec3::new(0.3 + 0.01 * k as f64, 0.0, 0.0);
         let n = vertices.len() as i64;
@@ -146,8 +142,7 @@ fn triangles_do_not_overlap_and_lie_inside_the_image() {
             let lo = [0, 1].map(|k| t.iter().map(|c| c[k]).fold(f64::INFINITY, f64::min));
             let hi = [0, 1].map(|k| t.iter().map(|c| c[k]).fold(f64::NEG_INFINITY, f64::max));
             let s = SUB as f64;
-            for j in (lo[1] * s).floor() as usize..=((hi[1] * s).ceil() as usize).min(h * SUB - 1)
-            {
+            for j in (lo[1] * s).floor() as usize..=((hi[1] * s).ceil() as usize).min(h * SUB - 1) {
                 for i in
                     (lo[0] * s).floor() as usize..=((hi[0] * s).ceil() as usize).min(w * SUB - 1)
                 {
@@ -241,7 +236,11 @@ fn grid_cells_pair_into_one_chart_and_pack_densely() {
     let atlas = Atlas::build(&mesh, 1.5e5).unwrap();
     assert_eq!(atlas.charts().len(), 400);
     for c in atlas.charts() {
-        assert_eq!(c.faces[0] / 2, c.faces[1] / 2, "a cell's two triangles: {c:?}");
+        assert_eq!(
+            c.faces[0] / 2,
+            c.faces[1] / 2,
+            "a cell's two triangles: {c:?}"
+        );
     }
     let owned: usize = (0..mesh.face_count())
         .map(|f| atlas.face_texels(f).len())
@@ -269,13 +268,23 @@ fn oversized_atlases_shrink_or_fail_clearly() {
     assert!(atlas.texels_per_m2() < 1e9);
     assert_eq!(atlas.requested_texels_per_m2(), 1e9);
     // and not needlessly small: at least a third of the allowed area
-    assert!(atlas.texel_count() > 1024 * 1024 / 3, "{}", atlas.texel_count());
+    assert!(
+        atlas.texel_count() > 1024 * 1024 / 3,
+        "{}",
+        atlas.texel_count()
+    );
 
     options.overflow = OverflowPolicy::Error;
     let e = Atlas::build_with(&tank, &options).unwrap_err();
-    assert!(matches!(e, AtlasError::TooLarge { max_side: 1024, .. }), "{e}");
+    assert!(
+        matches!(e, AtlasError::TooLarge { max_side: 1024, .. }),
+        "{e}"
+    );
     let msg = e.to_string();
-    assert!(msg.contains("max_side_texels") && msg.contains("1024"), "{msg}");
+    assert!(
+        msg.contains("max_side_texels") && msg.contains("1024"),
+        "{msg}"
+    );
 
     options.max_side_texels = 256; // 24 000 charts of at least 25 texels
     let e = Atlas::build_with(&tank, &options).unwrap_err();
@@ -351,12 +360,8 @@ impl Synthetic {
         let primary = PrimaryVisibility::compute_ray_cast(camera, bvh);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let n = (w * h) as usize;
-        let (mut rho, mut var, mut valid, mut face) = (
-            vec![0f32; n],
-            vec![0f32; n],
-            vec![false; n],
-            vec![None; n],
-        );
+        let (mut rho, mut var, mut valid, mut face) =
+            (vec![0f32; n], vec![0f32; n], vec![false; n], vec![None; n]);
         for p in 0..n {
             let v = variance(p % w as usize, p / w as usize);
             let z: f64 = StandardNormal.sample(&mut rng);
@@ -494,7 +499,9 @@ fn fused_texels_are_unbiased_with_the_predicted_sigma() {
         let sigma = fusion.sigma();
         let (mut se, mut predicted, mut n) = (0.0, 0.0, 0.0);
         for t in 0..atlas.texel_count() {
-            let Some((f, p)) = atlas.texel_point(t) else { continue };
+            let Some((f, p)) = atlas.texel_point(t) else {
+                continue;
+            };
             if p.x.abs() < 0.03 && p.y.abs() < 0.03 {
                 se += (albedo[t] as f64 - floor.truth(f)).powi(2);
                 predicted += (sigma[t] as f64).powi(2);
@@ -505,7 +512,11 @@ fn fused_texels_are_unbiased_with_the_predicted_sigma() {
         let (mean, std, count) = z_scores(&fusion, &atlas, &floor);
         assert!(count > 3000, "{count}");
         assert!(mean.abs() < 0.06, "after {} views: mean z {mean}", k + 1);
-        assert!((0.94..1.06).contains(&std), "after {} views: std z {std}", k + 1);
+        assert!(
+            (0.94..1.06).contains(&std),
+            "after {} views: std z {std}",
+            k + 1
+        );
     }
     let (first, last) = (rmse_after[0], rmse_after[7]);
     // eight views of about equal quality: error down by about sqrt(8)
@@ -579,7 +590,10 @@ fn two_views_fuse_by_inverse_variance() {
             "texel {t}: albedo {} vs {expect_albedo}",
             albedo[t]
         );
-        assert!((albedo[t] - albedo_ba[t]).abs() < 1e-6, "order does not matter");
+        assert!(
+            (albedo[t] - albedo_ba[t]).abs() < 1e-6,
+            "order does not matter"
+        );
         assert!((sigma[t] - sigma_ba[t]).abs() < 1e-6 * sigma[t]);
         if wa > 1e-3 && wb > 1e-3 {
             both += 1;
@@ -610,7 +624,10 @@ fn a_noisier_copy_of_a_view_adds_a_quarter_of_its_information() {
     let mut checked = 0;
     for (t, &w1t) in w1.iter().enumerate() {
         let w = fusion.texel_sums(t).0;
-        assert!((w - 1.25 * w1t).abs() <= 1e-9 * w, "texel {t}: {w} vs 1.25 x {w1t}");
+        assert!(
+            (w - 1.25 * w1t).abs() <= 1e-9 * w,
+            "texel {t}: {w} vs 1.25 x {w1t}"
+        );
         checked += (w1t > 0.0) as usize;
     }
     assert!(checked > 3000);
@@ -629,7 +646,9 @@ fn unseen_texels_keep_the_prior_and_the_view_leaves_no_holes() {
     let half_h = 0.3 * (20f64.to_radians()).tan() * 120.0 / 160.0;
     let (mut unseen, mut inside) = (0, 0);
     for t in 0..atlas.texel_count() {
-        let Some((_, p)) = atlas.texel_point(t) else { continue };
+        let Some((_, p)) = atlas.texel_point(t) else {
+            continue;
+        };
         if p.y.abs() > half_h + 0.004 {
             assert!(!seen[t], "texel {t} at {p:?} is outside the view");
             assert_eq!(albedo[t], 0.5);
@@ -661,7 +680,9 @@ fn a_coarse_view_informs_every_texel_it_covers() {
     let albedo = fusion.albedo_ml();
     let (mut n, mut holes, mut near) = (0, 0, 0);
     for t in 0..atlas.texel_count() {
-        let Some((f, _)) = atlas.texel_point(t) else { continue };
+        let Some((f, _)) = atlas.texel_point(t) else {
+            continue;
+        };
         n += 1;
         if !seen[t] {
             holes += 1;
@@ -673,7 +694,11 @@ fn a_coarse_view_informs_every_texel_it_covers() {
     // pixel and its chart's neighbours all dropped out may stay empty)
     assert!(holes * 200 < n, "{holes} of {n} texels not seen");
     // the pixel chosen for a texel sees its own cell nearly always
-    assert!(near as f64 > 0.97 * (n - holes) as f64, "{near} of {}", n - holes);
+    assert!(
+        near as f64 > 0.97 * (n - holes) as f64,
+        "{near} of {}",
+        n - holes
+    );
     // the paper's penalty divides each pixel's weight by exp(eta (1/gamma -
     // 1)) of its face, gamma = pixels / (area x density): where both faces
     // of a cell have the same pixel count (independent ray cast) the
@@ -714,7 +739,10 @@ fn a_coarse_view_informs_every_texel_it_covers() {
         }
     }
     assert!(penalty_max > 10.0, "{penalty_max}");
-    assert!(checked > 500 && matched * 100 >= checked * 97, "{matched} of {checked}");
+    assert!(
+        checked > 500 && matched * 100 >= checked * 97,
+        "{matched} of {checked}"
+    );
 }
 
 /// Whether the segment from `a` to `b` meets the axis-aligned box
@@ -758,11 +786,15 @@ fn texels_hidden_behind_a_box_stay_unseen() {
     let m = Vec3::splat(0.004);
     let (mut hidden, mut visible) = (0, 0);
     for t in 0..atlas.texel_count() {
-        let Some((f, p)) = atlas.texel_point(t) else { continue };
+        let Some((f, p)) = atlas.texel_point(t) else {
+            continue;
+        };
         if f as usize >= floor.face_count() || p.x.abs() > 0.145 || p.y.abs() > 0.145 {
             continue; // the box's own faces, the floor's rim
         }
-        let Some((u, v)) = cam.project(p) else { continue };
+        let Some((u, v)) = cam.project(p) else {
+            continue;
+        };
         if u < 3.0 || v < 3.0 || u > 196.0 || v > 146.0 {
             continue;
         }
@@ -798,7 +830,10 @@ fn bad_frames_are_rejected_by_name() {
             },
         )
         .unwrap_err();
-    assert!(e.to_string().contains("variance") && e.to_string().contains("191"), "{e}");
+    assert!(
+        e.to_string().contains("variance") && e.to_string().contains("191"),
+        "{e}"
+    );
     let e = fusion
         .add_view(
             &cam,
