@@ -14,6 +14,8 @@
 //! - [`write_textured_obj`]: `STEM.obj`, `STEM.mtl`, `STEM_albedo.png`.
 //! - [`write_face_ply`]: binary PLY with per-face `albedo`, `sigma`,
 //!   `quality` (= sigma, MeshLab colours by it) and `red green blue`.
+//! - [`write_fusion_outputs`]: all of the above (PLY as `STEM_faces.ply`)
+//!   from a [`crate::estimate::atlas::TexelFusion`] and per-face values.
 
 pub mod maps;
 pub mod ply_faces;
@@ -26,6 +28,39 @@ use crate::io::OutputError;
 pub use maps::{albedo_png16, write_albedo_png, write_texture_maps, TextureMaps, SIGMA_SCALE_KEY};
 pub use ply_faces::write_face_ply;
 pub use textured_mesh::{write_textured_obj, TexturedObjFiles};
+
+use std::path::Path;
+
+use crate::estimate::atlas::TexelFusion;
+use crate::geometry::Mesh;
+
+/// Write everything a fusion has to show into `dir`: the texture maps and
+/// atlas arrays ([`write_texture_maps`]), the textured mesh
+/// ([`write_textured_obj`]) and `STEM_faces.ply` with the caller's per-face
+/// albedo and sigma ([`write_face_ply`]). Returns the paths written.
+pub fn write_fusion_outputs(
+    dir: &Path,
+    stem: &str,
+    mesh: &Mesh,
+    fusion: &TexelFusion,
+    albedo_per_face: &[f64],
+    sigma_per_face: &[f64],
+) -> Result<Vec<PathBuf>, ReportError> {
+    let atlas = fusion.atlas();
+    let (albedo, sigma, seen) = (fusion.albedo(), fusion.sigma(), fusion.seen());
+    let maps = TextureMaps {
+        albedo: &albedo,
+        sigma: &sigma,
+        seen: &seen,
+    };
+    let mut files = write_texture_maps(dir, stem, atlas, maps)?;
+    let obj = write_textured_obj(dir, stem, mesh, atlas, &albedo)?;
+    files.extend([obj.obj, obj.mtl]);
+    let ply = dir.join(format!("{stem}_faces.ply"));
+    write_face_ply(&ply, mesh, albedo_per_face, sigma_per_face)?;
+    files.push(ply);
+    Ok(files)
+}
 
 /// Why writing a report file failed. Every variant names the file or the
 /// input concerned.

@@ -28,7 +28,9 @@ fn face_albedo(n: usize) -> Vec<f64> {
 }
 
 /// `vt` entries and `f v/vt` faces of an OBJ text (independent parser).
-fn obj_uv(text: &str) -> (Vec<[f64; 2]>, Vec<[(usize, usize); 3]>, Vec<String>) {
+type ObjUv = (Vec<[f64; 2]>, Vec<[(usize, usize); 3]>, Vec<String>);
+
+fn obj_uv(text: &str) -> ObjUv {
     let (mut vt, mut faces, mut other) = (Vec::new(), Vec::new(), Vec::new());
     for line in text.lines() {
         let tok: Vec<&str> = line.split_whitespace().collect();
@@ -324,4 +326,31 @@ fn texture_maps_read_back_in_every_format() {
             .to_string()
             .contains("stem"));
     }
+}
+
+#[test]
+fn a_fusion_with_no_view_writes_the_prior_everywhere() {
+    let mesh = mesh();
+    let atlas = std::sync::Arc::new(Atlas::build(&mesh, 2e5).unwrap());
+    let fusion = crate::estimate::atlas::TexelFusion::new(atlas.clone());
+    let n = mesh.face_count();
+    let dir = tempfile::tempdir().unwrap();
+    let files = write_fusion_outputs(
+        dir.path(),
+        "prior",
+        &mesh,
+        &fusion,
+        &vec![0.5; n],
+        &vec![1.0 / 12f64.sqrt(); n],
+    )
+    .unwrap();
+    assert_eq!(files.len(), 13);
+    assert!(files.iter().all(|p| p.is_file()));
+    let png = read_png(dir.path().join("prior_albedo.png")).unwrap();
+    for (t, &s) in png.samples.iter().enumerate() {
+        let want = if atlas.source(t).is_some() { 32768 } else { 0 };
+        assert_eq!(s, want, "texel {t}");
+    }
+    let (_, _, seen) = read_npy::<u8>(dir.path().join("prior_seen.npy")).unwrap();
+    assert!(seen.iter().all(|&s| s == 0));
 }

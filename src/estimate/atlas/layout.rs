@@ -334,10 +334,16 @@ fn shelf_pack(sizes: &[(u32, u32)], order: &[usize], width: u32) -> (Vec<(u32, u
     (pos, y + row_h)
 }
 
+/// Top-left corners of the boxes, and the image width and height.
+type Packing = (Vec<(u32, u32)>, u64, u64);
+
+/// Chart shapes and their top-left corners.
+type Layout = (Vec<ChartShape>, Vec<(u32, u32)>);
+
 /// Pack the boxes into a square-ish image: tries widths from the square
 /// root of the total box area up to 1.6 times it and keeps the one with the
 /// smallest longer side.
-fn pack(sizes: &[(u32, u32)]) -> (Vec<(u32, u32)>, u64, u64) {
+fn pack(sizes: &[(u32, u32)]) -> Packing {
     let mut order: Vec<usize> = (0..sizes.len()).collect();
     order.sort_by(|&a, &b| {
         sizes[b]
@@ -349,7 +355,7 @@ fn pack(sizes: &[(u32, u32)]) -> (Vec<(u32, u32)>, u64, u64) {
     let total: f64 = sizes.iter().map(|&(w, h)| w as f64 * h as f64).sum();
     let max_w = sizes.iter().map(|s| s.0).max().unwrap_or(1) as f64;
     let base = total.sqrt().max(max_w);
-    let mut best: Option<(Vec<(u32, u32)>, u64, u64)> = None;
+    let mut best: Option<Packing> = None;
     for step in 0..13 {
         let width = (base * (1.0 + 0.05 * step as f64)).ceil().max(max_w);
         let width = width.min(u32::MAX as f64) as u32;
@@ -445,11 +451,7 @@ impl Atlas {
     }
 
     /// Chart shapes and their packing at `density`.
-    fn layout(
-        mesh: &Mesh,
-        density: f64,
-        options: &AtlasOptions,
-    ) -> (u64, u64, (Vec<ChartShape>, Vec<(u32, u32)>)) {
+    fn layout(mesh: &Mesh, density: f64, options: &AtlasOptions) -> (u64, u64, Layout) {
         let scale = density.sqrt(); // texels per metre
         let g = options.gutter_texels;
         let n = mesh.face_count();
@@ -553,7 +555,7 @@ impl Atlas {
         options: &AtlasOptions,
         width: u64,
         height: u64,
-        (shapes, pos): (Vec<ChartShape>, Vec<(u32, u32)>),
+        (shapes, pos): Layout,
     ) -> Atlas {
         let (w, h) = (width as usize, height as usize);
         let n = mesh.face_count();

@@ -1,5 +1,7 @@
 //! Tests of the atlas layout and the per-texel fusion.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
