@@ -113,7 +113,8 @@ pub enum FusionError {
         camera_height: u32,
     },
     #[error(
-        "texel fusion: the atlas was built for {atlas_faces} faces but the mesh has {mesh_faces}"
+        "texel fusion: the atlas was built for another mesh ({atlas_faces} faces; this one has \
+         {mesh_faces})"
     )]
     MeshMismatch {
         atlas_faces: usize,
@@ -260,10 +261,17 @@ impl TexelFusion {
                 });
             }
         }
-        if bvh.mesh().face_count() != self.atlas.face_count() {
+        let mesh = bvh.mesh();
+        // same face count and, on a sample of faces, the same corners
+        let step = (mesh.face_count() / 64).max(1);
+        let same = mesh.face_count() == self.atlas.face_count()
+            && (0..mesh.face_count())
+                .step_by(step)
+                .all(|f| mesh.triangle(f) == self.atlas.triangle(f));
+        if !same {
             return Err(FusionError::MeshMismatch {
                 atlas_faces: self.atlas.face_count(),
-                mesh_faces: bvh.mesh().face_count(),
+                mesh_faces: mesh.face_count(),
             });
         }
         Ok(())

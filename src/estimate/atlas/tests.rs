@@ -865,6 +865,22 @@ fn bad_frames_are_rejected_by_name() {
         )
         .unwrap_err();
     assert!(matches!(e, FusionError::MeshMismatch { .. }), "{e}");
+    // same face count, moved vertices
+    let shifted = Bvh::new(&plane(Vec3::new(0.001, 0.0, 0.0), 0.2, 0.2, 20, 20));
+    let e = fusion
+        .add_view(
+            &cam,
+            &shifted,
+            FrameView {
+                width: 16,
+                height: 12,
+                rho_hat: &rho,
+                variance: &rho,
+                valid: &valid,
+            },
+        )
+        .unwrap_err();
+    assert!(e.to_string().contains("another mesh"), "{e}");
     assert_eq!(fusion.view_count(), 0);
     let bad = FusionOptions {
         q_prior: 0.0,
