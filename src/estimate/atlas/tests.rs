@@ -891,3 +891,35 @@ fn bad_frames_are_rejected_by_name() {
         .to_string()
         .contains("q_prior"));
 }
+
+#[test]
+fn a_precomputed_ray_cast_visibility_gives_the_same_fusion() {
+    let floor = Floor::new();
+    let atlas = Arc::new(Atlas::build(&floor.mesh, 1.5e5).unwrap());
+    let cam = down_camera(0.004, -0.003, 0.3, 160, 120);
+    let a = Synthetic::new(&cam, &floor.bvh, |f| floor.truth(f), varying(160), 21);
+    let mut inner = TexelFusion::new(Arc::clone(&atlas));
+    inner.add_view(&cam, &floor.bvh, a.view()).unwrap();
+    let primary = PrimaryVisibility::compute_ray_cast(&cam, &floor.bvh);
+    let mut given = TexelFusion::new(Arc::clone(&atlas));
+    given
+        .add_view_with_primary(&cam, &floor.bvh, &primary, a.view())
+        .unwrap();
+    let (mut same, mut seen) = (0, 0);
+    for t in 0..atlas.texel_count() {
+        let (x, y) = (inner.texel_sums(t), given.texel_sums(t));
+        if x.0 > 0.0 || y.0 > 0.0 {
+            seen += 1;
+            same += ((x.0 - y.0).abs() <= 1e-9 * x.0 && (x.1 - y.1).abs() <= 1e-9 * x.0.max(1.0))
+                as usize;
+        }
+    }
+    // rasterised and ray-cast visibility differ only at exact edge ties
+    assert!(seen > 3000 && same * 1000 >= seen * 995, "{same} of {seen}");
+    let other =
+        PrimaryVisibility::compute_ray_cast(&down_camera(0.0, 0.0, 0.3, 80, 60), &floor.bvh);
+    let e = given
+        .add_view_with_primary(&cam, &floor.bvh, &other, a.view())
+        .unwrap_err();
+    assert!(e.to_string().contains("primary visibility"), "{e}");
+}
