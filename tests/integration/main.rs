@@ -4,3 +4,5 @@ mod util;
 
 mod render_cli;
 mod sim_rig;
+
+mod texture_cli;
