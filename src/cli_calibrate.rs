@@ -266,17 +266,51 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         .map(|(m, p)| if p.is_finite() { m - p } else { f32::NAN })
         .collect();
     crate::io::exr::write_exr_f32(dir.join("medium_residual.exr"), w, h, &resid)?;
-    let row = h / 2;
+    // the row through the spot: where the light's axis meets the sheet
+    let f0 = &frames[0];
+    let z = sheet_cfg.sheet.center_m[2];
+    let t_axis = (z - f0.light.position.z) / f0.light.direction.z;
+    let row = f0
+        .camera
+        .project(f0.light.position + f0.light.direction * t_axis)
+        .map_or(h / 2, |(_, v)| (v.round().max(0.0) as usize).min(h - 1));
     let mut csv =
-        String::from("# column, measured_e, model_e (row through the image centre, state 1)\n");
+        String::from("# column, measured_e, model_e (image row through the spot, state 1)\n");
+    let (mut meas, mut pred) = (Vec::new(), Vec::new());
     for i in 0..w {
-        csv += &format!(
-            "{i},{:.3},{:.3}\n",
-            frames[0].image_e[row * w + i],
-            model[row * w + i]
-        );
+        let (m, p) = (f0.image_e[row * w + i] as f64, model[row * w + i] as f64);
+        csv += &format!("{i},{m:.3},{p:.3}\n");
+        meas.push((i as f64, m));
+        pred.push((i as f64, p));
     }
     write_text(&dir.join("medium_profile.csv"), &csv)?;
+    let title = format!("STATE 1, ROW {row}: MEASURED VS MODEL");
+    crate::io::plot::xy_plot(
+        dir.join("medium_profile.png"),
+        &crate::io::plot::PlotSpec {
+            title: &title,
+            x_label: "IMAGE COLUMN",
+            y_label: "SIGNAL E-",
+            log_x: false,
+            log_y: false,
+            width: 640,
+            height: 400,
+        },
+        &[
+            crate::io::plot::Series {
+                name: "MEASURED",
+                points: &meas,
+                color: [40, 90, 200],
+                line: false,
+            },
+            crate::io::plot::Series {
+                name: "MODEL",
+                points: &pred,
+                color: [220, 40, 30],
+                line: true,
+            },
+        ],
+    )?;
 
     println!(
         "medium fitted on {} states, {} pixels:",
@@ -414,6 +448,46 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
         csv += &format!("{:.4},{:.4},{}\n", p.mean_dn, p.variance_dn2, p.pixels);
     }
     write_text(&dir.join("ptc.csv"), &csv)?;
+    let pts: Vec<(f64, f64)> = cal
+        .points
+        .iter()
+        .map(|p| (p.mean_dn, p.variance_dn2))
+        .collect();
+    let k = cal.gain_e_per_dn.value;
+    let rn_dn2 = (cal.read_noise_e.value / k).powi(2) + 1.0 / 12.0;
+    let top = pts.iter().fold(1.0f64, |m, p| m.max(p.0));
+    let line: Vec<(f64, f64)> = (0..=60)
+        .map(|i| {
+            let m = 10f64.powf(i as f64 / 60.0 * top.log10());
+            (m, m / k + rn_dn2)
+        })
+        .collect();
+    crate::io::plot::xy_plot(
+        dir.join("ptc.png"),
+        &crate::io::plot::PlotSpec {
+            title: "PHOTON TRANSFER CURVE",
+            x_label: "MEAN SIGNAL DN",
+            y_label: "VARIANCE DN^2",
+            log_x: true,
+            log_y: true,
+            width: 640,
+            height: 440,
+        },
+        &[
+            crate::io::plot::Series {
+                name: "TILES",
+                points: &pts,
+                color: [40, 90, 200],
+                line: false,
+            },
+            crate::io::plot::Series {
+                name: "FIT",
+                points: &line,
+                color: [220, 40, 30],
+                line: true,
+            },
+        ],
+    )?;
     println!("sensor from {} flat pairs:", flats.len());
     println!(
         "  gain K = {:.4} ± {:.4} e-/DN",

@@ -17,7 +17,7 @@ pub mod io;
 pub mod math;
 pub mod optics;
 pub mod render;
-pub mod rig;
 pub mod report;
+pub mod rig;
 pub mod scene_file;
 pub mod scenes;

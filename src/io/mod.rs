@@ -8,6 +8,7 @@
 pub mod exr;
 pub mod frame;
 pub mod npy;
+pub mod plot;
 pub mod png;
 
 use std::path::{Path, PathBuf};
