@@ -6,10 +6,12 @@
 //! `../shared/DESIGN.md`.
 
 pub mod cli;
+pub mod estimate;
 pub mod geometry;
 pub mod io;
 pub mod math;
 pub mod optics;
+pub mod plan;
 pub mod render;
 pub mod scene_file;
 pub mod scenes;

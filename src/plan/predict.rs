@@ -1,0 +1,344 @@
+//! The fast view predictor: per-face predicted quality `Q_k(v)` for a
+//! candidate view from the mesh and the model alone (operating point
+//! `rho_bar`), without rendering images.
+//!
+//! Camera side ([`CameraGeometry`], once per camera pose, reused for every
+//! light): each front-facing face is sampled at 4 points (centroid and
+//! three inner points); a sample counts if it projects into the image and
+//! a ray from the camera reaches it. The face's pixel count is its exact
+//! projected area in pixels (pinhole) times the fraction of samples seen,
+//! so `gamma_k` is a smooth function of the pose. A coarse grid of image
+//! rays gives the points at which the ambient term is evaluated.
+//!
+//! Light side ([`predict_quality`]): a light distance map of modest size;
+//! per sample the direct irradiance D with its shadow test; per face the
+//! backscatter B along the camera ray to its first seen sample (reduced
+//! quadrature); the ambient irradiance A at the grid points (reduced
+//! quadrature) with its normal gradient, interpolated bilinearly to the
+//! samples and corrected to first order for each face's normal. Then per
+//! sample `E = (D + A) exp(-beta l_SC) / pi`, the pixel variance
+//! `(rho_bar E + B + sigma_RN^2) / E^2` (no information where
+//! `rho_bar E + B` reaches the full well), `m_k` their mean, and the
+//! quality rule of [`crate::estimate::quality`].
+//!
+//! Lens distortion is ignored in the projected area (the simulated cameras
+//! have none). Agreement with the full renderer is measured by a test
+//! (`predictor_agrees_with_full_render`, see the README).
+
+use std::f64::consts::PI;
+
+use rayon::prelude::*;
+
+use crate::estimate::descatter::pixel_variance;
+use crate::estimate::patch_variance;
+use crate::geometry::{Camera, Ray, SpotLight};
+use crate::math::Vec3;
+use crate::optics::{
+    ambient_irradiance_and_gradient, direct_irradiance, inscattered_radiance, AmbientQuadrature,
+    LineQuadrature,
+};
+use crate::plan::model::{ScanModel, View};
+use crate::render::LightMap;
+
+/// Resolution of the predictor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PredictorSettings {
+    /// Nodes of the ambient grid across and down the image.
+    pub ambient_grid: (usize, usize),
+    /// Quadrature of A at the grid nodes.
+    pub ambient: AmbientQuadrature,
+    /// Quadrature of B per face.
+    pub backscatter: LineQuadrature,
+    /// Side of the light's distance map, texels.
+    pub light_map_size: usize,
+}
+
+impl Default for PredictorSettings {
+    fn default() -> Self {
+        PredictorSettings {
+            ambient_grid: (9, 7),
+            ambient: AmbientQuadrature {
+                n_phi: 8,
+                n_delta: 6,
+                line: LineQuadrature::AMBIENT,
+                occlusion_probes: 3,
+                occlusion_bisection: 6,
+                refine_at_silhouettes: false,
+            },
+            backscatter: LineQuadrature {
+                nodes: 8,
+                shadow_probes: 12,
+                bisection_steps: 10,
+            },
+            light_map_size: 384,
+        }
+    }
+}
+
+/// Samples per face.
+const SAMPLES: usize = 4;
+/// Barycentric coordinates of the samples.
+const BARY: [[f64; 3]; SAMPLES] = [
+    [1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0],
+    [4.0 / 6.0, 1.0 / 6.0, 1.0 / 6.0],
+    [1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0],
+    [1.0 / 6.0, 1.0 / 6.0, 4.0 / 6.0],
+];
+
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    point: Vec3,
+    range_m: f64,
+    u: f64,
+    v: f64,
+}
+
+/// One face as the camera sees it.
+#[derive(Debug, Clone)]
+pub struct FaceView {
+    /// Face index.
+    pub face: u32,
+    /// Projected area, pixels (whole triangle).
+    pub area_px: f64,
+    samples: Vec<Sample>,
+}
+
+impl FaceView {
+    /// Expected number of pixels of the face: projected area times the
+    /// fraction of samples seen.
+    pub fn pixels(&self) -> f64 {
+        self.area_px * self.samples.len() as f64 / SAMPLES as f64
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    point: Vec3,
+    normal: Vec3,
+}
+
+/// The camera side of a view: what each face looks like from the camera.
+#[derive(Debug, Clone)]
+pub struct CameraGeometry {
+    /// Camera centre, world metres.
+    pub origin: Vec3,
+    /// Faces with at least one seen sample.
+    pub faces: Vec<FaceView>,
+    grid: Vec<Option<Node>>,
+    grid_w: usize,
+    grid_h: usize,
+    du: f64,
+    dv: f64,
+}
+
+impl CameraGeometry {
+    /// Sample every face for `camera`.
+    pub fn compute(model: &ScanModel, camera: &Camera, settings: &PredictorSettings) -> Self {
+        let mesh = &model.surface.mesh;
+        let bvh = model.bvh;
+        let origin = camera.position();
+        let k = &camera.intrinsics;
+        let (w, h) = (k.width as f64, k.height as f64);
+        let faces: Vec<FaceView> = (0..mesh.face_count())
+            .into_par_iter()
+            .with_min_len(256)
+            .filter_map(|f| {
+                let n = mesh.normals()[f];
+                let tri = mesh.triangle(f);
+                let c = (tri[0] + tri[1] + tri[2]) * (1.0 / 3.0);
+                if n.dot(origin - c) <= 0.0 {
+                    return None;
+                }
+                let mut px = [(0.0, 0.0); 3];
+                for (i, p) in tri.iter().enumerate() {
+                    let l = camera.pose.to_local(*p);
+                    if l.z <= 1e-6 {
+                        return None;
+                    }
+                    px[i] = (k.fx * l.x / l.z + k.cx, k.fy * l.y / l.z + k.cy);
+                }
+                let area_px = 0.5
+                    * ((px[1].0 - px[0].0) * (px[2].1 - px[0].1)
+                        - (px[2].0 - px[0].0) * (px[1].1 - px[0].1))
+                        .abs();
+                let mut samples = Vec::with_capacity(SAMPLES);
+                for b in BARY {
+                    let p = tri[0] * b[0] + tri[1] * b[1] + tri[2] * b[2];
+                    let Some((u, v)) = camera.project(p) else {
+                        continue;
+                    };
+                    if !(u >= -0.5 && v >= -0.5 && u < w - 0.5 && v < h - 0.5) {
+                        continue;
+                    }
+                    let d = p - origin;
+                    let r = d.norm();
+                    if bvh.occluded(&Ray::new(origin, d / r), r * (1.0 - 1e-6) - 1e-7) {
+                        continue;
+                    }
+                    samples.push(Sample {
+                        point: p,
+                        range_m: r,
+                        u,
+                        v,
+                    });
+                }
+                (!samples.is_empty()).then(|| FaceView {
+                    face: f as u32,
+                    area_px,
+                    samples,
+                })
+            })
+            .collect();
+        let (gw, gh) = (settings.ambient_grid.0.max(2), settings.ambient_grid.1.max(2));
+        let du = (w - 1.0) / (gw - 1) as f64;
+        let dv = (h - 1.0) / (gh - 1) as f64;
+        let grid = (0..gw * gh)
+            .into_par_iter()
+            .map(|g| {
+                let (u, v) = ((g % gw) as f64 * du, (g / gw) as f64 * dv);
+                let dir = camera.ray_dir(u, v)?;
+                let hit = bvh.cast(&Ray::new(origin, dir), f64::INFINITY)?;
+                let mut normal = mesh.normals()[hit.face as usize];
+                if normal.dot(dir) > 0.0 {
+                    normal = -normal;
+                }
+                Some(Node {
+                    point: origin + dir * hit.t,
+                    normal,
+                })
+            })
+            .collect();
+        CameraGeometry {
+            origin,
+            faces,
+            grid,
+            grid_w: gw,
+            grid_h: gh,
+            du,
+            dv,
+        }
+    }
+}
+
+/// Predicted per-patch quality of the faces a view sees, `(face, Q_k)`
+/// (faces not listed: 0).
+pub fn predict_quality(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    light: &SpotLight,
+    settings: &PredictorSettings,
+) -> Vec<(u32, f64)> {
+    let mesh = &model.surface.mesh;
+    let medium = &model.medium;
+    let map = LightMap::build(light, mesh, settings.light_map_size);
+    // A and dA/dn at the grid nodes.
+    let nodes: Vec<Option<(f64, Vec3, Vec3)>> = geom
+        .grid
+        .iter()
+        .map(|n| {
+            n.map(|n| {
+                let (a, g) = ambient_irradiance_and_gradient(
+                    light,
+                    medium,
+                    &map,
+                    model.bvh,
+                    n.point,
+                    n.normal,
+                    settings.ambient,
+                );
+                (a, g, n.normal)
+            })
+        })
+        .collect();
+    let any: Vec<&(f64, Vec3, Vec3)> = nodes.iter().flatten().collect();
+    let ambient_at = |u: f64, v: f64, normal: Vec3| -> f64 {
+        let fu = (u / geom.du).clamp(0.0, (geom.grid_w - 1) as f64);
+        let fv = (v / geom.dv).clamp(0.0, (geom.grid_h - 1) as f64);
+        let (i0, j0) = (
+            (fu.floor() as usize).min(geom.grid_w - 2),
+            (fv.floor() as usize).min(geom.grid_h - 2),
+        );
+        let (tu, tv) = (fu - i0 as f64, fv - j0 as f64);
+        let (mut s, mut ws) = (0.0, 0.0);
+        for (di, dj, wgt) in [
+            (0, 0, (1.0 - tu) * (1.0 - tv)),
+            (1, 0, tu * (1.0 - tv)),
+            (0, 1, (1.0 - tu) * tv),
+            (1, 1, tu * tv),
+        ] {
+            if let Some((a, g, n)) = nodes[(j0 + dj) * geom.grid_w + i0 + di] {
+                s += wgt * (a + (normal - n).dot(g)).max(0.0);
+                ws += wgt;
+            }
+        }
+        if ws > 1e-9 {
+            s / ws
+        } else if !any.is_empty() {
+            any.iter().map(|(a, g, n)| (a + (normal - *n).dot(*g)).max(0.0)).sum::<f64>()
+                / any.len() as f64
+        } else {
+            0.0
+        }
+    };
+    let beta = medium.beta_per_m;
+    let rn = model.sensor.read_noise_e;
+    let full = model.sensor.full_well_e;
+    let rho_bar = model.rho_bar;
+    let areas = mesh.areas_m2();
+    let r_min = model.quality.r_min_px_per_m2;
+    let eta = model.quality.eta;
+    geom.faces
+        .par_iter()
+        .with_min_len(64)
+        .filter_map(|fv| {
+            let f = fv.face as usize;
+            let normal = mesh.normals()[f];
+            let first = fv.samples[0];
+            let dir = (first.point - geom.origin) * (1.0 / first.range_m);
+            let b = inscattered_radiance(
+                light,
+                medium,
+                &map,
+                geom.origin,
+                dir,
+                first.range_m,
+                settings.backscatter,
+            );
+            let (mut sum_var, mut good) = (0.0, 0usize);
+            for s in &fv.samples {
+                let lit = light.in_cone(s.point) && map.surface_lit(model.bvh, s.point, normal);
+                let d = direct_irradiance(light, medium, s.point, normal, lit);
+                let a = ambient_at(s.u, s.v, normal);
+                let e = (d + a) * (-beta * s.range_m).exp() / PI;
+                if !(e > 1e-3) || rho_bar * e + b >= full {
+                    continue;
+                }
+                sum_var += pixel_variance(rho_bar, rn, e, b);
+                good += 1;
+            }
+            if good == 0 {
+                return None;
+            }
+            let pixels = fv.area_px * good as f64 / SAMPLES as f64;
+            let gamma = pixels / areas[f] / r_min;
+            let v = patch_variance(sum_var / good as f64, gamma, eta);
+            (v.is_finite() && v > 0.0).then(|| (fv.face, 1.0 / v))
+        })
+        .collect()
+}
+
+/// Predicted qualities of one view from scratch (camera side included).
+pub fn predict_view(model: &ScanModel, view: &View, settings: &PredictorSettings) -> Vec<(u32, f64)> {
+    let camera = view.camera(model.intrinsics);
+    let geom = CameraGeometry::compute(model, &camera, settings);
+    predict_quality(model, &geom, &view.light, settings)
+}
+
+/// A sparse `(face, Q)` list as a dense per-face vector.
+pub fn densify(sparse: &[(u32, f64)], faces: usize) -> Vec<f64> {
+    let mut q = vec![0.0; faces];
+    for &(f, v) in sparse {
+        q[f as usize] += v;
+    }
+    q
+}
