@@ -25,6 +25,36 @@ pub enum Command {
     /// Render one view of a scene with the image-formation model: D, A, B,
     /// E, noise-free and noisy I, face ids and depth.
     Render(RenderArgs),
+    /// Simulate a scan of a built-in scene on noisy rendered frames:
+    /// fixed baseline (plain averaging and ML fusion), greedy NBUV and,
+    /// for the cube, path optimisation; prints per-view choices and per
+    /// strategy U, entropy and albedo RMSE.
+    Simulate(SimulateArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// Built-in scene: hills, cube or tank.
+    #[arg(long)]
+    pub scene: String,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the figures as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write plots (positions.png, sigma.png) to this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Frame width, pixels (height follows at 4:3).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Run the path optimisation (default: for the cube only).
+    #[arg(long)]
+    pub path: bool,
+    /// Use only the first N views of the scene's path.
+    #[arg(long)]
+    pub views: Option<usize>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -50,6 +80,7 @@ pub struct RenderArgs {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(a) => render_cmd(a),
+        Command::Simulate(a) => crate::cli_simulate::simulate_cmd(a),
     }
 }
 

@@ -6,6 +6,7 @@
 //! `../shared/DESIGN.md`.
 
 pub mod cli;
+mod cli_simulate;
 pub mod estimate;
 pub mod geometry;
 pub mod io;

@@ -66,11 +66,11 @@ impl Default for PredictorSettings {
                 refine_at_silhouettes: false,
             },
             backscatter: LineQuadrature {
-                nodes: 8,
-                shadow_probes: 12,
-                bisection_steps: 10,
+                nodes: 6,
+                shadow_probes: 5,
+                bisection_steps: 6,
             },
-            light_map_size: 384,
+            light_map_size: 256,
         }
     }
 }
@@ -220,6 +220,18 @@ impl CameraGeometry {
     }
 }
 
+/// What the predictor expects of one face.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FacePrediction {
+    pub face: u32,
+    /// Expected pixels with information (seen, unsaturated, lit at all).
+    pub pixels: f64,
+    /// m_k: mean per-pixel variance of rho_hat.
+    pub mean_pixel_variance: f64,
+    /// Q_k, per patch.
+    pub q: f64,
+}
+
 /// Predicted per-patch quality of the faces a view sees, `(face, Q_k)`
 /// (faces not listed: 0).
 pub fn predict_quality(
@@ -228,6 +240,19 @@ pub fn predict_quality(
     light: &SpotLight,
     settings: &PredictorSettings,
 ) -> Vec<(u32, f64)> {
+    predict_faces(model, geom, light, settings)
+        .into_iter()
+        .map(|p| (p.face, p.q))
+        .collect()
+}
+
+/// [`predict_quality`] with the detail of each face.
+pub fn predict_faces(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    light: &SpotLight,
+    settings: &PredictorSettings,
+) -> Vec<FacePrediction> {
     let mesh = &model.surface.mesh;
     let medium = &model.medium;
     let map = LightMap::build(light, mesh, settings.light_map_size);
@@ -321,8 +346,14 @@ pub fn predict_quality(
             }
             let pixels = fv.area_px * good as f64 / SAMPLES as f64;
             let gamma = pixels / areas[f] / r_min;
-            let v = patch_variance(sum_var / good as f64, gamma, eta);
-            (v.is_finite() && v > 0.0).then(|| (fv.face, 1.0 / v))
+            let m = sum_var / good as f64;
+            let v = patch_variance(m, gamma, eta);
+            (v.is_finite() && v > 0.0).then(|| FacePrediction {
+                face: fv.face,
+                pixels,
+                mean_pixel_variance: m,
+                q: 1.0 / v,
+            })
         })
         .collect()
 }

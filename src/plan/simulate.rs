@@ -68,6 +68,8 @@ pub struct SimConfig {
     pub path: Option<PathSearchSettings>,
     /// Number of views (default: the scene's).
     pub views: Option<usize>,
+    /// Run greedy NBUV (default true).
+    pub greedy: bool,
 }
 
 impl SimConfig {
@@ -97,8 +99,13 @@ impl SimConfig {
                 None,
             ),
         };
+        // The simulation descatters each frame with its own E and B, so the
+        // renderer's small quadrature errors cancel; looser refinement
+        // tolerances (p99 error of E 0.2% on hills) halve the cost.
         let mut render = RenderSettings::default();
         render.light_map_size = 512;
+        render.ambient_grid.rel_tol = 2e-2;
+        render.image_rel_tol = 2e-2;
         Ok(SimConfig {
             scene: name.to_string(),
             width: 160,
@@ -117,6 +124,7 @@ impl SimConfig {
             predictor: PredictorSettings::default(),
             path,
             views: None,
+            greedy: true,
         })
     }
 
@@ -150,6 +158,8 @@ pub struct FrameRecord {
     pub view: View,
     pub descattered: Descattered,
     pub face_id: Vec<i32>,
+    /// Ground-truth albedo of the point each pixel sees (0: none).
+    pub albedo: Vec<f32>,
 }
 
 /// One strategy's scan.
@@ -293,7 +303,7 @@ impl Accumulator {
         view: View,
         q: &ViewQuality,
         d: &Descattered,
-        face_id: &[i32],
+        frame: &crate::render::Frame,
         planned: Option<(usize, usize, f64)>,
     ) -> Result<(), PlanError> {
         let before = self.entropy_all();
@@ -316,7 +326,8 @@ impl Accumulator {
         self.frames.push(FrameRecord {
             view,
             descattered: d.clone(),
-            face_id: face_id.to_vec(),
+            face_id: frame.face_id.clone(),
+            albedo: frame.albedo.iter().map(|&a| a as f32).collect(),
         });
         Ok(())
     }
@@ -363,13 +374,14 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
     let mut fixed_ml = Accumulator::new("fixed_ml", &model.lambda, false);
     let mut greedy = Accumulator::new("nbuv_greedy", &model.lambda, false);
     for a in [&mut fixed_avg, &mut fixed_ml, &mut greedy] {
-        a.add(v0, &q0, &d0, &f0.face_id, None)?;
+        a.add(v0, &q0, &d0, &f0, None)?;
     }
+    let greedy_cams = if cfg.greedy { cams } else { &cams[..1] };
     let mut path_acc = cfg
         .path
         .map(|_| Accumulator::new("path_optimised", &model.lambda, false));
     if let Some(p) = &mut path_acc {
-        p.add(v0, &q0, &d0, &f0.face_id, None)?;
+        p.add(v0, &q0, &d0, &f0, None)?;
     }
 
     // fixed baseline
@@ -382,12 +394,12 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
         };
         trivial.push(view);
         let (f, d, q) = shoot(&view, t)?;
-        fixed_avg.add(view, &q, &d, &f.face_id, None)?;
-        fixed_ml.add(view, &q, &d, &f.face_id, None)?;
+        fixed_avg.add(view, &q, &d, &f, None)?;
+        fixed_ml.add(view, &q, &d, &f, None)?;
     }
 
     // greedy NBUV
-    for (t, &c) in cams.iter().enumerate().skip(1) {
+    for (t, &c) in greedy_cams.iter().enumerate().skip(1) {
         let t0 = std::time::Instant::now();
         let lights: Vec<SpotLight> = match cfg.candidates {
             CandidateSet::Paper288(r) => paper_288(c, r, cfg.light, &cfg.envelope),
@@ -413,7 +425,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
             light: lights[choice.index],
         };
         let (f, d, q) = shoot(&view, t)?;
-        greedy.add(view, &q, &d, &f.face_id, Some((choice.index, lights.len(), choice.gain)))?;
+        greedy.add(view, &q, &d, &f, Some((choice.index, lights.len(), choice.gain)))?;
     }
 
     // path optimisation from the trivial path
@@ -425,11 +437,14 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
         // per-view predicted gains in sequence
         for (i, view) in r.views.iter().enumerate() {
             let (f, d, q) = shoot(view, i + 1)?;
-            acc.add(*view, &q, &d, &f.face_id, None)?;
+            acc.add(*view, &q, &d, &f, None)?;
         }
     }
 
-    let mut accs = vec![fixed_avg, fixed_ml, greedy];
+    let mut accs = vec![fixed_avg, fixed_ml];
+    if cfg.greedy {
+        accs.push(greedy);
+    }
     accs.extend(path_acc);
     let nf = model.faces();
     let scanned: Vec<bool> = (0..nf)

@@ -3,3 +3,4 @@
 mod util;
 
 mod render_cli;
+mod simulate;
