@@ -13,7 +13,7 @@ use nbuv::plan::model::r_min_from_nadir;
 use nbuv::plan::predict::predict_faces;
 use nbuv::plan::{predict_quality, simulate, CameraGeometry, ScanModel, SimConfig, SimReport, View};
 use nbuv::render::{surface_shadows, PrimaryVisibility, RenderSettings};
-use nbuv::scenes::{builtin, HILLS};
+use nbuv::scenes::builtin;
 
 use crate::util::{nbuv, tempdir};
 
@@ -57,52 +57,65 @@ fn shadowed_fraction(bvh: &Bvh, view: &View, k: nbuv::geometry::Intrinsics) -> f
     dark as f64 / inside.max(1) as f64
 }
 
+/// In the built-in `hills` scene no candidate light casts a shadow inside
+/// its cone (the hills are too gentle for lights at the camera's altitude),
+/// so the shadow-side criterion is tested on one steep hill: the camera 4 cm
+/// to the +x side of its summit, the paper's candidates on the x axis
+/// (4 radii x 2 sides x 9 orientations), a fresh scan.
+/// The light the planner chooses must leave less of the camera's view in
+/// shadow than the same light mirrored through the camera, and that mirror
+/// must cast a visible shadow (else the test would say nothing).
 #[test]
-fn hills_over_a_hill_the_chosen_light_avoids_the_hills_shadow() {
-    let r = hills();
+fn over_a_hill_the_chosen_light_is_on_the_side_away_from_its_shadow() {
+    let hill = |x: f64, y: f64| 0.15 * (-(x * x + y * y) / (2.0 * 0.04 * 0.04)).exp();
+    let mesh = nbuv::scenes::heightfield(-0.4, -0.3, 0.8, 0.6, 160, 120, hill, "steep-hill");
+    let surface = nbuv::geometry::Surface::new(mesh, nbuv::geometry::Albedo::Uniform(0.5));
+    let bvh = Bvh::new(&surface.mesh);
     let cfg = SimConfig::for_scene("hills").unwrap();
-    let scene = builtin("hills").unwrap();
-    let bvh = Bvh::new(&scene.surface.mesh);
-    let s = r.strategy("nbuv_greedy").unwrap();
-    let mut checked = 0;
-    for f in s.frames.iter().skip(1) {
-        let c = f.view.camera_position_m;
-        // over a hill: within one hill sigma of its summit (horizontally)
-        let Some(hill) = HILLS
-            .iter()
-            .find(|h| ((c.x - h.0).powi(2) + (c.y - h.1).powi(2)).sqrt() < h.3)
-        else {
-            continue;
-        };
-        let l = f.view.light;
-        // the same light on the other side of the camera
-        let mirror = View {
-            light: SpotLight::new(
-                c * 2.0 - l.position + Vec3::new(0.0, 0.0, 2.0 * (l.position.z - c.z)),
-                Vec3::new(-l.direction.x, -l.direction.y, l.direction.z),
-                l.half_angle_rad,
-                l.c0,
-            ),
-            ..f.view
-        };
-        let chosen = shadowed_fraction(&bvh, &f.view, cfg.intrinsics());
-        let other = shadowed_fraction(&bvh, &mirror, cfg.intrinsics());
-        eprintln!(
-            "camera {:?} over hill at ({}, {}): light {:?}, shadowed {chosen:.4} vs mirrored {other:.4}",
-            c.to_array(),
-            hill.0,
-            hill.1,
-            l.position.to_array()
-        );
-        assert!(
-            chosen < other,
-            "camera over the hill at ({}, {}): chosen light shadows {chosen:.4} of its footprint, the mirrored one {other:.4}",
-            hill.0,
-            hill.1
-        );
-        checked += 1;
-    }
-    assert!(checked >= 1, "no view of the path is over a hill");
+    let k = cfg.intrinsics();
+    let model = ScanModel::new(
+        &surface,
+        &bvh,
+        nbuv::optics::Medium::new(5.0, 0.6),
+        nbuv::optics::Sensor::default(),
+        k,
+        0.5,
+        QualityParams::new(r_min_from_nadir(&k, 0.4, 0.25)),
+    );
+    let c = Vec3::new(0.04, 0.0, 0.4);
+    let down = -Vec3::Z;
+    // the paper's candidates on the path's axis (x): the side of the hill is
+    // the question; lights beside the path (y) tie with their mirror image
+    let lights: Vec<SpotLight> = nbuv::plan::paper_288(c, [0.04, 0.08, 0.12, 0.16], cfg.light, &nbuv::plan::TravelEnvelope::unbounded())
+        .into_iter()
+        .filter(|l| (l.position.y - c.y).abs() < 1e-9)
+        .collect();
+    assert_eq!(lights.len(), 72);
+    let cam = View { camera_position_m: c, camera_forward: down, light: lights[0] }.camera(k);
+    let geom = CameraGeometry::compute(&model, &cam, &cfg.predictor);
+    let q_ml = vec![Q_PRIOR; model.faces()];
+    let choice = nbuv::plan::choose_light(&model, &geom, &lights, &q_ml, &cfg.predictor).unwrap();
+    let l = lights[choice.index];
+    let view = View { camera_position_m: c, camera_forward: down, light: l };
+    let mirror = View {
+        light: SpotLight::new(
+            c * 2.0 - l.position + Vec3::new(0.0, 0.0, 2.0 * (l.position.z - c.z)),
+            Vec3::new(-l.direction.x, -l.direction.y, l.direction.z),
+            l.half_angle_rad,
+            l.c0,
+        ),
+        ..view
+    };
+    let chosen = shadowed_fraction(&bvh, &view, k);
+    let other = shadowed_fraction(&bvh, &mirror, k);
+    eprintln!(
+        "camera {:?}: chosen light {:?} (aim {:?}), shadowed {chosen:.4} of the lit view; mirrored {other:.4}",
+        c.to_array(),
+        l.position.to_array(),
+        l.direction.to_array()
+    );
+    assert!(other > 0.01, "the mirrored light casts no visible shadow ({other})");
+    assert!(chosen < 0.5 * other, "chosen {chosen} vs mirrored {other}");
 }
 
 #[test]
