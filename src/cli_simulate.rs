@@ -58,7 +58,9 @@ pub(crate) fn simulate_cmd(a: SimulateArgs) -> Result<()> {
                 .candidate
                 .zip(v.candidates)
                 .map_or("-".to_string(), |(i, n)| format!("{i}/{n}"));
-            let pred = v.predicted_gain.map_or("-".to_string(), |g| format!("{g:.1}"));
+            let pred = v
+                .predicted_gain
+                .map_or("-".to_string(), |g| format!("{g:.1}"));
             let _ = writeln!(
                 out,
                 "  {:>4}  {:>6.3} {:>6.3} {:>6.3}   {:>6.3} {:>6.3} {:>6.3}   {:>6.3} {:>6.3} {:>6.3}  {:>7} {:>9} {:>9.1}",
@@ -66,7 +68,10 @@ pub(crate) fn simulate_cmd(a: SimulateArgs) -> Result<()> {
             );
         }
     }
-    let _ = writeln!(out, "\nstrategy          total_uncertainty      entropy   albedo_rmse");
+    let _ = writeln!(
+        out,
+        "\nstrategy          total_uncertainty      entropy   albedo_rmse"
+    );
     for s in &report.strategies {
         let _ = writeln!(
             out,

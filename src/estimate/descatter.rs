@@ -66,7 +66,13 @@ impl DescatterOptions {
     }
 
     fn validate(&self) -> Result<(), EstimateError> {
-        let bad = |name, value, message| Err(EstimateError::BadParameter { name, value, message });
+        let bad = |name, value, message| {
+            Err(EstimateError::BadParameter {
+                name,
+                value,
+                message,
+            })
+        };
         if !(self.rho_bar.is_finite() && self.rho_bar > 0.0 && self.rho_bar <= 1.0) {
             return bad("rho_bar", self.rho_bar, "must be in (0, 1]");
         }
@@ -132,11 +138,7 @@ pub fn descatter(
     let n = width * height;
     let usable = |k: usize| {
         let (e, b, i) = (signal_e[k], backscatter_e[k], image_e[k] as f64);
-        !saturated[k]
-            && e.is_finite()
-            && b.is_finite()
-            && i.is_finite()
-            && e > opts.min_signal_e
+        !saturated[k] && e.is_finite() && b.is_finite() && i.is_finite() && e > opts.min_signal_e
     };
     let mask: Vec<bool> = (0..n).map(usable).collect();
     let signal: Vec<f64> = match opts.conditioning {
@@ -148,7 +150,7 @@ pub fn descatter(
     let mut valid = vec![false; n];
     for k in 0..n {
         let e = signal[k];
-        if !mask[k] || !(e.is_finite() && e > opts.min_signal_e) {
+        if !(mask[k] && e.is_finite() && e > opts.min_signal_e) {
             continue;
         }
         let b = backscatter_e[k];
@@ -201,7 +203,13 @@ fn condition_signal(
 
 /// Normalised Gaussian convolution restricted to `mask` (pixels outside it
 /// neither contribute nor change). Separable, truncated at 3 sigma.
-pub fn masked_blur(width: usize, height: usize, data: &[f64], mask: &[bool], sigma_px: f64) -> Vec<f64> {
+pub fn masked_blur(
+    width: usize,
+    height: usize,
+    data: &[f64],
+    mask: &[bool],
+    sigma_px: f64,
+) -> Vec<f64> {
     if sigma_px <= 0.0 {
         return data.to_vec();
     }
@@ -266,7 +274,16 @@ mod tests {
         let b: Vec<f64> = (0..12).map(|k| 50.0 * k as f64).collect();
         let rho: Vec<f64> = (0..12).map(|k| 0.1 + 0.05 * k as f64).collect();
         let img: Vec<f32> = (0..12).map(|k| (rho[k] * e[k] + b[k]) as f32).collect();
-        let d = descatter(w, h, &img, &b, &e, &[false; 12], &DescatterOptions::new(0.5, 13.1)).unwrap();
+        let d = descatter(
+            w,
+            h,
+            &img,
+            &b,
+            &e,
+            &[false; 12],
+            &DescatterOptions::new(0.5, 13.1),
+        )
+        .unwrap();
         for k in 0..12 {
             assert!(d.valid[k]);
             assert!((d.rho_hat[k] as f64 - rho[k]).abs() < 1e-5);
@@ -290,10 +307,27 @@ mod tests {
 
     #[test]
     fn size_mismatch_is_an_error_naming_the_buffer() {
-        let err = descatter(2, 2, &[0.0; 4], &[0.0; 3], &[1.0; 4], &[false; 4], &DescatterOptions::new(0.5, 1.0))
-            .unwrap_err();
+        let err = descatter(
+            2,
+            2,
+            &[0.0; 4],
+            &[0.0; 3],
+            &[1.0; 4],
+            &[false; 4],
+            &DescatterOptions::new(0.5, 1.0),
+        )
+        .unwrap_err();
         assert!(err.to_string().contains("backscatter"), "{err}");
-        let err = descatter(1, 1, &[0.0], &[0.0], &[1.0], &[false], &DescatterOptions::new(1.5, 1.0)).unwrap_err();
+        let err = descatter(
+            1,
+            1,
+            &[0.0],
+            &[0.0],
+            &[1.0],
+            &[false],
+            &DescatterOptions::new(1.5, 1.0),
+        )
+        .unwrap_err();
         assert!(err.to_string().contains("rho_bar"), "{err}");
     }
 
@@ -317,7 +351,12 @@ mod tests {
         )
         .unwrap();
         let m = d.rho_hat.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
-        let var = d.rho_hat.iter().map(|&v| (v as f64 - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+        let var = d
+            .rho_hat
+            .iter()
+            .map(|&v| (v as f64 - m).powi(2))
+            .sum::<f64>()
+            / (n - 1) as f64;
         let model = (rho * e + b + 13.1f64.powi(2)) / (e * e);
         assert!((m - rho).abs() < 3e-3, "mean {m}");
         assert!((var / model - 1.0).abs() < 0.03, "var {var} model {model}");
@@ -329,16 +368,31 @@ mod tests {
         let (w, h) = (20, 10);
         let n = w * h;
         let true_e = 2000.0;
-        let e: Vec<f64> = (0..n).map(|k| if k % w < 10 { true_e } else { true_e / 3.0 }).collect();
+        let e: Vec<f64> = (0..n)
+            .map(|k| if k % w < 10 { true_e } else { true_e / 3.0 })
+            .collect();
         let img: Vec<f32> = (0..n).map(|_| (0.6 * true_e) as f32).collect();
         let b = vec![0.0; n];
-        let plain = descatter(w, h, &img, &b, &e, &vec![false; n], &DescatterOptions::new(0.5, 13.1)).unwrap();
+        let plain = descatter(
+            w,
+            h,
+            &img,
+            &b,
+            &e,
+            &vec![false; n],
+            &DescatterOptions::new(0.5, 13.1),
+        )
+        .unwrap();
         assert!(plain.rho_hat[15] > 1.5);
         let mut opts = DescatterOptions::new(0.5, 13.1);
         opts.conditioning = Some(Conditioning::default());
         let c = descatter(w, h, &img, &b, &e, &vec![false; n], &opts).unwrap();
         // deep inside the bad region E~ is the image itself: rho_hat <= 1
-        assert!(c.rho_hat[5 * w + 17] <= 1.0 + 1e-6, "{}", c.rho_hat[5 * w + 17]);
+        assert!(
+            c.rho_hat[5 * w + 17] <= 1.0 + 1e-6,
+            "{}",
+            c.rho_hat[5 * w + 17]
+        );
         // deep inside the good region nothing changes
         assert!((c.rho_hat[5 * w + 2] - 0.6).abs() < 1e-4);
         assert!(c.rho_hat.iter().chain(&c.variance).all(|v| !v.is_nan()));

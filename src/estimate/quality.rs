@@ -13,7 +13,7 @@
 //! `m_k / |T_k| = sigma_k^2 / lambda_k`: the face's `lambda_k` patches are
 //! independent measurements of quality `Q_k` each.
 
-use super::{EstimateError, Descattered};
+use super::{Descattered, EstimateError};
 
 /// Parameters of the per-face quality.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -64,7 +64,7 @@ impl QualityParams {
 /// `gamma <= 0`.
 #[inline]
 pub fn patch_variance(mean_pixel_variance: f64, gamma: f64, eta: f64) -> f64 {
-    if !(gamma > 0.0) || !mean_pixel_variance.is_finite() {
+    if gamma.is_nan() || gamma <= 0.0 || !mean_pixel_variance.is_finite() {
         f64::INFINITY
     } else if gamma >= 1.0 {
         mean_pixel_variance / gamma
@@ -145,7 +145,7 @@ impl ViewQuality {
         area_m2: f64,
         params: &QualityParams,
     ) -> FaceQuality {
-        if pixels == 0 || !(area_m2 > 0.0) {
+        if pixels == 0 || area_m2.is_nan() || area_m2 <= 0.0 {
             return FaceQuality::default();
         }
         let n = pixels as f64;
@@ -157,14 +157,23 @@ impl ViewQuality {
             rho_hat: sum_rho_hat / n,
             mean_pixel_variance: m,
             gamma,
-            q: if v.is_finite() && v > 0.0 { 1.0 / v } else { 0.0 },
+            q: if v.is_finite() && v > 0.0 {
+                1.0 / v
+            } else {
+                0.0
+            },
         }
     }
 }
 
 /// Mean of `values` over the pixels of each face (with `valid` pixels
 /// only); faces without pixels get `None`. Used for per-face ground truth.
-pub fn face_means(face_id: &[i32], valid: &[bool], values: &[f64], faces: usize) -> Vec<Option<f64>> {
+pub fn face_means(
+    face_id: &[i32],
+    valid: &[bool],
+    values: &[f64],
+    faces: usize,
+) -> Vec<Option<f64>> {
     let mut s = vec![0.0; faces];
     let mut c = vec![0u32; faces];
     for k in 0..face_id.len() {
@@ -204,7 +213,16 @@ mod tests {
             width: 4,
             height: 2,
             rho_hat: vec![0.2, 0.4, 0.6, 0.8, 0.5, 9.0, 0.0, 0.0],
-            variance: vec![1e-3, 2e-3, 3e-3, 2e-3, 4e-3, 1.0, f32::INFINITY, f32::INFINITY],
+            variance: vec![
+                1e-3,
+                2e-3,
+                3e-3,
+                2e-3,
+                4e-3,
+                1.0,
+                f32::INFINITY,
+                f32::INFINITY,
+            ],
             valid: vec![true, true, true, true, true, false, false, false],
         };
         let p = QualityParams::new(1e4); // 1 px per cm^2

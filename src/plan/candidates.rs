@@ -137,7 +137,16 @@ mod tests {
         let c = Vec3::new(0.0, 0.0, 0.4);
         let all = paper_288(c, [0.04, 0.08, 0.12, 0.16], t, &TravelEnvelope::unbounded());
         assert_eq!(all.len(), 288);
-        assert_eq!(rig_40(c, [0.02, 0.04, 0.06, 0.08, 0.1], t, &TravelEnvelope::unbounded()).len(), 40);
+        assert_eq!(
+            rig_40(
+                c,
+                [0.02, 0.04, 0.06, 0.08, 0.1],
+                t,
+                &TravelEnvelope::unbounded()
+            )
+            .len(),
+            40
+        );
         let env = TravelEnvelope {
             min_m: Vec3::new(-0.05, -1.0, 0.0),
             max_m: Vec3::new(1.0, 1.0, 1.0),

@@ -14,7 +14,12 @@ pub fn render_view(model: &ScanModel, view: &View, settings: &RenderSettings) ->
         bvh: model.bvh,
         medium: model.medium,
     };
-    render(&scene, &view.camera(model.intrinsics), &view.light, settings)
+    render(
+        &scene,
+        &view.camera(model.intrinsics),
+        &view.light,
+        settings,
+    )
 }
 
 /// Descatter a frame (with `exposure`: the noisy image; without: the

@@ -41,15 +41,22 @@ pub fn choose_light(
 ) -> Option<Choice> {
     let gains: Vec<f64> = candidates
         .par_iter()
-        .map(|l| sparse_gain(&model.lambda, q_ml, &predict_quality(model, geom, l, settings)))
+        .map(|l| {
+            sparse_gain(
+                &model.lambda,
+                q_ml,
+                &predict_quality(model, geom, l, settings),
+            )
+        })
         .collect();
-    let (index, gain) = gains
-        .iter()
-        .copied()
-        .enumerate()
-        .fold(None, |best: Option<(usize, f64)>, (i, g)| match best {
-            Some((_, bg)) if bg >= g => best,
-            _ => Some((i, g)),
-        })?;
+    let (index, gain) =
+        gains
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(None, |best: Option<(usize, f64)>, (i, g)| match best {
+                Some((_, bg)) if bg >= g => best,
+                _ => Some((i, g)),
+            })?;
     Some(Choice { index, gain, gains })
 }

@@ -83,6 +83,10 @@ pub fn tilts_from_direction(d: Vec3) -> (f64, f64) {
     (tx, ty)
 }
 
+/// A polled point: gain, changed view, scaled variables, the view and its
+/// predicted qualities.
+type Trial = (f64, usize, Vec<f64>, View, Vec<f64>);
+
 /// Bounds of one variable.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Bound {
@@ -117,7 +121,10 @@ fn from_vars(x: &[f64], template: LightTemplate) -> View {
     View {
         camera_position_m: Vec3::new(x[0], x[1], x[2]),
         camera_forward: direction_from_tilts(x[3], x[4]),
-        light: template.at(Vec3::new(x[5], x[6], x[7]), direction_from_tilts(x[8], x[9])),
+        light: template.at(
+            Vec3::new(x[5], x[6], x[7]),
+            direction_from_tilts(x[8], x[9]),
+        ),
     }
 }
 
@@ -213,7 +220,7 @@ pub fn optimise_path(
         polls.shuffle(&mut rng);
         let mut improved = false;
         for batch in polls.chunks(s.batch.max(1)) {
-            let trials: Vec<Option<(f64, usize, Vec<f64>, View, Vec<f64>)>> = batch
+            let trials: Vec<Option<Trial>> = batch
                 .par_iter()
                 .map(|&(i, d)| {
                     let yi = y[i] + d;

@@ -60,7 +60,11 @@ impl Canvas {
         for y in 0..other.h {
             for x in 0..other.w {
                 let k = 3 * (y * other.w + x);
-                self.set((x0 + x) as i64, (y0 + y) as i64, [other.px[k], other.px[k + 1], other.px[k + 2]]);
+                self.set(
+                    (x0 + x) as i64,
+                    (y0 + y) as i64,
+                    [other.px[k], other.px[k + 1], other.px[k + 2]],
+                );
             }
         }
     }
@@ -103,15 +107,24 @@ fn paint_faces(c: &mut Canvas, mesh: &Mesh, f2: &Frame2, colour: &dyn Fn(usize) 
         }
         let t = mesh.triangle(f);
         let p: Vec<(f64, f64)> = t.iter().map(|v| f2.to_px(v.x, v.y)).collect();
-        let (xa, xb) = (p.iter().map(|q| q.0).fold(f64::MAX, f64::min), p.iter().map(|q| q.0).fold(f64::MIN, f64::max));
-        let (ya, yb) = (p.iter().map(|q| q.1).fold(f64::MAX, f64::min), p.iter().map(|q| q.1).fold(f64::MIN, f64::max));
+        let (xa, xb) = (
+            p.iter().map(|q| q.0).fold(f64::MAX, f64::min),
+            p.iter().map(|q| q.0).fold(f64::MIN, f64::max),
+        );
+        let (ya, yb) = (
+            p.iter().map(|q| q.1).fold(f64::MAX, f64::min),
+            p.iter().map(|q| q.1).fold(f64::MIN, f64::max),
+        );
         let col = colour(f);
         for y in ya.floor() as i64..=yb.ceil() as i64 {
             for x in xa.floor() as i64..=xb.ceil() as i64 {
                 let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                let e = |a: (f64, f64), b: (f64, f64)| (b.0 - a.0) * (py - a.1) - (b.1 - a.1) * (px - a.0);
+                let e = |a: (f64, f64), b: (f64, f64)| {
+                    (b.0 - a.0) * (py - a.1) - (b.1 - a.1) * (px - a.0)
+                };
                 let (e0, e1, e2) = (e(p[0], p[1]), e(p[1], p[2]), e(p[2], p[0]));
-                let inside = (e0 >= 0.0 && e1 >= 0.0 && e2 >= 0.0) || (e0 <= 0.0 && e1 <= 0.0 && e2 <= 0.0);
+                let inside =
+                    (e0 >= 0.0 && e1 >= 0.0 && e2 >= 0.0) || (e0 <= 0.0 && e1 <= 0.0 && e2 <= 0.0);
                 // footprints smaller than a pixel still mark their pixel
                 if inside || (xb - xa < 1.5 && yb - ya < 1.5) {
                     c.set(x, y, col);
@@ -157,7 +170,12 @@ pub fn write_plots(
             let c = f2.to_px(v.camera_position_m[0], v.camera_position_m[1]);
             let l = f2.to_px(v.light_position_m[0], v.light_position_m[1]);
             p.line(c, l, [200, 200, 200]);
-            p.disc(l.0, l.1, 3.5, if t == 0 { [0, 220, 220] } else { [255, 220, 0] });
+            p.disc(
+                l.0,
+                l.1,
+                3.5,
+                if t == 0 { [0, 220, 220] } else { [255, 220, 0] },
+            );
             p.disc(c.0, c.1, 4.0, [230, 30, 30]);
         }
         pos.blit(&p, 0, i * (panel_h + gap));
@@ -177,7 +195,11 @@ pub fn write_plots(
     for (i, s) in report.strategies.iter().enumerate() {
         let mut p = Canvas::new(panel_w, panel_h, [0, 0, 0]);
         paint_faces(&mut p, mesh, &f2, &|f| {
-            let t = if lb > la { (s.sigma[f].log10() - la) / (lb - la) } else { 1.0 };
+            let t = if lb > la {
+                (s.sigma[f].log10() - la) / (lb - la)
+            } else {
+                1.0
+            };
             colour_map(t)
         });
         sig.blit(&p, i * (panel_w + gap), 0);

@@ -182,14 +182,17 @@ impl CameraGeometry {
                         v,
                     });
                 }
-                (!samples.is_empty()).then(|| FaceView {
+                (!samples.is_empty()).then_some(FaceView {
                     face: f as u32,
                     area_px,
                     samples,
                 })
             })
             .collect();
-        let (gw, gh) = (settings.ambient_grid.0.max(2), settings.ambient_grid.1.max(2));
+        let (gw, gh) = (
+            settings.ambient_grid.0.max(2),
+            settings.ambient_grid.1.max(2),
+        );
         let du = (w - 1.0) / (gw - 1) as f64;
         let dv = (h - 1.0) / (gh - 1) as f64;
         let grid = (0..gw * gh)
@@ -299,7 +302,9 @@ pub fn predict_faces(
         if ws > 1e-9 {
             s / ws
         } else if !any.is_empty() {
-            any.iter().map(|(a, g, n)| (a + (normal - *n).dot(*g)).max(0.0)).sum::<f64>()
+            any.iter()
+                .map(|(a, g, n)| (a + (normal - *n).dot(*g)).max(0.0))
+                .sum::<f64>()
                 / any.len() as f64
         } else {
             0.0
@@ -335,7 +340,7 @@ pub fn predict_faces(
                 let d = direct_irradiance(light, medium, s.point, normal, lit);
                 let a = ambient_at(s.u, s.v, normal);
                 let e = (d + a) * (-beta * s.range_m).exp() / PI;
-                if !(e > 1e-3) || rho_bar * e + b >= full {
+                if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
                     continue;
                 }
                 sum_var += pixel_variance(rho_bar, rn, e, b);
@@ -359,7 +364,11 @@ pub fn predict_faces(
 }
 
 /// Predicted qualities of one view from scratch (camera side included).
-pub fn predict_view(model: &ScanModel, view: &View, settings: &PredictorSettings) -> Vec<(u32, f64)> {
+pub fn predict_view(
+    model: &ScanModel,
+    view: &View,
+    settings: &PredictorSettings,
+) -> Vec<(u32, f64)> {
     let camera = view.camera(model.intrinsics);
     let geom = CameraGeometry::compute(model, &camera, settings);
     predict_quality(model, &geom, &view.light, settings)

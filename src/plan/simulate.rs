@@ -30,7 +30,7 @@ use crate::plan::model::{r_min_from_nadir, ScanModel, View};
 use crate::plan::path::{optimise_path, PathSearchSettings};
 use crate::plan::predict::{CameraGeometry, PredictorSettings};
 use crate::plan::PlanError;
-use crate::render::RenderSettings;
+use crate::render::{AdaptiveParams, RenderSettings};
 use crate::scenes::{builtin, BuiltinScene, LightAim};
 
 /// Which candidate light states greedy NBUV searches.
@@ -102,10 +102,16 @@ impl SimConfig {
         // The simulation descatters each frame with its own E and B, so the
         // renderer's small quadrature errors cancel; looser refinement
         // tolerances (p99 error of E 0.2% on hills) halve the cost.
-        let mut render = RenderSettings::default();
-        render.light_map_size = 512;
-        render.ambient_grid.rel_tol = 2e-2;
-        render.image_rel_tol = 2e-2;
+        let d = RenderSettings::default();
+        let render = RenderSettings {
+            light_map_size: 512,
+            ambient_grid: AdaptiveParams {
+                rel_tol: 2e-2,
+                ..d.ambient_grid
+            },
+            image_rel_tol: 2e-2,
+            ..d
+        };
         Ok(SimConfig {
             scene: name.to_string(),
             width: 160,
@@ -247,14 +253,22 @@ impl SimReport {
 }
 
 /// The light of a fixed-baseline view at `camera` with `offset`.
-fn fixed_light(bvh: &Bvh, camera: Vec3, offset: Vec3, aim: LightAim, t: LightTemplate) -> SpotLight {
+fn fixed_light(
+    bvh: &Bvh,
+    camera: Vec3,
+    offset: Vec3,
+    aim: LightAim,
+    t: LightTemplate,
+) -> SpotLight {
     let pos = camera + offset;
     match aim {
         LightAim::StraightDown => t.at(pos, -Vec3::Z),
         LightAim::AtViewCentre => {
             let target = bvh
                 .cast(&Ray::new(camera, -Vec3::Z), f64::INFINITY)
-                .map_or(Vec3::new(camera.x, camera.y, 0.0), |h| camera - Vec3::Z * h.t);
+                .map_or(Vec3::new(camera.x, camera.y, 0.0), |h| {
+                    camera - Vec3::Z * h.t
+                });
             t.at(pos, target - pos)
         }
     }
@@ -350,14 +364,23 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
         cfg.rho_bar,
         QualityParams::new(r_min),
     );
-    let n_views = cfg.views.unwrap_or(setup.view_count).min(setup.camera_positions_m.len()).max(1);
+    let n_views = cfg
+        .views
+        .unwrap_or(setup.view_count)
+        .min(setup.camera_positions_m.len())
+        .max(1);
     let cams = &setup.camera_positions_m[..n_views];
     let mut render_s = 0.0;
     let mut plan_s = 0.0;
-    let mut shoot = |view: &View, t: usize| -> Result<(crate::render::Frame, Descattered, ViewQuality), PlanError> {
+    let mut shoot = |view: &View,
+                     t: usize|
+     -> Result<(crate::render::Frame, Descattered, ViewQuality), PlanError> {
         let t0 = std::time::Instant::now();
         let frame = render_view(&model, view, &cfg.render);
-        let x = frame.expose(&model.sensor, cfg.seed.wrapping_mul(1000).wrapping_add(t as u64));
+        let x = frame.expose(
+            &model.sensor,
+            cfg.seed.wrapping_mul(1000).wrapping_add(t as u64),
+        );
         let (d, q) = frame_quality(&model, &frame, Some(&x))?;
         render_s += t0.elapsed().as_secs_f64();
         Ok((frame, d, q))
@@ -367,7 +390,13 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
     let v0 = View {
         camera_position_m: cams[0],
         camera_forward: down,
-        light: fixed_light(&bvh, cams[0], setup.initial_baseline_m, setup.light_aim, cfg.light),
+        light: fixed_light(
+            &bvh,
+            cams[0],
+            setup.initial_baseline_m,
+            setup.light_aim,
+            cfg.light,
+        ),
     };
     let (f0, d0, q0) = shoot(&v0, 0)?;
     let mut fixed_avg = Accumulator::new("fixed_average", &model.lambda, true);
@@ -425,14 +454,28 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
             light: lights[choice.index],
         };
         let (f, d, q) = shoot(&view, t)?;
-        greedy.add(view, &q, &d, &f, Some((choice.index, lights.len(), choice.gain)))?;
+        greedy.add(
+            view,
+            &q,
+            &d,
+            &f,
+            Some((choice.index, lights.len(), choice.gain)),
+        )?;
     }
 
     // path optimisation from the trivial path
     if let (Some(ps), Some(acc)) = (cfg.path, &mut path_acc) {
         let t0 = std::time::Instant::now();
         let q_start = acc.ml.q_ml();
-        let r = optimise_path(&model, &trivial, &q_start, cfg.light, &cfg.envelope, &ps, &cfg.predictor);
+        let r = optimise_path(
+            &model,
+            &trivial,
+            &q_start,
+            cfg.light,
+            &cfg.envelope,
+            &ps,
+            &cfg.predictor,
+        );
         plan_s += t0.elapsed().as_secs_f64();
         // per-view predicted gains in sequence
         for (i, view) in r.views.iter().enumerate() {
@@ -458,14 +501,19 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
             let sigma = a.sigma();
             let rho = a.rho();
             let pick = |v: &[f64]| -> Vec<f64> {
-                v.iter().zip(&scanned).map(|(&x, &s)| if s { x } else { 0.0 }).collect()
+                v.iter()
+                    .zip(&scanned)
+                    .map(|(&x, &s)| if s { x } else { 0.0 })
+                    .collect()
             };
             let lam_s = pick(&lambda);
             let u = total_uncertainty(&lam_s, &sigma);
             let entropy = entropy_sum_sigma(&lam_s, &sigma);
-            let (se, w) = (0..nf).filter(|&k| scanned[k]).fold((0.0, 0.0), |(se, w), k| {
-                (se + lambda[k] * (rho[k] - truth[k]).powi(2), w + lambda[k])
-            });
+            let (se, w) = (0..nf)
+                .filter(|&k| scanned[k])
+                .fold((0.0, 0.0), |(se, w), k| {
+                    (se + lambda[k] * (rho[k] - truth[k]).powi(2), w + lambda[k])
+                });
             StrategyResult {
                 name: a.name.clone(),
                 views: a.views,

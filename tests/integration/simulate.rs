@@ -11,7 +11,9 @@ use nbuv::plan::frames::{frame_quality, render_view};
 use nbuv::plan::greedy::sparse_gain;
 use nbuv::plan::model::r_min_from_nadir;
 use nbuv::plan::predict::predict_faces;
-use nbuv::plan::{predict_quality, simulate, CameraGeometry, ScanModel, SimConfig, SimReport, View};
+use nbuv::plan::{
+    predict_quality, simulate, CameraGeometry, ScanModel, SimConfig, SimReport, View,
+};
 use nbuv::render::{surface_shadows, PrimaryVisibility, RenderSettings};
 use nbuv::scenes::builtin;
 
@@ -30,8 +32,14 @@ fn hills_nbuv_greedy_has_lower_total_uncertainty_than_the_fixed_baseline() {
     let u = |n: &str| r.strategy(n).unwrap().total_uncertainty;
     let (avg, ml, nbuv) = (u("fixed_average"), u("fixed_ml"), u("nbuv_greedy"));
     eprintln!("hills U: fixed_average {avg:.2}, fixed_ml {ml:.2}, nbuv_greedy {nbuv:.2}");
-    assert!(nbuv < ml, "NBUV {nbuv} vs fixed baseline with ML fusion {ml}");
-    assert!(nbuv < avg, "NBUV {nbuv} vs fixed baseline with averaging {avg}");
+    assert!(
+        nbuv < ml,
+        "NBUV {nbuv} vs fixed baseline with ML fusion {ml}"
+    );
+    assert!(
+        nbuv < avg,
+        "NBUV {nbuv} vs fixed baseline with averaging {avg}"
+    );
     // the entropy ranks them alike
     let h = |n: &str| r.strategy(n).unwrap().entropy;
     assert!(h("nbuv_greedy") < h("fixed_ml"));
@@ -86,17 +94,31 @@ fn over_a_hill_the_chosen_light_is_on_the_side_away_from_its_shadow() {
     let down = -Vec3::Z;
     // the paper's candidates on the path's axis (x): the side of the hill is
     // the question; lights beside the path (y) tie with their mirror image
-    let lights: Vec<SpotLight> = nbuv::plan::paper_288(c, [0.04, 0.08, 0.12, 0.16], cfg.light, &nbuv::plan::TravelEnvelope::unbounded())
-        .into_iter()
-        .filter(|l| (l.position.y - c.y).abs() < 1e-9)
-        .collect();
+    let lights: Vec<SpotLight> = nbuv::plan::paper_288(
+        c,
+        [0.04, 0.08, 0.12, 0.16],
+        cfg.light,
+        &nbuv::plan::TravelEnvelope::unbounded(),
+    )
+    .into_iter()
+    .filter(|l| (l.position.y - c.y).abs() < 1e-9)
+    .collect();
     assert_eq!(lights.len(), 72);
-    let cam = View { camera_position_m: c, camera_forward: down, light: lights[0] }.camera(k);
+    let cam = View {
+        camera_position_m: c,
+        camera_forward: down,
+        light: lights[0],
+    }
+    .camera(k);
     let geom = CameraGeometry::compute(&model, &cam, &cfg.predictor);
     let q_ml = vec![Q_PRIOR; model.faces()];
     let choice = nbuv::plan::choose_light(&model, &geom, &lights, &q_ml, &cfg.predictor).unwrap();
     let l = lights[choice.index];
-    let view = View { camera_position_m: c, camera_forward: down, light: l };
+    let view = View {
+        camera_position_m: c,
+        camera_forward: down,
+        light: l,
+    };
     let mirror = View {
         light: SpotLight::new(
             c * 2.0 - l.position + Vec3::new(0.0, 0.0, 2.0 * (l.position.z - c.z)),
@@ -114,7 +136,10 @@ fn over_a_hill_the_chosen_light_is_on_the_side_away_from_its_shadow() {
         l.position.to_array(),
         l.direction.to_array()
     );
-    assert!(other > 0.01, "the mirrored light casts no visible shadow ({other})");
+    assert!(
+        other > 0.01,
+        "the mirrored light casts no visible shadow ({other})"
+    );
     assert!(chosen < 0.5 * other, "chosen {chosen} vs mirrored {other}");
 }
 
@@ -153,7 +178,10 @@ fn fused_sigma_is_honest_on_a_noisy_hills_scan() {
         let n = z.len() as f64;
         let mean = z.iter().sum::<f64>() / n;
         let std = (z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
-        eprintln!("{name}: z over {} faces: mean {mean:.3}, std {std:.3}", z.len());
+        eprintln!(
+            "{name}: z over {} faces: mean {mean:.3}, std {std:.3}",
+            z.len()
+        );
         assert!(z.len() > 5000, "only {} faces", z.len());
         assert!((0.8..=1.25).contains(&std), "{name}: std of z = {std}");
         assert!(mean.abs() < 0.1, "{name}: mean of z = {mean}");
@@ -168,8 +196,18 @@ fn predicted_gain_equals_the_entropy_decrease_of_the_fused_frame() {
     for v in s.views.iter().skip(1) {
         let p = v.predicted_gain.unwrap();
         let rel = (p - v.realised_gain) / v.realised_gain;
-        eprintln!("view {}: predicted {p:.1}, realised {:.1} ({:+.2}%)", v.index, v.realised_gain, 100.0 * rel);
-        assert!(rel.abs() < 0.05, "view {}: predicted {p}, realised {}", v.index, v.realised_gain);
+        eprintln!(
+            "view {}: predicted {p:.1}, realised {:.1} ({:+.2}%)",
+            v.index,
+            v.realised_gain,
+            100.0 * rel
+        );
+        assert!(
+            rel.abs() < 0.05,
+            "view {}: predicted {p}, realised {}",
+            v.index,
+            v.realised_gain
+        );
     }
 }
 
@@ -195,27 +233,50 @@ fn predictor_agrees_with_full_render() {
     let v0 = View {
         camera_position_m: scene.setup.camera_positions_m[0],
         camera_forward: down,
-        light: cfg.light.at(scene.setup.camera_positions_m[0] + Vec3::new(0.12, 0.0, 0.0), down),
+        light: cfg.light.at(
+            scene.setup.camera_positions_m[0] + Vec3::new(0.12, 0.0, 0.0),
+            down,
+        ),
     };
     let (_, q0) = frame_quality(&model, &render_view(&model, &v0, &settings), None).unwrap();
     let q_ml: Vec<f64> = q0.q().iter().map(|q| q + Q_PRIOR).collect();
     let lights = [
         cfg.light.at(c + Vec3::new(0.12, 0.0, 0.0), down),
         cfg.light.at(c + Vec3::new(-0.12, 0.0, 0.0), down),
-        cfg.light.at(c + Vec3::new(0.0, 0.16, 0.0), nbuv::plan::candidates::tilted_down(-Vec3::Y, 0.35)),
+        cfg.light.at(
+            c + Vec3::new(0.0, 0.16, 0.0),
+            nbuv::plan::candidates::tilted_down(-Vec3::Y, 0.35),
+        ),
         cfg.light.at(c + Vec3::new(0.03, 0.0, 0.0), down),
     ];
-    let geom = CameraGeometry::compute(&model, &View { camera_position_m: c, camera_forward: down, light: lights[0] }.camera(k), &cfg.predictor);
+    let geom = CameraGeometry::compute(
+        &model,
+        &View {
+            camera_position_m: c,
+            camera_forward: down,
+            light: lights[0],
+        }
+        .camera(k),
+        &cfg.predictor,
+    );
     let (mut pred_ig, mut full_ig) = (vec![], vec![]);
     let mut log_ratios = vec![];
     for l in &lights {
-        let view = View { camera_position_m: c, camera_forward: down, light: *l };
+        let view = View {
+            camera_position_m: c,
+            camera_forward: down,
+            light: *l,
+        };
         let frame = render_view(&model, &view, &settings);
         let (_, q) = frame_quality(&model, &frame, None).unwrap();
         let p = predict_quality(&model, &geom, l, &cfg.predictor);
         let detail = predict_faces(&model, &geom, l, &cfg.predictor);
         pred_ig.push(sparse_gain(&model.lambda, &q_ml, &p));
-        full_ig.push(nbuv::estimate::information_gain(&model.lambda, &q_ml, &q.q()));
+        full_ig.push(nbuv::estimate::information_gain(
+            &model.lambda,
+            &q_ml,
+            &q.q(),
+        ));
         // radiometry per face: predicted against rendered mean pixel variance
         let mut m = vec![0.0; model.faces()];
         let mut px = 0.0;
@@ -231,14 +292,23 @@ fn predictor_agrees_with_full_render() {
         // resolution: expected pixels against counted pixel centres
         let counted: f64 = q.faces.iter().map(|f| f.pixels as f64).sum();
         eprintln!("pixels with information: predicted {px:.0}, rendered {counted:.0}");
-        assert!((px / counted - 1.0).abs() < 0.03, "pixels {px} vs {counted}");
+        assert!(
+            (px / counted - 1.0).abs() < 0.03,
+            "pixels {px} vs {counted}"
+        );
     }
     log_ratios.sort_by(|a, b| a.total_cmp(b));
     let med = log_ratios[log_ratios.len() / 2];
     let p90 = log_ratios[log_ratios.len() * 9 / 10];
-    eprintln!("per-face |ln(m_pred / m_render)|: median {med:.3}, p90 {p90:.3} over {} faces", log_ratios.len());
+    eprintln!(
+        "per-face |ln(m_pred / m_render)|: median {med:.3}, p90 {p90:.3} over {} faces",
+        log_ratios.len()
+    );
     for (p, f) in pred_ig.iter().zip(&full_ig) {
-        eprintln!("IG predicted {p:.1}, from the rendered frame {f:.1} ({:+.2}%)", 100.0 * (p / f - 1.0));
+        eprintln!(
+            "IG predicted {p:.1}, from the rendered frame {f:.1} ({:+.2}%)",
+            100.0 * (p / f - 1.0)
+        );
     }
     for (p, f) in pred_ig.iter().zip(&full_ig) {
         assert!((p / f - 1.0).abs() < 0.08, "predicted {p} vs rendered {f}");
@@ -260,14 +330,31 @@ fn simulate_cli_prints_the_table_and_writes_json_and_plots() {
     let out = dir.path().join("plots");
     let o = nbuv(
         dir.path(),
-        &["simulate", "--scene", "tank", "--views", "3", "--width", "80", "--json", json.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        &[
+            "simulate",
+            "--scene",
+            "tank",
+            "--views",
+            "3",
+            "--width",
+            "80",
+            "--json",
+            json.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
     );
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     for name in ["fixed_average", "fixed_ml", "nbuv_greedy"] {
         assert!(stdout.contains(name), "{stdout}");
     }
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     for name in ["fixed_average", "fixed_ml", "nbuv_greedy"] {
         for key in ["total_uncertainty", "entropy", "albedo_rmse"] {
             let x = v["strategies"][name][key].as_f64().unwrap_or(f64::NAN);
@@ -297,8 +384,12 @@ fn cube_path_optimisation_lowers_total_uncertainty_by_30_percent() {
     let opt = r.strategy("path_optimised").unwrap();
     let drop = 1.0 - opt.total_uncertainty / trivial.total_uncertainty;
     // also over the faces the trivial path itself saw (how much is coverage)
-    let seen: Vec<usize> = (0..r.lambda.len()).filter(|&k| trivial.q_sum[k] > 0.0).collect();
-    let u_on = |s: &nbuv::plan::StrategyResult| seen.iter().map(|&k| r.lambda[k] * s.sigma[k]).sum::<f64>();
+    let seen: Vec<usize> = (0..r.lambda.len())
+        .filter(|&k| trivial.q_sum[k] > 0.0)
+        .collect();
+    let u_on = |s: &nbuv::plan::StrategyResult| {
+        seen.iter().map(|&k| r.lambda[k] * s.sigma[k]).sum::<f64>()
+    };
     eprintln!(
         "cube U: trivial {:.1}, optimised {:.1} ({:.1}% lower); over the trivial path's faces {:.1} vs {:.1}; planning {:.1} s",
         trivial.total_uncertainty,
@@ -312,6 +403,9 @@ fn cube_path_optimisation_lowers_total_uncertainty_by_30_percent() {
     assert!(opt.entropy < trivial.entropy);
     // every optimised view stayed inside its bounds: altitude within 0.6-1.2 x 0.84 m
     for v in &opt.views {
-        assert!(v.camera_position_m[2] >= 0.6 * 0.84 - 1e-9 && v.camera_position_m[2] <= 1.2 * 0.84 + 1e-9);
+        assert!(
+            v.camera_position_m[2] >= 0.6 * 0.84 - 1e-9
+                && v.camera_position_m[2] <= 1.2 * 0.84 + 1e-9
+        );
     }
 }
