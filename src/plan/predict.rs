@@ -13,7 +13,8 @@
 //! Light side ([`predict_quality`]): a light distance map of modest size;
 //! per sample the direct irradiance D with its shadow test; per face the
 //! backscatter B along the camera ray to its first seen sample (reduced
-//! quadrature); the ambient irradiance A at the grid points (reduced
+//! quadrature), interpolated from a grid of image rays where the range is
+//! smooth; the ambient irradiance A at the grid points (reduced
 //! quadrature) with its normal gradient, interpolated bilinearly to the
 //! samples and corrected to first order for each face's normal. Then per
 //! sample `E = (D + A) exp(-beta l_SC) / pi`, the pixel variance
@@ -47,7 +48,9 @@ pub struct PredictorSettings {
     pub ambient_grid: (usize, usize),
     /// Quadrature of A at the grid nodes.
     pub ambient: AmbientQuadrature,
-    /// Quadrature of B per face.
+    /// Nodes of the backscatter grid across and down the image.
+    pub backscatter_grid: (usize, usize),
+    /// Quadrature of B at the grid nodes and at faces where B is not smooth.
     pub backscatter: LineQuadrature,
     /// Side of the light's distance map, texels.
     pub light_map_size: usize,
@@ -57,6 +60,7 @@ impl Default for PredictorSettings {
     fn default() -> Self {
         PredictorSettings {
             ambient_grid: (9, 7),
+            backscatter_grid: (21, 16),
             ambient: AmbientQuadrature {
                 n_phi: 8,
                 n_delta: 6,
@@ -115,6 +119,70 @@ impl FaceView {
 struct Node {
     point: Vec3,
     normal: Vec3,
+    dir: Vec3,
+    range_m: f64,
+}
+
+/// A regular grid of image rays and what they hit.
+#[derive(Debug, Clone)]
+struct Grid {
+    nodes: Vec<Option<Node>>,
+    w: usize,
+    h: usize,
+    du: f64,
+    dv: f64,
+}
+
+impl Grid {
+    fn cast(model: &ScanModel, camera: &Camera, size: (usize, usize)) -> Grid {
+        let k = &camera.intrinsics;
+        let (wp, hp) = (k.width as f64, k.height as f64);
+        let (w, h) = (size.0.max(2), size.1.max(2));
+        let du = (wp - 1.0) / (w - 1) as f64;
+        let dv = (hp - 1.0) / (h - 1) as f64;
+        let origin = camera.position();
+        let nodes = (0..w * h)
+            .into_par_iter()
+            .map(|g| {
+                let (u, v) = ((g % w) as f64 * du, (g / w) as f64 * dv);
+                let dir = camera.ray_dir(u, v)?;
+                let hit = model.bvh.cast(&Ray::new(origin, dir), f64::INFINITY)?;
+                let mut normal = model.surface.mesh.normals()[hit.face as usize];
+                if normal.dot(dir) > 0.0 {
+                    normal = -normal;
+                }
+                Some(Node {
+                    point: origin + dir * hit.t,
+                    normal,
+                    dir,
+                    range_m: hit.t,
+                })
+            })
+            .collect();
+        Grid {
+            nodes,
+            w,
+            h,
+            du,
+            dv,
+        }
+    }
+
+    /// The four nodes around pixel (u, v) with their bilinear weights.
+    fn around(&self, u: f64, v: f64) -> [(usize, f64); 4] {
+        let fu = (u / self.du).clamp(0.0, (self.w - 1) as f64);
+        let fv = (v / self.dv).clamp(0.0, (self.h - 1) as f64);
+        let i0 = (fu.floor() as usize).min(self.w - 2);
+        let j0 = (fv.floor() as usize).min(self.h - 2);
+        let (tu, tv) = (fu - i0 as f64, fv - j0 as f64);
+        let at = |di: usize, dj: usize| (j0 + dj) * self.w + i0 + di;
+        [
+            (at(0, 0), (1.0 - tu) * (1.0 - tv)),
+            (at(1, 0), tu * (1.0 - tv)),
+            (at(0, 1), (1.0 - tu) * tv),
+            (at(1, 1), tu * tv),
+        ]
+    }
 }
 
 /// The camera side of a view: what each face looks like from the camera.
@@ -124,11 +192,8 @@ pub struct CameraGeometry {
     pub origin: Vec3,
     /// Faces with at least one seen sample.
     pub faces: Vec<FaceView>,
-    grid: Vec<Option<Node>>,
-    grid_w: usize,
-    grid_h: usize,
-    du: f64,
-    dv: f64,
+    ambient_grid: Grid,
+    backscatter_grid: Grid,
 }
 
 impl CameraGeometry {
@@ -189,36 +254,11 @@ impl CameraGeometry {
                 })
             })
             .collect();
-        let (gw, gh) = (
-            settings.ambient_grid.0.max(2),
-            settings.ambient_grid.1.max(2),
-        );
-        let du = (w - 1.0) / (gw - 1) as f64;
-        let dv = (h - 1.0) / (gh - 1) as f64;
-        let grid = (0..gw * gh)
-            .into_par_iter()
-            .map(|g| {
-                let (u, v) = ((g % gw) as f64 * du, (g / gw) as f64 * dv);
-                let dir = camera.ray_dir(u, v)?;
-                let hit = bvh.cast(&Ray::new(origin, dir), f64::INFINITY)?;
-                let mut normal = mesh.normals()[hit.face as usize];
-                if normal.dot(dir) > 0.0 {
-                    normal = -normal;
-                }
-                Some(Node {
-                    point: origin + dir * hit.t,
-                    normal,
-                })
-            })
-            .collect();
         CameraGeometry {
             origin,
             faces,
-            grid,
-            grid_w: gw,
-            grid_h: gh,
-            du,
-            dv,
+            ambient_grid: Grid::cast(model, camera, settings.ambient_grid),
+            backscatter_grid: Grid::cast(model, camera, settings.backscatter_grid),
         }
     }
 }
@@ -260,8 +300,9 @@ pub fn predict_faces(
     let medium = &model.medium;
     let map = LightMap::build(light, mesh, settings.light_map_size);
     // A and dA/dn at the grid nodes.
-    let nodes: Vec<Option<(f64, Vec3, Vec3)>> = geom
-        .grid
+    let ag = &geom.ambient_grid;
+    let nodes: Vec<Option<(f64, Vec3, Vec3)>> = ag
+        .nodes
         .iter()
         .map(|n| {
             n.map(|n| {
@@ -280,21 +321,9 @@ pub fn predict_faces(
         .collect();
     let any: Vec<&(f64, Vec3, Vec3)> = nodes.iter().flatten().collect();
     let ambient_at = |u: f64, v: f64, normal: Vec3| -> f64 {
-        let fu = (u / geom.du).clamp(0.0, (geom.grid_w - 1) as f64);
-        let fv = (v / geom.dv).clamp(0.0, (geom.grid_h - 1) as f64);
-        let (i0, j0) = (
-            (fu.floor() as usize).min(geom.grid_w - 2),
-            (fv.floor() as usize).min(geom.grid_h - 2),
-        );
-        let (tu, tv) = (fu - i0 as f64, fv - j0 as f64);
         let (mut s, mut ws) = (0.0, 0.0);
-        for (di, dj, wgt) in [
-            (0, 0, (1.0 - tu) * (1.0 - tv)),
-            (1, 0, tu * (1.0 - tv)),
-            (0, 1, (1.0 - tu) * tv),
-            (1, 1, tu * tv),
-        ] {
-            if let Some((a, g, n)) = nodes[(j0 + dj) * geom.grid_w + i0 + di] {
+        for (i, wgt) in ag.around(u, v) {
+            if let Some((a, g, n)) = nodes[i] {
                 s += wgt * (a + (normal - n).dot(g)).max(0.0);
                 ws += wgt;
             }
@@ -310,6 +339,26 @@ pub fn predict_faces(
             0.0
         }
     };
+    // B at the backscatter grid's nodes, along their own rays.
+    let bg = &geom.backscatter_grid;
+    let b_nodes: Vec<Option<(f64, f64)>> = bg
+        .nodes
+        .iter()
+        .map(|n| {
+            n.map(|n| {
+                let b = inscattered_radiance(
+                    light,
+                    medium,
+                    &map,
+                    geom.origin,
+                    n.dir,
+                    n.range_m,
+                    settings.backscatter,
+                );
+                (b, n.range_m)
+            })
+        })
+        .collect();
     let beta = medium.beta_per_m;
     let rn = model.sensor.read_noise_e;
     let full = model.sensor.full_well_e;
@@ -325,15 +374,32 @@ pub fn predict_faces(
             let normal = mesh.normals()[f];
             let first = fv.samples[0];
             let dir = (first.point - geom.origin) * (1.0 / first.range_m);
-            let b = inscattered_radiance(
-                light,
-                medium,
-                &map,
-                geom.origin,
-                dir,
-                first.range_m,
-                settings.backscatter,
-            );
+            // B interpolated where the four nodes around the face see the
+            // surface at about its range (B is smooth there), else exact.
+            let mut b = 0.0;
+            let mut smooth = true;
+            for (i, wgt) in bg.around(first.u, first.v) {
+                match b_nodes[i] {
+                    Some((bn, r)) if (r - first.range_m).abs() < 0.03 * first.range_m => {
+                        b += wgt * bn
+                    }
+                    _ => {
+                        smooth = false;
+                        break;
+                    }
+                }
+            }
+            if !smooth {
+                b = inscattered_radiance(
+                    light,
+                    medium,
+                    &map,
+                    geom.origin,
+                    dir,
+                    first.range_m,
+                    settings.backscatter,
+                );
+            }
             let (mut sum_var, mut good) = (0.0, 0usize);
             for s in &fv.samples {
                 let lit = light.in_cone(s.point) && map.surface_lit(model.bvh, s.point, normal);
