@@ -29,6 +29,34 @@ pub fn sparse_gain(lambda: &[f64], q_ml: &[f64], q: &[(u32, f64)]) -> f64 {
         .sum()
 }
 
+/// Like [`choose_light`], but each candidate's score is its predicted gain
+/// minus `penalty_nats_per_m` times the distance its light carriage travels
+/// from `previous_light_m` (beyond the paper: a travel-length penalty).
+/// `Choice::gain` and `Choice::gains` stay the unpenalised gains.
+pub fn choose_light_penalised(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    candidates: &[SpotLight],
+    q_ml: &[f64],
+    settings: &PredictorSettings,
+    previous_light_m: crate::math::Vec3,
+    penalty_nats_per_m: f64,
+) -> Option<Choice> {
+    let plain = choose_light(model, geom, candidates, q_ml, settings)?;
+    if penalty_nats_per_m <= 0.0 {
+        return Some(plain);
+    }
+    let score = |i: usize| {
+        plain.gains[i] - penalty_nats_per_m * (candidates[i].position - previous_light_m).norm()
+    };
+    let index = (0..candidates.len()).max_by(|&a, &b| score(a).total_cmp(&score(b)))?;
+    Some(Choice {
+        index,
+        gain: plain.gains[index],
+        gains: plain.gains,
+    })
+}
+
 /// The best of `candidates` seen from `geom` (the camera's geometry pass,
 /// computed once for all candidates), given the current fused quality
 /// `q_ml` (prior included). `None` if there are no candidates.
@@ -59,4 +87,68 @@ pub fn choose_light(
                 _ => Some((i, g)),
             })?;
     Some(Choice { index, gain, gains })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimate::{QualityParams, Q_PRIOR};
+    use crate::geometry::{Albedo, Bvh, Intrinsics, Surface};
+    use crate::math::Vec3;
+    use crate::optics::{Medium, Sensor};
+    use crate::plan::model::View;
+
+    #[test]
+    fn greedy_picks_the_best_gain_and_the_penalty_trades_it_for_travel() {
+        let mesh = crate::scenes::plane(Vec3::ZERO, 0.5, 0.5, 25, 25);
+        let surface = Surface::new(mesh, Albedo::Uniform(0.5));
+        let bvh = Bvh::new(&surface.mesh);
+        let k = Intrinsics::from_hfov(64, 48, 60f64.to_radians());
+        let model = ScanModel::new(
+            &surface,
+            &bvh,
+            Medium::new(5.0, 0.6),
+            Sensor::default(),
+            k,
+            0.5,
+            QualityParams::new(1e4),
+        );
+        let c = Vec3::new(0.0, 0.0, 0.3);
+        let t = crate::plan::LightTemplate {
+            half_angle_rad: 30f64.to_radians(),
+            c0: 20_000.0,
+        };
+        // 1 cm baseline (backscatter), 8 cm, and one aimed away from the view
+        let lights = [
+            t.at(c + Vec3::new(0.01, 0.0, 0.0), -Vec3::Z),
+            t.at(c + Vec3::new(0.08, 0.0, 0.0), -Vec3::Z),
+            t.at(c + Vec3::new(0.08, 0.0, 0.0), Vec3::new(1.0, 0.0, -0.2)),
+        ];
+        let cam = View {
+            camera_position_m: c,
+            camera_forward: -Vec3::Z,
+            light: lights[0],
+        }
+        .camera(k);
+        let s = PredictorSettings::default();
+        let geom = CameraGeometry::compute(&model, &cam, &s);
+        let q = vec![Q_PRIOR; model.faces()];
+        let best = choose_light(&model, &geom, &lights, &q, &s).unwrap();
+        // the gains are the independent sums over the predicted faces
+        for (i, l) in lights.iter().enumerate() {
+            let g = sparse_gain(&model.lambda, &q, &predict_quality(&model, &geom, l, &s));
+            assert!((g - best.gains[i]).abs() <= 1e-9 * g.abs());
+        }
+        assert_eq!(best.index, 1, "gains {:?}", best.gains);
+        assert!(best.gains[2] < best.gains[1]);
+        // a heavy travel penalty keeps the light near where it was
+        let stay = choose_light_penalised(&model, &geom, &lights, &q, &s, lights[0].position, 1e9)
+            .unwrap();
+        assert_eq!(stay.index, 0);
+        assert_eq!(stay.gains, best.gains);
+        let free = choose_light_penalised(&model, &geom, &lights, &q, &s, lights[0].position, 0.0)
+            .unwrap();
+        assert_eq!(free.index, 1);
+        assert!(choose_light(&model, &geom, &[], &q, &s).is_none());
+    }
 }

@@ -166,17 +166,18 @@ pub fn write_plots(
     for (i, s) in report.strategies.iter().enumerate() {
         let mut p = Canvas::new(panel_w, panel_h, [0, 0, 0]);
         p.blit(&base, 0, 0);
-        for (t, v) in s.views.iter().enumerate() {
+        for v in &s.views {
             let c = f2.to_px(v.camera_position_m[0], v.camera_position_m[1]);
             let l = f2.to_px(v.light_position_m[0], v.light_position_m[1]);
             p.line(c, l, [200, 200, 200]);
-            p.disc(
-                l.0,
-                l.1,
-                3.5,
-                if t == 0 { [0, 220, 220] } else { [255, 220, 0] },
-            );
             p.disc(c.0, c.1, 4.0, [230, 30, 30]);
+        }
+        // lights on top (a fixed baseline puts a light where the next
+        // camera is)
+        for (t, v) in s.views.iter().enumerate() {
+            let l = f2.to_px(v.light_position_m[0], v.light_position_m[1]);
+            let colour = if t == 0 { [0, 220, 220] } else { [255, 220, 0] };
+            p.disc(l.0, l.1, 2.5, colour);
         }
         pos.blit(&p, 0, i * (panel_h + gap));
     }

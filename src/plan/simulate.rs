@@ -25,7 +25,7 @@ use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
 use crate::plan::candidates::{paper_288, rig_40, LightTemplate, TravelEnvelope};
 use crate::plan::frames::{frame_quality, render_view};
-use crate::plan::greedy::choose_light;
+use crate::plan::greedy::choose_light_penalised;
 use crate::plan::model::{r_min_from_nadir, ScanModel, View};
 use crate::plan::path::{optimise_path, PathSearchSettings};
 use crate::plan::predict::{CameraGeometry, PredictorSettings};
@@ -70,6 +70,9 @@ pub struct SimConfig {
     pub views: Option<usize>,
     /// Run greedy NBUV (default true).
     pub greedy: bool,
+    /// Travel-length penalty of greedy NBUV, nats per metre the light
+    /// moves from its previous position (0: the paper's pure gain).
+    pub travel_penalty_nats_per_m: f64,
 }
 
 impl SimConfig {
@@ -131,6 +134,7 @@ impl SimConfig {
             path,
             views: None,
             greedy: true,
+            travel_penalty_nats_per_m: 0.0,
         })
     }
 
@@ -445,8 +449,17 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
         .camera(k);
         let geom = CameraGeometry::compute(&model, &camera, &cfg.predictor);
         let q_ml = greedy.ml.q_ml();
-        let choice = choose_light(&model, &geom, &lights, &q_ml, &cfg.predictor)
-            .ok_or(PlanError::NoCandidates(c.to_array()))?;
+        let previous = greedy.frames.last().map_or(c, |f| f.view.light.position);
+        let choice = choose_light_penalised(
+            &model,
+            &geom,
+            &lights,
+            &q_ml,
+            &cfg.predictor,
+            previous,
+            cfg.travel_penalty_nats_per_m,
+        )
+        .ok_or(PlanError::NoCandidates(c.to_array()))?;
         plan_s += t0.elapsed().as_secs_f64();
         let view = View {
             camera_position_m: c,
