@@ -6,7 +6,9 @@ use rayon::prelude::*;
 use crate::estimate::information_gain;
 use crate::geometry::SpotLight;
 use crate::plan::model::ScanModel;
-use crate::plan::predict::{predict_quality, CameraGeometry, PredictorSettings};
+use crate::plan::predict::{
+    predict_faces, predict_faces_with_map, shared_light_map, CameraGeometry, PredictorSettings,
+};
 
 /// The outcome of one greedy decision.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,16 +69,49 @@ pub fn choose_light(
     q_ml: &[f64],
     settings: &PredictorSettings,
 ) -> Option<Choice> {
-    let gains: Vec<f64> = candidates
+    // Candidates at one position (the paper's 9 orientations) share one
+    // light distance map wide enough for all their cones.
+    let mut groups: Vec<(crate::math::Vec3, Vec<usize>)> = Vec::new();
+    for (i, l) in candidates.iter().enumerate() {
+        match groups.iter_mut().find(|g| g.0 == l.position) {
+            Some(g) => g.1.push(i),
+            None => groups.push((l.position, vec![i])),
+        }
+    }
+    let mut gains = vec![0.0; candidates.len()];
+    let per_group: Vec<Vec<(usize, f64)>> = groups
         .par_iter()
-        .map(|l| {
-            sparse_gain(
-                &model.lambda,
-                q_ml,
-                &predict_quality(model, geom, l, settings),
-            )
+        .map(|(pos, members)| {
+            let reach = members
+                .iter()
+                .map(|&i| {
+                    let l = &candidates[i];
+                    (-l.direction.z).clamp(-1.0, 1.0).acos() + l.half_angle_rad
+                })
+                .fold(0.0, f64::max);
+            let narrowest = members
+                .iter()
+                .map(|&i| candidates[i].half_angle_rad)
+                .fold(f64::INFINITY, f64::min);
+            let shared = (members.len() > 1 && reach * 1.01 < SpotLight::MAX_HALF_ANGLE_RAD)
+                .then(|| shared_light_map(model, *pos, reach * 1.01, narrowest, settings));
+            members
+                .par_iter()
+                .map(|&i| {
+                    let l = &candidates[i];
+                    let faces = match &shared {
+                        Some(map) => predict_faces_with_map(model, geom, l, settings, map),
+                        None => predict_faces(model, geom, l, settings),
+                    };
+                    let q: Vec<(u32, f64)> = faces.iter().map(|f| (f.face, f.q)).collect();
+                    (i, sparse_gain(&model.lambda, q_ml, &q))
+                })
+                .collect()
         })
         .collect();
+    for (i, g) in per_group.into_iter().flatten() {
+        gains[i] = g;
+    }
     let (index, gain) =
         gains
             .iter()
@@ -97,6 +132,7 @@ mod tests {
     use crate::math::Vec3;
     use crate::optics::{Medium, Sensor};
     use crate::plan::model::View;
+    use crate::plan::predict::predict_quality;
 
     #[test]
     fn greedy_picks_the_best_gain_and_the_penalty_trades_it_for_travel() {
@@ -137,7 +173,12 @@ mod tests {
         // the gains are the independent sums over the predicted faces
         for (i, l) in lights.iter().enumerate() {
             let g = sparse_gain(&model.lambda, &q, &predict_quality(&model, &geom, l, &s));
-            assert!((g - best.gains[i]).abs() <= 1e-9 * g.abs());
+            // lights 1 and 2 share a position, hence one wider light map
+            assert!(
+                (g - best.gains[i]).abs() <= 1e-2 * g.abs(),
+                "{g} vs {}",
+                best.gains[i]
+            );
         }
         assert_eq!(best.index, 1, "gains {:?}", best.gains);
         assert!(best.gains[2] < best.gains[1]);

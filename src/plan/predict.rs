@@ -296,9 +296,39 @@ pub fn predict_faces(
     light: &SpotLight,
     settings: &PredictorSettings,
 ) -> Vec<FacePrediction> {
+    let map = LightMap::build(light, &model.surface.mesh, settings.light_map_size);
+    predict_faces_with_map(model, geom, light, settings, &map)
+}
+
+/// A light distance map that serves every light at `position` whose cone
+/// lies within `half_angle_rad` of straight down (the map answers
+/// visibility anywhere inside its extent; each light's own cone test is
+/// applied separately). Its side grows with the extent so that texels keep
+/// the angular size of a `settings.light_map_size` map of `light_half_angle_rad`.
+pub fn shared_light_map(
+    model: &ScanModel,
+    position: Vec3,
+    half_angle_rad: f64,
+    light_half_angle_rad: f64,
+    settings: &PredictorSettings,
+) -> LightMap {
+    let h = half_angle_rad.min(SpotLight::MAX_HALF_ANGLE_RAD);
+    let envelope = SpotLight::new(position, -Vec3::Z, h, 1.0);
+    let ratio = h.tan() / light_half_angle_rad.tan().max(1e-6);
+    let size = ((settings.light_map_size as f64 * ratio.max(1.0)).ceil() as usize).min(4096);
+    LightMap::build(&envelope, &model.surface.mesh, size)
+}
+
+/// [`predict_faces`] with a prebuilt light map (see [`shared_light_map`]).
+pub fn predict_faces_with_map(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    light: &SpotLight,
+    settings: &PredictorSettings,
+    map: &LightMap,
+) -> Vec<FacePrediction> {
     let mesh = &model.surface.mesh;
     let medium = &model.medium;
-    let map = LightMap::build(light, mesh, settings.light_map_size);
     // A and dA/dn at the grid nodes.
     let ag = &geom.ambient_grid;
     let nodes: Vec<Option<(f64, Vec3, Vec3)>> = ag
@@ -309,7 +339,7 @@ pub fn predict_faces(
                 let (a, g) = ambient_irradiance_and_gradient(
                     light,
                     medium,
-                    &map,
+                    map,
                     model.bvh,
                     n.point,
                     n.normal,
@@ -349,7 +379,7 @@ pub fn predict_faces(
                 let b = inscattered_radiance(
                     light,
                     medium,
-                    &map,
+                    map,
                     geom.origin,
                     n.dir,
                     n.range_m,
@@ -393,7 +423,7 @@ pub fn predict_faces(
                 b = inscattered_radiance(
                     light,
                     medium,
-                    &map,
+                    map,
                     geom.origin,
                     dir,
                     first.range_m,
