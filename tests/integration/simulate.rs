@@ -113,6 +113,21 @@ fn over_a_hill_the_chosen_light_is_on_the_side_away_from_its_shadow() {
     let geom = CameraGeometry::compute(&model, &cam, &cfg.predictor);
     let q_ml = vec![Q_PRIOR; model.faces()];
     let choice = nbuv::plan::choose_light(&model, &geom, &lights, &q_ml, &cfg.predictor).unwrap();
+    // the shared per-position light maps of the search agree with a map of
+    // each light's own (shadows present here)
+    for i in [0, 13, 40, 71, choice.index] {
+        let own = sparse_gain(
+            &model.lambda,
+            &q_ml,
+            &predict_quality(&model, &geom, &lights[i], &cfg.predictor),
+        );
+        let rel = (choice.gains[i] - own) / own;
+        assert!(
+            rel.abs() < 0.01,
+            "candidate {i}: shared map {} vs own map {own}",
+            choice.gains[i]
+        );
+    }
     let l = lights[choice.index];
     let view = View {
         camera_position_m: c,
