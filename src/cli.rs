@@ -55,6 +55,10 @@ pub struct SimulateArgs {
     /// Use only the first N views of the scene's path.
     #[arg(long)]
     pub views: Option<usize>,
+    /// Also run greedy NBUV with one-step lookahead over the K best
+    /// immediate candidates (strategy nbuv_lookahead).
+    #[arg(long, value_name = "K")]
+    pub lookahead: Option<usize>,
 }
 
 #[derive(Debug, clap::Args)]

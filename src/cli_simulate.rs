@@ -24,6 +24,12 @@ pub(crate) fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         }
         cfg.views = Some(n);
     }
+    if let Some(k) = a.lookahead {
+        if k < 2 {
+            bail!("--lookahead must be at least 2 candidates, got {k}");
+        }
+        cfg.lookahead_top_k = k;
+    }
     if a.path && cfg.path.is_none() {
         let alt = crate::scenes::builtin(&a.scene)
             .map(|s| s.setup.altitude_m)

@@ -124,6 +124,53 @@ pub fn choose_light(
     Some(Choice { index, gain, gains })
 }
 
+/// One-step lookahead (beyond the paper): of the `top_k` candidates with
+/// the largest immediate gain at this camera position, the one whose gain
+/// plus the best gain at the next camera position (`next`: its geometry and
+/// candidates), after fusing this view's predicted quality, is largest.
+/// `Choice::gain` is the chosen candidate's immediate gain; `Choice::gains`
+/// the immediate gains of all. Without `next` (the last view) or with
+/// `top_k <= 1` it is [`choose_light`].
+pub fn choose_light_lookahead(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    candidates: &[SpotLight],
+    q_ml: &[f64],
+    settings: &PredictorSettings,
+    next: Option<(&CameraGeometry, &[SpotLight])>,
+    top_k: usize,
+) -> Option<Choice> {
+    let plain = choose_light(model, geom, candidates, q_ml, settings)?;
+    let Some((next_geom, next_candidates)) = next else {
+        return Some(plain);
+    };
+    if top_k <= 1 || next_candidates.is_empty() {
+        return Some(plain);
+    }
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    order.sort_by(|&a, &b| plain.gains[b].total_cmp(&plain.gains[a]));
+    order.truncate(top_k);
+    let scored: Vec<(usize, f64)> = order
+        .iter()
+        .map(|&i| {
+            let q = predict_faces(model, geom, &candidates[i], settings);
+            let mut q_next = q_ml.to_vec();
+            for f in &q {
+                q_next[f.face as usize] += f.q;
+            }
+            let best_next = choose_light(model, next_geom, next_candidates, &q_next, settings)
+                .map_or(0.0, |c| c.gain);
+            (i, plain.gains[i] + best_next)
+        })
+        .collect();
+    let (index, _) = scored.into_iter().max_by(|a, b| a.1.total_cmp(&b.1))?;
+    Some(Choice {
+        index,
+        gain: plain.gains[index],
+        gains: plain.gains,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -191,5 +238,40 @@ mod tests {
             .unwrap();
         assert_eq!(free.index, 1);
         assert!(choose_light(&model, &geom, &[], &q, &s).is_none());
+        // lookahead without a next view is greedy; with one it picks among
+        // the top candidates the one with the best two-view total, which is
+        // checked against an independent two-view sum
+        let no_next = choose_light_lookahead(&model, &geom, &lights, &q, &s, None, 3).unwrap();
+        assert_eq!(no_next.index, best.index);
+        let c2 = Vec3::new(0.05, 0.0, 0.3);
+        let cam2 = View {
+            camera_position_m: c2,
+            camera_forward: -Vec3::Z,
+            light: lights[0],
+        }
+        .camera(k);
+        let geom2 = CameraGeometry::compute(&model, &cam2, &s);
+        let next_lights = [t.at(c2 + Vec3::new(0.08, 0.0, 0.0), -Vec3::Z)];
+        let la = choose_light_lookahead(
+            &model,
+            &geom,
+            &lights,
+            &q,
+            &s,
+            Some((&geom2, &next_lights)),
+            3,
+        )
+        .unwrap();
+        let total = |i: usize| {
+            let p = predict_quality(&model, &geom, &lights[i], &s);
+            let mut q1 = q.clone();
+            for &(f, v) in &p {
+                q1[f as usize] += v;
+            }
+            let p2 = predict_quality(&model, &geom2, &next_lights[0], &s);
+            best.gains[i] + sparse_gain(&model.lambda, &q1, &p2)
+        };
+        let best_total = (0..3).map(total).fold(f64::MIN, f64::max);
+        assert!((total(la.index) - best_total).abs() <= 1e-6 * best_total);
     }
 }

@@ -15,7 +15,7 @@ pub mod predict;
 pub mod simulate;
 
 pub use candidates::{paper_288, rig_40, LightTemplate, TravelEnvelope};
-pub use greedy::{choose_light, choose_light_penalised, Choice};
+pub use greedy::{choose_light, choose_light_lookahead, choose_light_penalised, Choice};
 pub use model::{ScanModel, View};
 pub use predict::{predict_quality, predict_view, CameraGeometry, PredictorSettings};
 pub use simulate::{simulate, SimConfig, SimReport, StrategyResult};

@@ -8,7 +8,8 @@
 //! `nbuv_greedy` (per camera position the candidate light with the largest
 //! predicted gain, ML fusion) and, where configured, `path_optimised` (the
 //! whole path optimised by pattern search from the trivial path, ML
-//! fusion).
+//! fusion) and `nbuv_lookahead` (greedy with one-step lookahead over the
+//! best few candidates, beyond the paper).
 //!
 //! Figures per strategy, over the *scanned surface* (faces some view of
 //! some strategy of the run saw; faces a strategy never saw count at the
@@ -25,7 +26,7 @@ use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
 use crate::plan::candidates::{paper_288, rig_40, LightTemplate, TravelEnvelope};
 use crate::plan::frames::{frame_quality, render_view};
-use crate::plan::greedy::choose_light_penalised;
+use crate::plan::greedy::{choose_light_lookahead, choose_light_penalised};
 use crate::plan::model::{r_min_from_nadir, ScanModel, View};
 use crate::plan::path::{optimise_path, PathSearchSettings};
 use crate::plan::predict::{CameraGeometry, PredictorSettings};
@@ -70,6 +71,9 @@ pub struct SimConfig {
     pub views: Option<usize>,
     /// Run greedy NBUV (default true).
     pub greedy: bool,
+    /// One-step lookahead over this many best immediate candidates
+    /// (strategy `nbuv_lookahead`; 0 or 1: not run).
+    pub lookahead_top_k: usize,
     /// Travel-length penalty of greedy NBUV, nats per metre the light
     /// moves from its previous position (0: the paper's pure gain).
     pub travel_penalty_nats_per_m: f64,
@@ -135,6 +139,7 @@ impl SimConfig {
             views: None,
             greedy: true,
             travel_penalty_nats_per_m: 0.0,
+            lookahead_top_k: 0,
         })
     }
 
@@ -431,9 +436,8 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
         fixed_ml.add(view, &q, &d, &f, None)?;
     }
 
-    // greedy NBUV
-    for (t, &c) in greedy_cams.iter().enumerate().skip(1) {
-        let t0 = std::time::Instant::now();
+    // greedy NBUV (and, if configured, with one-step lookahead)
+    let candidates_at = |c: Vec3| -> Result<(Vec<SpotLight>, CameraGeometry), PlanError> {
         let lights: Vec<SpotLight> = match cfg.candidates {
             CandidateSet::Paper288(r) => paper_288(c, r, cfg.light, &cfg.envelope),
             CandidateSet::Rig40(r) => rig_40(c, r, cfg.light, &cfg.envelope),
@@ -448,32 +452,73 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
         }
         .camera(k);
         let geom = CameraGeometry::compute(&model, &camera, &cfg.predictor);
-        let q_ml = greedy.ml.q_ml();
-        let previous = greedy.frames.last().map_or(c, |f| f.view.light.position);
-        let choice = choose_light_penalised(
-            &model,
-            &geom,
-            &lights,
-            &q_ml,
-            &cfg.predictor,
-            previous,
-            cfg.travel_penalty_nats_per_m,
-        )
-        .ok_or(PlanError::NoCandidates(c.to_array()))?;
-        plan_s += t0.elapsed().as_secs_f64();
-        let view = View {
-            camera_position_m: c,
-            camera_forward: down,
-            light: lights[choice.index],
-        };
-        let (f, d, q) = shoot(&view, t)?;
-        greedy.add(
-            view,
-            &q,
-            &d,
-            &f,
-            Some((choice.index, lights.len(), choice.gain)),
-        )?;
+        Ok((lights, geom))
+    };
+    let mut lookahead = (cfg.lookahead_top_k > 1).then(|| {
+        let mut a = Accumulator::new("nbuv_lookahead", &model.lambda, false);
+        a.ml = greedy.ml.clone();
+        a.views = greedy.views.clone();
+        a.frames = greedy.frames.clone();
+        a
+    });
+    let modes: [(Option<&mut Accumulator>, usize); 2] = [
+        (Some(&mut greedy), 0),
+        (lookahead.as_mut(), cfg.lookahead_top_k),
+    ];
+    for (acc, top_k) in modes {
+        let Some(acc) = acc else { continue };
+        let mut next = None;
+        for (t, &c) in greedy_cams.iter().enumerate().skip(1) {
+            let t0 = std::time::Instant::now();
+            let (lights, geom) = match next.take() {
+                Some(n) => n,
+                None => candidates_at(c)?,
+            };
+            let q_ml = acc.ml.q_ml();
+            let choice = if top_k > 1 {
+                let following = match greedy_cams.get(t + 1) {
+                    Some(&c2) => Some(candidates_at(c2)?),
+                    None => None,
+                };
+                let ch = choose_light_lookahead(
+                    &model,
+                    &geom,
+                    &lights,
+                    &q_ml,
+                    &cfg.predictor,
+                    following.as_ref().map(|(l, g)| (g, l.as_slice())),
+                    top_k,
+                );
+                next = following;
+                ch
+            } else {
+                let previous = acc.frames.last().map_or(c, |f| f.view.light.position);
+                choose_light_penalised(
+                    &model,
+                    &geom,
+                    &lights,
+                    &q_ml,
+                    &cfg.predictor,
+                    previous,
+                    cfg.travel_penalty_nats_per_m,
+                )
+            }
+            .ok_or(PlanError::NoCandidates(c.to_array()))?;
+            plan_s += t0.elapsed().as_secs_f64();
+            let view = View {
+                camera_position_m: c,
+                camera_forward: down,
+                light: lights[choice.index],
+            };
+            let (f, d, q) = shoot(&view, t)?;
+            acc.add(
+                view,
+                &q,
+                &d,
+                &f,
+                Some((choice.index, lights.len(), choice.gain)),
+            )?;
+        }
     }
 
     // path optimisation from the trivial path
@@ -501,6 +546,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
     if cfg.greedy {
         accs.push(greedy);
     }
+    accs.extend(lookahead);
     accs.extend(path_acc);
     let nf = model.faces();
     let scanned: Vec<bool> = (0..nf)
