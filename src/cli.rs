@@ -40,6 +40,11 @@ pub enum Command {
     /// OBJ + MTL + 16-bit PNG, EXR and NumPy maps, and a PLY with per-face
     /// albedo.
     Texture(TextureArgs),
+    /// Simulate a scan of a built-in scene on noisy rendered frames:
+    /// fixed baseline (plain averaging and ML fusion), greedy NBUV and,
+    /// for the cube, path optimisation; prints per-view choices and per
+    /// strategy U, entropy and albedo RMSE.
+    Simulate(SimulateArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -107,6 +112,35 @@ pub struct TextureArgs {
 }
 
 #[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// Built-in scene: hills, cube or tank.
+    #[arg(long)]
+    pub scene: String,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the figures as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write plots (positions.png, sigma.png) to this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Frame width, pixels (height follows at 4:3).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Run the path optimisation (default: for the cube only).
+    #[arg(long)]
+    pub path: bool,
+    /// Use only the first N views of the scene's path.
+    #[arg(long)]
+    pub views: Option<usize>,
+    /// Also run greedy NBUV with one-step lookahead over the K best
+    /// immediate candidates (strategy nbuv_lookahead).
+    #[arg(long, value_name = "K")]
+    pub lookahead: Option<usize>,
+}
+
+#[derive(Debug, clap::Args)]
 pub struct RenderArgs {
     /// Scene file (TOML); see README.md for the format.
     #[arg(long, default_value = "scenes/tank-v0.toml")]
@@ -144,6 +178,7 @@ pub fn run(cli: Cli) -> Result<()> {
             CalibrateCommand::Intrinsics(a) => crate::cli_calibrate::intrinsics(a),
         },
         Command::Texture(a) => texture_cmd(a),
+        Command::Simulate(a) => crate::cli_simulate::simulate_cmd(a),
     }
 }
 

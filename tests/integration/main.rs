@@ -5,4 +5,5 @@ mod util;
 mod render_cli;
 mod sim_rig;
 
+mod simulate;
 mod texture_cli;

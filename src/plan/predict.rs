@@ -1,0 +1,480 @@
+//! The fast view predictor: per-face predicted quality `Q_k(v)` for a
+//! candidate view from the mesh and the model alone (operating point
+//! `rho_bar`), without rendering images.
+//!
+//! Camera side ([`CameraGeometry`], once per camera pose, reused for every
+//! light): each front-facing face is sampled at 4 points (centroid and
+//! three inner points); a sample counts if it projects into the image and
+//! a ray from the camera reaches it. The face's pixel count is its exact
+//! projected area in pixels (pinhole) times the fraction of samples seen,
+//! so `gamma_k` is a smooth function of the pose. A coarse grid of image
+//! rays gives the points at which the ambient term is evaluated.
+//!
+//! Light side ([`predict_quality`]): a light distance map of modest size;
+//! per sample the direct irradiance D with its shadow test; per face the
+//! backscatter B along the camera ray to its first seen sample (reduced
+//! quadrature), interpolated from a grid of image rays where the range is
+//! smooth; the ambient irradiance A at the grid points (reduced
+//! quadrature) with its normal gradient, interpolated bilinearly to the
+//! samples and corrected to first order for each face's normal. Then per
+//! sample `E = (D + A) exp(-beta l_SC) / pi`, the pixel variance
+//! `(rho_bar E + B + sigma_RN^2) / E^2` (no information where
+//! `rho_bar E + B` reaches the full well), `m_k` their mean, and the
+//! quality rule of [`crate::estimate::quality`].
+//!
+//! Lens distortion is ignored in the projected area (the simulated cameras
+//! have none). Agreement with the full renderer is measured by a test
+//! (`predictor_agrees_with_full_render`, see the README).
+
+use std::f64::consts::PI;
+
+use rayon::prelude::*;
+
+use crate::estimate::descatter::pixel_variance;
+use crate::estimate::patch_variance;
+use crate::geometry::{Camera, Ray, SpotLight};
+use crate::math::Vec3;
+use crate::optics::{
+    ambient_irradiance_and_gradient, direct_irradiance, inscattered_radiance, AmbientQuadrature,
+    LineQuadrature,
+};
+use crate::plan::model::{ScanModel, View};
+use crate::render::LightMap;
+
+/// Resolution of the predictor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PredictorSettings {
+    /// Nodes of the ambient grid across and down the image.
+    pub ambient_grid: (usize, usize),
+    /// Quadrature of A at the grid nodes.
+    pub ambient: AmbientQuadrature,
+    /// Nodes of the backscatter grid across and down the image.
+    pub backscatter_grid: (usize, usize),
+    /// Quadrature of B at the grid nodes and at faces where B is not smooth.
+    pub backscatter: LineQuadrature,
+    /// Side of the light's distance map, texels.
+    pub light_map_size: usize,
+}
+
+impl Default for PredictorSettings {
+    fn default() -> Self {
+        PredictorSettings {
+            ambient_grid: (9, 7),
+            backscatter_grid: (21, 16),
+            ambient: AmbientQuadrature {
+                n_phi: 8,
+                n_delta: 6,
+                line: LineQuadrature::AMBIENT,
+                occlusion_probes: 3,
+                occlusion_bisection: 6,
+                refine_at_silhouettes: false,
+            },
+            backscatter: LineQuadrature {
+                nodes: 6,
+                shadow_probes: 5,
+                bisection_steps: 6,
+            },
+            light_map_size: 256,
+        }
+    }
+}
+
+/// Samples per face.
+const SAMPLES: usize = 4;
+/// Barycentric coordinates of the samples.
+const BARY: [[f64; 3]; SAMPLES] = [
+    [1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0],
+    [4.0 / 6.0, 1.0 / 6.0, 1.0 / 6.0],
+    [1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0],
+    [1.0 / 6.0, 1.0 / 6.0, 4.0 / 6.0],
+];
+
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    point: Vec3,
+    range_m: f64,
+    u: f64,
+    v: f64,
+}
+
+/// One face as the camera sees it.
+#[derive(Debug, Clone)]
+pub struct FaceView {
+    /// Face index.
+    pub face: u32,
+    /// Projected area, pixels (whole triangle).
+    pub area_px: f64,
+    samples: Vec<Sample>,
+}
+
+impl FaceView {
+    /// Expected number of pixels of the face: projected area times the
+    /// fraction of samples seen.
+    pub fn pixels(&self) -> f64 {
+        self.area_px * self.samples.len() as f64 / SAMPLES as f64
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    point: Vec3,
+    normal: Vec3,
+    dir: Vec3,
+    range_m: f64,
+}
+
+/// A regular grid of image rays and what they hit.
+#[derive(Debug, Clone)]
+struct Grid {
+    nodes: Vec<Option<Node>>,
+    w: usize,
+    h: usize,
+    du: f64,
+    dv: f64,
+}
+
+impl Grid {
+    fn cast(model: &ScanModel, camera: &Camera, size: (usize, usize)) -> Grid {
+        let k = &camera.intrinsics;
+        let (wp, hp) = (k.width as f64, k.height as f64);
+        let (w, h) = (size.0.max(2), size.1.max(2));
+        let du = (wp - 1.0) / (w - 1) as f64;
+        let dv = (hp - 1.0) / (h - 1) as f64;
+        let origin = camera.position();
+        let nodes = (0..w * h)
+            .into_par_iter()
+            .map(|g| {
+                let (u, v) = ((g % w) as f64 * du, (g / w) as f64 * dv);
+                let dir = camera.ray_dir(u, v)?;
+                let hit = model.bvh.cast(&Ray::new(origin, dir), f64::INFINITY)?;
+                let mut normal = model.surface.mesh.normals()[hit.face as usize];
+                if normal.dot(dir) > 0.0 {
+                    normal = -normal;
+                }
+                Some(Node {
+                    point: origin + dir * hit.t,
+                    normal,
+                    dir,
+                    range_m: hit.t,
+                })
+            })
+            .collect();
+        Grid {
+            nodes,
+            w,
+            h,
+            du,
+            dv,
+        }
+    }
+
+    /// The four nodes around pixel (u, v) with their bilinear weights.
+    fn around(&self, u: f64, v: f64) -> [(usize, f64); 4] {
+        let fu = (u / self.du).clamp(0.0, (self.w - 1) as f64);
+        let fv = (v / self.dv).clamp(0.0, (self.h - 1) as f64);
+        let i0 = (fu.floor() as usize).min(self.w - 2);
+        let j0 = (fv.floor() as usize).min(self.h - 2);
+        let (tu, tv) = (fu - i0 as f64, fv - j0 as f64);
+        let at = |di: usize, dj: usize| (j0 + dj) * self.w + i0 + di;
+        [
+            (at(0, 0), (1.0 - tu) * (1.0 - tv)),
+            (at(1, 0), tu * (1.0 - tv)),
+            (at(0, 1), (1.0 - tu) * tv),
+            (at(1, 1), tu * tv),
+        ]
+    }
+}
+
+/// The camera side of a view: what each face looks like from the camera.
+#[derive(Debug, Clone)]
+pub struct CameraGeometry {
+    /// Camera centre, world metres.
+    pub origin: Vec3,
+    /// Faces with at least one seen sample.
+    pub faces: Vec<FaceView>,
+    ambient_grid: Grid,
+    backscatter_grid: Grid,
+}
+
+impl CameraGeometry {
+    /// Sample every face for `camera`.
+    pub fn compute(model: &ScanModel, camera: &Camera, settings: &PredictorSettings) -> Self {
+        let mesh = &model.surface.mesh;
+        let bvh = model.bvh;
+        let origin = camera.position();
+        let k = &camera.intrinsics;
+        let (w, h) = (k.width as f64, k.height as f64);
+        let faces: Vec<FaceView> = (0..mesh.face_count())
+            .into_par_iter()
+            .with_min_len(256)
+            .filter_map(|f| {
+                let n = mesh.normals()[f];
+                let tri = mesh.triangle(f);
+                let c = (tri[0] + tri[1] + tri[2]) * (1.0 / 3.0);
+                if n.dot(origin - c) <= 0.0 {
+                    return None;
+                }
+                let mut px = [(0.0, 0.0); 3];
+                for (i, p) in tri.iter().enumerate() {
+                    let l = camera.pose.to_local(*p);
+                    if l.z <= 1e-6 {
+                        return None;
+                    }
+                    px[i] = (k.fx * l.x / l.z + k.cx, k.fy * l.y / l.z + k.cy);
+                }
+                let area_px = 0.5
+                    * ((px[1].0 - px[0].0) * (px[2].1 - px[0].1)
+                        - (px[2].0 - px[0].0) * (px[1].1 - px[0].1))
+                        .abs();
+                let mut samples = Vec::with_capacity(SAMPLES);
+                for b in BARY {
+                    let p = tri[0] * b[0] + tri[1] * b[1] + tri[2] * b[2];
+                    let Some((u, v)) = camera.project(p) else {
+                        continue;
+                    };
+                    if !(u >= -0.5 && v >= -0.5 && u < w - 0.5 && v < h - 0.5) {
+                        continue;
+                    }
+                    let d = p - origin;
+                    let r = d.norm();
+                    if bvh.occluded(&Ray::new(origin, d / r), r * (1.0 - 1e-6) - 1e-7) {
+                        continue;
+                    }
+                    samples.push(Sample {
+                        point: p,
+                        range_m: r,
+                        u,
+                        v,
+                    });
+                }
+                (!samples.is_empty()).then_some(FaceView {
+                    face: f as u32,
+                    area_px,
+                    samples,
+                })
+            })
+            .collect();
+        CameraGeometry {
+            origin,
+            faces,
+            ambient_grid: Grid::cast(model, camera, settings.ambient_grid),
+            backscatter_grid: Grid::cast(model, camera, settings.backscatter_grid),
+        }
+    }
+}
+
+/// What the predictor expects of one face.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FacePrediction {
+    pub face: u32,
+    /// Expected pixels with information (seen, unsaturated, lit at all).
+    pub pixels: f64,
+    /// m_k: mean per-pixel variance of rho_hat.
+    pub mean_pixel_variance: f64,
+    /// Q_k, per patch.
+    pub q: f64,
+}
+
+/// Predicted per-patch quality of the faces a view sees, `(face, Q_k)`
+/// (faces not listed: 0).
+pub fn predict_quality(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    light: &SpotLight,
+    settings: &PredictorSettings,
+) -> Vec<(u32, f64)> {
+    predict_faces(model, geom, light, settings)
+        .into_iter()
+        .map(|p| (p.face, p.q))
+        .collect()
+}
+
+/// [`predict_quality`] with the detail of each face.
+pub fn predict_faces(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    light: &SpotLight,
+    settings: &PredictorSettings,
+) -> Vec<FacePrediction> {
+    let map = LightMap::build(light, &model.surface.mesh, settings.light_map_size);
+    predict_faces_with_map(model, geom, light, settings, &map)
+}
+
+/// A light distance map that serves every light at `position` whose cone
+/// lies within `half_angle_rad` of straight down (the map answers
+/// visibility anywhere inside its extent; each light's own cone test is
+/// applied separately). Its side grows with the extent so that texels keep
+/// the angular size of a `settings.light_map_size` map of `light_half_angle_rad`.
+pub fn shared_light_map(
+    model: &ScanModel,
+    position: Vec3,
+    half_angle_rad: f64,
+    light_half_angle_rad: f64,
+    settings: &PredictorSettings,
+) -> LightMap {
+    let h = half_angle_rad.min(SpotLight::MAX_HALF_ANGLE_RAD);
+    let envelope = SpotLight::new(position, -Vec3::Z, h, 1.0);
+    let ratio = h.tan() / light_half_angle_rad.tan().max(1e-6);
+    let size = ((settings.light_map_size as f64 * ratio.max(1.0)).ceil() as usize).min(4096);
+    LightMap::build(&envelope, &model.surface.mesh, size)
+}
+
+/// [`predict_faces`] with a prebuilt light map (see [`shared_light_map`]).
+pub fn predict_faces_with_map(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    light: &SpotLight,
+    settings: &PredictorSettings,
+    map: &LightMap,
+) -> Vec<FacePrediction> {
+    let mesh = &model.surface.mesh;
+    let medium = &model.medium;
+    // A and dA/dn at the grid nodes.
+    let ag = &geom.ambient_grid;
+    let nodes: Vec<Option<(f64, Vec3, Vec3)>> = ag
+        .nodes
+        .iter()
+        .map(|n| {
+            n.map(|n| {
+                let (a, g) = ambient_irradiance_and_gradient(
+                    light,
+                    medium,
+                    map,
+                    model.bvh,
+                    n.point,
+                    n.normal,
+                    settings.ambient,
+                );
+                (a, g, n.normal)
+            })
+        })
+        .collect();
+    let any: Vec<&(f64, Vec3, Vec3)> = nodes.iter().flatten().collect();
+    let ambient_at = |u: f64, v: f64, normal: Vec3| -> f64 {
+        let (mut s, mut ws) = (0.0, 0.0);
+        for (i, wgt) in ag.around(u, v) {
+            if let Some((a, g, n)) = nodes[i] {
+                s += wgt * (a + (normal - n).dot(g)).max(0.0);
+                ws += wgt;
+            }
+        }
+        if ws > 1e-9 {
+            s / ws
+        } else if !any.is_empty() {
+            any.iter()
+                .map(|(a, g, n)| (a + (normal - *n).dot(*g)).max(0.0))
+                .sum::<f64>()
+                / any.len() as f64
+        } else {
+            0.0
+        }
+    };
+    // B at the backscatter grid's nodes, along their own rays.
+    let bg = &geom.backscatter_grid;
+    let b_nodes: Vec<Option<(f64, f64)>> = bg
+        .nodes
+        .iter()
+        .map(|n| {
+            n.map(|n| {
+                let b = inscattered_radiance(
+                    light,
+                    medium,
+                    map,
+                    geom.origin,
+                    n.dir,
+                    n.range_m,
+                    settings.backscatter,
+                );
+                (b, n.range_m)
+            })
+        })
+        .collect();
+    let beta = medium.beta_per_m;
+    let rn = model.sensor.read_noise_e;
+    let full = model.sensor.full_well_e;
+    let rho_bar = model.rho_bar;
+    let areas = mesh.areas_m2();
+    let r_min = model.quality.r_min_px_per_m2;
+    let eta = model.quality.eta;
+    geom.faces
+        .par_iter()
+        .with_min_len(64)
+        .filter_map(|fv| {
+            let f = fv.face as usize;
+            let normal = mesh.normals()[f];
+            let first = fv.samples[0];
+            let dir = (first.point - geom.origin) * (1.0 / first.range_m);
+            // B interpolated where the four nodes around the face see the
+            // surface at about its range (B is smooth there), else exact.
+            let mut b = 0.0;
+            let mut smooth = true;
+            for (i, wgt) in bg.around(first.u, first.v) {
+                match b_nodes[i] {
+                    Some((bn, r)) if (r - first.range_m).abs() < 0.03 * first.range_m => {
+                        b += wgt * bn
+                    }
+                    _ => {
+                        smooth = false;
+                        break;
+                    }
+                }
+            }
+            if !smooth {
+                b = inscattered_radiance(
+                    light,
+                    medium,
+                    map,
+                    geom.origin,
+                    dir,
+                    first.range_m,
+                    settings.backscatter,
+                );
+            }
+            let (mut sum_var, mut good) = (0.0, 0usize);
+            for s in &fv.samples {
+                let lit = light.in_cone(s.point) && map.surface_lit(model.bvh, s.point, normal);
+                let d = direct_irradiance(light, medium, s.point, normal, lit);
+                let a = ambient_at(s.u, s.v, normal);
+                let e = (d + a) * (-beta * s.range_m).exp() / PI;
+                if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
+                    continue;
+                }
+                sum_var += pixel_variance(rho_bar, rn, e, b);
+                good += 1;
+            }
+            if good == 0 {
+                return None;
+            }
+            let pixels = fv.area_px * good as f64 / SAMPLES as f64;
+            let gamma = pixels / areas[f] / r_min;
+            let m = sum_var / good as f64;
+            let v = patch_variance(m, gamma, eta);
+            (v.is_finite() && v > 0.0).then(|| FacePrediction {
+                face: fv.face,
+                pixels,
+                mean_pixel_variance: m,
+                q: 1.0 / v,
+            })
+        })
+        .collect()
+}
+
+/// Predicted qualities of one view from scratch (camera side included).
+pub fn predict_view(
+    model: &ScanModel,
+    view: &View,
+    settings: &PredictorSettings,
+) -> Vec<(u32, f64)> {
+    let camera = view.camera(model.intrinsics);
+    let geom = CameraGeometry::compute(model, &camera, settings);
+    predict_quality(model, &geom, &view.light, settings)
+}
+
+/// A sparse `(face, Q)` list as a dense per-face vector.
+pub fn densify(sparse: &[(u32, f64)], faces: usize) -> Vec<f64> {
+    let mut q = vec![0.0; faces];
+    for &(f, v) in sparse {
+        q[f as usize] += v;
+    }
+    q
+}
