@@ -7,8 +7,8 @@ use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 
 use crate::calibrate::cone::fit_cone;
-use crate::calibrate::medium::{fit_medium, model_image, MediumFitOptions, SheetFrame};
-use crate::calibrate::ptc::{photon_transfer, FramePair, PtcOptions, SensorCalibration};
+use crate::calibrate::medium::{fit_medium, model_image, MediumFitOptions};
+use crate::calibrate::ptc::{photon_transfer, PtcOptions, SensorCalibration};
 use crate::calibrate::Estimate;
 use crate::config::RigConfig;
 use crate::hw::Plotter;
@@ -22,6 +22,12 @@ pub struct CalibrateArgs {
     /// Where to write the result (default: the path `rig.toml` names).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Medium fit: also fit the single-scattering albedo omega.
+    #[arg(long)]
+    pub fit_omega: bool,
+    /// Medium fit: also fit a constant offset (residual black level), e-.
+    #[arg(long)]
+    pub fit_offset: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -80,11 +86,43 @@ fn load_sensor(path: &Path) -> Result<Option<SensorUse>> {
     }))
 }
 
-fn now_utc() -> String {
-    let d = std::time::SystemTime::now()
+/// The current time as ISO 8601 UTC, e.g. `2026-12-14T20:53:02Z`.
+pub fn now_utc() -> String {
+    let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    format!("unix {}", d.as_secs())
+        .map_or(0, |d| d.as_secs());
+    iso8601(secs)
+}
+
+/// Seconds since 1970 as ISO 8601 UTC (civil-from-days, proleptic Gregorian).
+pub fn iso8601(secs: u64) -> String {
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn iso_dates_match_known_instants() {
+        assert_eq!(super::iso8601(0), "1970-01-01T00:00:00Z");
+        assert_eq!(super::iso8601(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(super::iso8601(1_797_281_330), "2026-12-14T20:48:50Z");
+    }
 }
 
 fn est(e: &Estimate) -> toml::Value {
@@ -150,41 +188,19 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         }
     };
     let mut rig = open_sheet_rig(&config)?;
-    let geometry = config.geometry.clone();
     let k_e = sensor.gain_e_per_dn / config.camera.gain;
     let sat_dn = 0.98 * sensor.full_well_e / k_e;
-    let mut frames = Vec::new();
-    let result: Result<()> = (|| {
-        for (i, st) in sheet_cfg.states.iter().enumerate() {
-            eprintln!(
-                "state {}/{}: camera {:?} mm, light {:?} mm",
-                i + 1,
-                sheet_cfg.states.len(),
-                st.camera_mm,
-                st.light_mm
-            );
-            let pos = rig.move_to(st.camera_mm, st.light_mm)?;
-            let lit = rig.capture_lit()?;
-            let dark = rig.capture_dark()?;
-            let image_e: Vec<f32> = lit
-                .data
-                .iter()
-                .zip(&dark.data)
-                .map(|(l, d)| ((l - d) as f64 * k_e) as f32)
-                .collect();
-            let saturated = lit.data.iter().map(|&v| v as f64 >= sat_dn).collect();
-            frames.push(SheetFrame {
-                camera: geometry.camera_at(pos.camera_xy_mm),
-                light: geometry.light_at(pos.light_xy_mm),
-                image_e,
-                saturated,
-                frames_averaged: lit.frames_averaged as u32,
-            });
-        }
-        Ok(())
-    })();
+    let result = rig.capture_sheet_frames(&sheet_cfg, k_e, sat_dn, |i, n| {
+        let st = sheet_cfg.states[i];
+        eprintln!(
+            "state {}/{n}: camera {:?} mm, light {:?} mm",
+            i + 1,
+            st.camera_mm,
+            st.light_mm
+        )
+    });
     let stop_errors = rig.safe_shutdown();
-    result?;
+    let mut frames = result?;
     for e in stop_errors {
         eprintln!("while stopping: {e}");
     }
@@ -203,6 +219,8 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
     };
     let opts = MediumFitOptions {
         read_noise_e: sensor.read_noise_e,
+        fit_omega: a.fit_omega,
+        fit_offset: a.fit_offset,
         ..MediumFitOptions::default()
     };
     let fit = fit_medium(&sheet_cfg.sheet, &frames, &opts)?;
@@ -362,31 +380,9 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
         );
     }
     let mut rig = open_sheet_rig(&config)?;
-    let result: Result<(Vec<FramePair>, Vec<FramePair>)> = (|| {
-        if let Some(s) = &config.calibration.sheet {
-            let st = s.states[0];
-            rig.move_to(st.camera_mm, st.light_mm)?;
-        }
-        let pair = |f1: crate::hw::CapturedFrame, f2: crate::hw::CapturedFrame| FramePair {
-            width: f1.width,
-            a: f1.data,
-            b: f2.data,
-        };
-        rig.camera.set_exposure_s(exposures[0])?;
-        let d1 = rig.camera.capture(1)?;
-        let d2 = rig.camera.capture(1)?;
-        let darks = vec![pair(d1, d2)];
-        let mut flats = Vec::new();
-        rig.light.set_duty(config.light.duty)?;
-        for (i, &t) in exposures.iter().enumerate() {
-            eprintln!("exposure {}/{}: {t} s", i + 1, exposures.len());
-            rig.camera.set_exposure_s(t)?;
-            let f1 = rig.camera.capture(1)?;
-            let f2 = rig.camera.capture(1)?;
-            flats.push(pair(f1, f2));
-        }
-        Ok((darks, flats))
-    })();
+    let result = rig.capture_ptc_pairs(&exposures, |i, n| {
+        eprintln!("exposure {}/{n}: {} s", i + 1, exposures[i])
+    });
     let stop_errors = rig.safe_shutdown();
     let (darks, flats) = result?;
     for e in stop_errors {

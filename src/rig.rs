@@ -16,7 +16,9 @@ use std::time::Duration;
 use nbuv_firmware::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Fault};
 use nbuv_firmware::profile::DEFAULT_PROFILE;
 
-use crate::config::{CameraBackend, PlotterBackend, RigConfig, Wiring};
+use crate::calibrate::medium::SheetFrame;
+use crate::calibrate::ptc::FramePair;
+use crate::config::{CameraBackend, PlotterBackend, RigConfig, SheetConfig, Wiring};
 use crate::geometry::{Albedo, Camera as PinholeCamera, SpotLight, Surface};
 use crate::hw::grbl::{AxisMap, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile};
 use crate::hw::sim::{SharedDuty, SimCamera, SimRigGeometry};
@@ -307,6 +309,82 @@ impl Rig {
     pub fn capture_dark(&mut self) -> Result<CapturedFrame, HwError> {
         self.light.off()?;
         self.camera.capture(self.config.camera.frames_averaged)
+    }
+
+    /// Move through the white-sheet states and capture, at each, an LED-on
+    /// and an LED-off frame; their difference, in e- (`e_per_dn` times the
+    /// DN above black), is the sheet frame at the positions the controller
+    /// reported. Pixels at or above `saturation_dn` in the lit frame are
+    /// marked saturated.
+    pub fn capture_sheet_frames(
+        &mut self,
+        sheet: &SheetConfig,
+        e_per_dn: f64,
+        saturation_dn: f64,
+        mut progress: impl FnMut(usize, usize),
+    ) -> Result<Vec<SheetFrame>, HwError> {
+        let geometry = self.config.geometry.clone();
+        let mut frames = Vec::new();
+        for (i, st) in sheet.states.iter().enumerate() {
+            progress(i, sheet.states.len());
+            let pos = self.move_to(st.camera_mm, st.light_mm)?;
+            let lit = self.capture_lit()?;
+            let dark = self.capture_dark()?;
+            let image_e = lit
+                .data
+                .iter()
+                .zip(&dark.data)
+                .map(|(l, d)| ((l - d) as f64 * e_per_dn) as f32)
+                .collect();
+            let saturated = lit
+                .data
+                .iter()
+                .map(|&v| v as f64 >= saturation_dn)
+                .collect();
+            frames.push(SheetFrame {
+                camera: geometry.camera_at(pos.camera_xy_mm),
+                light: geometry.light_at(pos.light_xy_mm),
+                image_e,
+                saturated,
+                frames_averaged: lit.frames_averaged as u32,
+            });
+        }
+        Ok(frames)
+    }
+
+    /// Photon-transfer frames: a dark pair (LED off) at the first exposure,
+    /// then an LED-on pair at every exposure of the ladder, viewing the first
+    /// white-sheet state (or wherever the carriages are).
+    pub fn capture_ptc_pairs(
+        &mut self,
+        exposures_s: &[f64],
+        mut progress: impl FnMut(usize, usize),
+    ) -> Result<(Vec<FramePair>, Vec<FramePair>), HwError> {
+        if let Some(s) = &self.config.calibration.sheet {
+            let st = s.states[0];
+            self.move_to(st.camera_mm, st.light_mm)?;
+        }
+        let first = *exposures_s
+            .first()
+            .ok_or_else(|| HwError::config("an empty exposure ladder"))?;
+        let pair = |a: CapturedFrame, b: CapturedFrame| FramePair {
+            width: a.width,
+            a: a.data,
+            b: b.data,
+        };
+        self.light.off()?;
+        self.camera.set_exposure_s(first)?;
+        let darks = vec![pair(self.camera.capture(1)?, self.camera.capture(1)?)];
+        self.light.set_duty(self.config.light.duty)?;
+        let mut flats = Vec::new();
+        for (i, &t) in exposures_s.iter().enumerate() {
+            progress(i, exposures_s.len());
+            self.camera.set_exposure_s(t)?;
+            flats.push(pair(self.camera.capture(1)?, self.camera.capture(1)?));
+        }
+        self.light.off()?;
+        self.camera.set_exposure_s(self.config.camera.exposure_s)?;
+        Ok((darks, flats))
     }
 
     /// Switch the LED off and stop the plotter safely (after a fault or on

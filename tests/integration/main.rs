@@ -5,5 +5,6 @@ mod util;
 mod render_cli;
 mod sim_rig;
 
+mod calibrate_rig;
 mod simulate;
 mod texture_cli;
