@@ -94,11 +94,45 @@ pub(crate) fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         let scene = crate::scenes::builtin(&a.scene).context("scene vanished")?;
         let files = crate::plan::plot::write_plots(dir, &report, &scene.surface.mesh)
             .with_context(|| format!("writing plots to {}", dir.display()))?;
-        // Hook: fused texture atlases and meshes (src/estimate/atlas.rs,
-        // src/report/) are written here from `report.strategies[..].frames`
-        // once those modules land.
         for f in files {
             let _ = writeln!(out, "wrote {}", f.display());
+        }
+        // Fused textures and meshes of each strategy: the frames fused per
+        // texel over an atlas at R_min, and the per-face scalar fusion.
+        let mesh = &scene.surface.mesh;
+        let bvh = crate::geometry::Bvh::new(mesh);
+        let atlas = std::sync::Arc::new(
+            crate::estimate::atlas::Atlas::build(mesh, report.r_min_px_per_m2)
+                .context("building the texture atlas")?,
+        );
+        let k = cfg.intrinsics();
+        for s in &report.strategies {
+            let mut fusion = crate::estimate::atlas::TexelFusion::new(atlas.clone());
+            for fr in &s.frames {
+                let d = &fr.descattered;
+                fusion
+                    .add_view(
+                        &fr.view.camera(k),
+                        &bvh,
+                        crate::estimate::atlas::FrameView {
+                            width: d.width as u32,
+                            height: d.height as u32,
+                            rho_hat: &d.rho_hat,
+                            variance: &d.variance,
+                            valid: &d.valid,
+                        },
+                    )
+                    .with_context(|| format!("fusing the frames of {}", s.name))?;
+            }
+            let files =
+                crate::report::write_fusion_outputs(dir, &s.name, mesh, &fusion, &s.rho, &s.sigma)
+                    .with_context(|| format!("writing the textures of {}", s.name))?;
+            let _ = writeln!(
+                out,
+                "wrote {} files of {} (textured OBJ/MTL/PNG, PLY, EXR, npy)",
+                files.len(),
+                s.name
+            );
         }
     }
     Ok(())

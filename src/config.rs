@@ -739,7 +739,11 @@ mod tests {
 
     #[test]
     fn errors_name_the_file_and_field() {
-        let text = repo_rig().replace("backend = \"sim\"\nports", "backend = \"usb\"\nports");
+        let text = repo_rig().replacen(
+            "[plotter]\nbackend = \"sim\"",
+            "[plotter]\nbackend = \"usb\"",
+            1,
+        );
         let cases = [
             (
                 repo_rig().replacen("feed_mm_per_min = 3000.0", "feed_mm_per_min = -1.0", 1),
@@ -776,7 +780,10 @@ mod tests {
             (text, "plotter.backend"),
         ];
         for (text, fieldname) in cases {
-            let e = RigConfig::parse(&text, Path::new("my/rig.toml")).unwrap_err();
+            assert_ne!(text, repo_rig(), "the case for {fieldname} changed nothing");
+            let e = RigConfig::parse(&text, Path::new("my/rig.toml"))
+                .map(|_| ())
+                .expect_err(fieldname);
             let s = e.to_string();
             assert!(
                 s.contains("my/rig.toml") && s.contains(fieldname),
