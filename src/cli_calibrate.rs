@@ -115,16 +115,6 @@ pub fn iso8601(secs: u64) -> String {
     )
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn iso_dates_match_known_instants() {
-        assert_eq!(super::iso8601(0), "1970-01-01T00:00:00Z");
-        assert_eq!(super::iso8601(951_782_400), "2000-02-29T00:00:00Z");
-        assert_eq!(super::iso8601(1_797_281_330), "2026-12-14T20:48:50Z");
-    }
-}
-
 fn est(e: &Estimate) -> toml::Value {
     toml::Value::Table(toml::map::Map::from_iter([
         ("value".to_string(), toml::Value::Float(e.value)),
@@ -550,4 +540,14 @@ pub fn intrinsics(a: IntrinsicsArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn iso_dates_match_known_instants() {
+        assert_eq!(super::iso8601(0), "1970-01-01T00:00:00Z");
+        assert_eq!(super::iso8601(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(super::iso8601(1_797_281_330), "2026-12-14T20:48:50Z");
+    }
 }

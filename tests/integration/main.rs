@@ -5,6 +5,7 @@ mod util;
 mod render_cli;
 mod sim_rig;
 
+mod calibrate_cli;
 mod calibrate_rig;
 mod simulate;
 mod texture_cli;
