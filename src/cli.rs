@@ -45,6 +45,58 @@ pub enum Command {
     /// for the cube, path optimisation; prints per-view choices and per
     /// strategy U, entropy and albedo RMSE.
     Simulate(SimulateArgs),
+    /// Run the experiment on the rig (default: the simulated tank): v(0),
+    /// then per camera position the light chosen by information gain (and
+    /// the fixed baseline), with a run journal that `--resume` continues.
+    Scan(ScanArgs),
+    /// Redo the fusion of a recorded scan offline (e.g. with new
+    /// calibration files); writes the outputs and summary again.
+    Fuse(FuseArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ScanArgs {
+    /// The rig file.
+    #[arg(long, default_value = "rig.toml")]
+    pub rig: PathBuf,
+    /// Strategies to run: nbuv, fixed, or both (NBUV first).
+    #[arg(long, default_value = "both", value_parser = ["nbuv", "fixed", "both"])]
+    pub strategy: String,
+    /// Run directory (refused if it already holds a scan, unless --resume).
+    #[arg(long, default_value = "runs/scan")]
+    pub out: PathBuf,
+    /// Continue the scan recorded in this run directory.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Take only the first N views of the path.
+    #[arg(long)]
+    pub views: Option<usize>,
+    /// Camera width in pixels for a quick run (height follows at 4:3;
+    /// simulated camera only).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Only redo the fusion from the recorded frames (see `nbuv fuse`).
+    #[arg(skip)]
+    pub fuse_only: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct FuseArgs {
+    /// The run directory of a complete scan.
+    pub run: PathBuf,
+    /// The rig file (its calibration files are used: new ones give a new
+    /// fusion of the same frames).
+    #[arg(long, default_value = "rig.toml")]
+    pub rig: PathBuf,
+    /// Strategies to fuse: nbuv, fixed, or both.
+    #[arg(long, default_value = "both", value_parser = ["nbuv", "fixed", "both"])]
+    pub strategy: String,
+    /// Views the scan took (as given to `nbuv scan --views`).
+    #[arg(long)]
+    pub views: Option<usize>,
+    /// Camera width the scan used (as given to `nbuv scan --width`).
+    #[arg(long)]
+    pub width: Option<u32>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -179,6 +231,16 @@ pub fn run(cli: Cli) -> Result<()> {
         },
         Command::Texture(a) => texture_cmd(a),
         Command::Simulate(a) => crate::cli_simulate::simulate_cmd(a),
+        Command::Scan(a) => crate::cli_scan::scan_cmd(a),
+        Command::Fuse(a) => crate::cli_scan::scan_cmd(ScanArgs {
+            rig: a.rig,
+            strategy: a.strategy,
+            out: a.run.clone(),
+            resume: Some(a.run),
+            views: a.views,
+            width: a.width,
+            fuse_only: true,
+        }),
     }
 }
 

@@ -8,7 +8,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // a scan says why it stopped in its exit code (see ScanError)
+            match e.downcast_ref::<nbuv::scan::ScanError>() {
+                Some(s) => ExitCode::from(s.exit_code()),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }

@@ -233,6 +233,10 @@ pub trait Camera {
     fn set_exposure_s(&mut self, exposure_s: f64) -> Result<(), HwError>;
     /// Set the analogue gain in the device's units (manual gain).
     fn set_gain(&mut self, gain: f64) -> Result<(), HwError>;
+    /// Restart the noise of a simulated camera from `seed`, so that a run
+    /// resumed after an interruption sees the same frames as an
+    /// uninterrupted one. Real cameras ignore it.
+    fn reseed(&mut self, _seed: u64) {}
 }
 
 impl<T: Camera + ?Sized> Camera for &mut T {
@@ -244,6 +248,9 @@ impl<T: Camera + ?Sized> Camera for &mut T {
     }
     fn set_gain(&mut self, gain: f64) -> Result<(), HwError> {
         T::set_gain(self, gain)
+    }
+    fn reseed(&mut self, seed: u64) {
+        T::reseed(self, seed)
     }
 }
 

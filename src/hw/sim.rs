@@ -261,6 +261,10 @@ impl<P: PoseSource> Camera for SimCamera<P> {
         Ok(())
     }
 
+    fn reseed(&mut self, seed: u64) {
+        self.seed = seed;
+    }
+
     fn set_gain(&mut self, gain: f64) -> Result<(), HwError> {
         if !(gain.is_finite() && gain > 0.0) {
             return Err(HwError::new(

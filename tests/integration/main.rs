@@ -7,5 +7,7 @@ mod sim_rig;
 
 mod calibrate_cli;
 mod calibrate_rig;
+mod scan;
+mod scan_cli;
 mod simulate;
 mod texture_cli;

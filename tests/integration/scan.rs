@@ -1,0 +1,134 @@
+//! The scan on the simulated rig: NBUV against the fixed baseline, the
+//! outputs, kill-and-resume, and faults injected through the emulator.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use nbuv::config::RigConfig;
+use nbuv::render::RenderSettings;
+use nbuv::scan::{scan, ScanError, ScanSettings, Strategy};
+use nbuv_firmware::emulator::Fault;
+
+fn config() -> RigConfig {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("rig.toml");
+    let mut c = RigConfig::load(&path).expect("rig.toml");
+    c.camera.intrinsics = nbuv::geometry::Intrinsics::from_hfov(160, 120, 60f64.to_radians());
+    c.geometry.intrinsics = c.camera.intrinsics;
+    // no calibration files from a local run: descatter with the truth
+    c.calibration.medium = PathBuf::from("/nonexistent/medium.toml");
+    c.calibration.sensor = PathBuf::from("/nonexistent/sensor.toml");
+    c
+}
+
+fn settings(out: &Path) -> ScanSettings {
+    ScanSettings {
+        strategies: vec![Strategy::Nbuv, Strategy::Fixed],
+        out: out.to_path_buf(),
+        resume: false,
+        stop_after_views: None,
+        views: Some(4),
+        time_scale: Some(40.0),
+        render: RenderSettings::default(),
+        faults: Vec::new(),
+        fuse_only: false,
+    }
+}
+
+/// The uninterrupted run, shared by the tests: its directory and summary.
+fn reference() -> &'static (tempfile::TempDir, String) {
+    static R: OnceLock<(tempfile::TempDir, String)> = OnceLock::new();
+    R.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        scan(&config(), &settings(dir.path()), None, |_, _, _, _| {}).expect("scan");
+        let s = std::fs::read_to_string(dir.path().join("summary.json")).unwrap();
+        (dir, s)
+    })
+}
+
+#[test]
+fn nbuv_beats_the_fixed_baseline_and_all_outputs_load() {
+    let (dir, text) = reference();
+    let s: serde_json::Value = serde_json::from_str(text).unwrap();
+    let u = |n: &str| s["strategies"][n]["total_uncertainty"].as_f64().unwrap();
+    assert!(
+        u("nbuv") < u("fixed"),
+        "U nbuv {} vs fixed {}",
+        u("nbuv"),
+        u("fixed")
+    );
+    assert!(s["strategies"]["nbuv"]["albedo_rmse"].as_f64().unwrap() < 0.2);
+    let d = dir.path();
+    for name in ["nbuv", "fixed"] {
+        let obj = nbuv::geometry::load_mesh(&d.join(format!("{name}.obj"))).unwrap();
+        let ply = nbuv::geometry::load_mesh(&d.join(format!("{name}_faces.ply"))).unwrap();
+        assert_eq!(obj.face_count(), ply.face_count());
+        let png = nbuv::io::png::read_png(d.join(format!("{name}_albedo.png"))).unwrap();
+        assert_eq!(png.bit_depth, 16);
+        assert!(nbuv::io::read_exr_f32(d.join(format!("{name}_sigma.exr"))).is_ok());
+    }
+    // every link of the report resolves
+    let html = std::fs::read_to_string(d.join("report.html")).unwrap();
+    let mut links = 0;
+    for part in html.split("href=\"").skip(1) {
+        let target = &part[..part.find('"').unwrap()];
+        assert!(d.join(target).exists(), "report links to missing {target}");
+        links += 1;
+    }
+    assert!(links >= 10, "{links} links");
+    // the journal holds every view, and every frame it names exists
+    let journal = std::fs::read_to_string(d.join("journal.jsonl")).unwrap();
+    assert_eq!(journal.lines().count(), 8);
+    for l in journal.lines() {
+        let e: nbuv::scan::JournalEntry = serde_json::from_str(l).unwrap();
+        assert!(d.join(&e.lit_file).exists() && d.join(&e.dark_file).exists());
+    }
+}
+
+/// Stop a scan with `stop` (an injected fault or a stop after n views),
+/// check how it ended, resume it and compare with the reference.
+fn stop_and_resume(faults: Vec<Fault>, stop_after: Option<usize>, want_code: u8) {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = settings(dir.path());
+    s.faults = vec![faults];
+    s.stop_after_views = stop_after;
+    let err: ScanError = scan(&config(), &s, None, |_, _, _, _| {}).expect_err("must stop");
+    assert_eq!(err.exit_code(), want_code, "{err}");
+    let journal = std::fs::read_to_string(dir.path().join("journal.jsonl")).unwrap_or_default();
+    let kept = journal.lines().count();
+    assert!(kept < 8, "stopped before the end ({kept} views journalled)");
+    // starting anew over a recorded run is refused
+    let again = scan(&config(), &settings(dir.path()), None, |_, _, _, _| {});
+    assert!(matches!(again, Err(ScanError::Config(_))));
+    let mut r = settings(dir.path());
+    r.resume = true;
+    scan(&config(), &r, None, |_, _, _, _| {}).expect("resumed scan completes");
+    let resumed = std::fs::read_to_string(dir.path().join("summary.json")).unwrap();
+    if resumed != reference().1 {
+        let first = resumed
+            .lines()
+            .zip(reference().1.lines())
+            .enumerate()
+            .find(|(_, (a, b))| a != b);
+        panic!("resumed summary differs from the uninterrupted one: {first:?}");
+    }
+}
+
+#[test]
+fn killed_after_some_views_and_resumed_gives_the_same_summary() {
+    stop_and_resume(Vec::new(), Some(3), 130);
+}
+
+#[test]
+fn plotter_alarm_mid_scan_stops_and_resumes() {
+    stop_and_resume(vec![Fault::AlarmAtLine { line: 40, code: 1 }], None, 3);
+}
+
+#[test]
+fn controller_reset_mid_scan_stops_and_resumes() {
+    stop_and_resume(vec![Fault::ResetAtLine(40)], None, 3);
+}
+
+#[test]
+fn vanished_port_mid_scan_stops_and_resumes() {
+    stop_and_resume(vec![Fault::DisconnectAtLine(40)], None, 3);
+}

@@ -1,0 +1,91 @@
+//! `nbuv scan` as a process: killed with SIGKILL at a random view, then
+//! resumed, it ends with the same summary as an uninterrupted run; `nbuv
+//! fuse` redoes the fusion offline.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::util::{nbuv, tempdir};
+
+const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/rig.toml");
+
+fn scan_args(out: &str) -> Vec<String> {
+    [
+        "scan", "--rig", RIG, "--out", out, "--width", "160", "--views", "4",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+#[test]
+fn killed_process_resumes_to_the_same_summary() {
+    let dir = tempdir();
+    let d = dir.path();
+    let a = nbuv(
+        d,
+        &scan_args("a")
+            .iter()
+            .map(|s| s.as_str())
+            .collect::<Vec<_>>(),
+    );
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+
+    // a "random" view of the 8 (2 strategies x 4 views): from the clock,
+    // printed so that a failure can be reproduced
+    let kill_after = 1 + (Instant::now().elapsed().subsec_nanos() ^ std::process::id()) % 6;
+    eprintln!("killing after {kill_after} journalled views");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nbuv"))
+        .args(scan_args("b"))
+        .current_dir(d)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let journal = d.join("b/journal.jsonl");
+    let t0 = Instant::now();
+    loop {
+        let n = std::fs::read_to_string(&journal).map_or(0, |s| s.lines().count());
+        if n as u32 >= kill_after || t0.elapsed() > Duration::from_secs(120) {
+            break;
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    child.wait().unwrap();
+    assert!(!d.join("b/summary.json").exists(), "killed before the end");
+
+    let mut resume = scan_args("b");
+    resume[4] = "ignored".into();
+    resume.splice(3..5, ["--resume".to_string(), "b".to_string()]);
+    let r = nbuv(d, &resume.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let sa = std::fs::read_to_string(d.join("a/summary.json")).unwrap();
+    let sb = std::fs::read_to_string(d.join("b/summary.json")).unwrap();
+    assert_eq!(sa, sb, "resumed after SIGKILL at view {kill_after}");
+
+    // offline fusion of the recorded frames reproduces the summary
+    std::fs::remove_file(d.join("a/summary.json")).unwrap();
+    let f = nbuv(
+        d,
+        &["fuse", "a", "--rig", RIG, "--width", "160", "--views", "4"],
+    );
+    assert!(f.status.success(), "{}", String::from_utf8_lossy(&f.stderr));
+    assert_eq!(
+        std::fs::read_to_string(d.join("a/summary.json")).unwrap(),
+        sa
+    );
+
+    // a new scan over a recorded run is refused with the configuration code
+    let again = nbuv(
+        d,
+        &scan_args("a")
+            .iter()
+            .map(|s| s.as_str())
+            .collect::<Vec<_>>(),
+    );
+    assert_eq!(again.status.code(), Some(2));
+}
