@@ -550,8 +550,12 @@ fn scan_with(
         .collect();
     summary.scanned_faces = scanned.iter().filter(|&&s| s).count();
     let truth: Vec<f64> = (0..nf).map(|f| inp.surface.face_mean_albedo(f)).collect();
+    let mut sigmas: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut paths: Vec<(String, Vec<JournalEntry>)> = Vec::new();
     for (name, fusion, texels, entries) in results {
         let sigma = fusion.sigma_ml();
+        sigmas.push((name.to_string(), sigma.clone()));
+        paths.push((name.to_string(), entries.clone()));
         let rho = fusion.rho_ml();
         let q = fusion.q_ml();
         let pick = |v: &[f64]| -> Vec<f64> {
@@ -599,8 +603,182 @@ fn scan_with(
     }
     let text = serde_json::to_string_pretty(&summary).map_err(|e| ScanError::Io(e.to_string()))?;
     std::fs::write(out.join("summary.json"), text).map_err(|e| io_err(out, e))?;
+    write_plots(out, &inp.surface.mesh, &scanned, &sigmas, &paths)
+        .map_err(|e| ScanError::Io(e.to_string()))?;
     write_report(out, &summary).map_err(|e| io_err(out, e))?;
     Ok(summary)
+}
+
+/// The run's PNG plots: the camera and light path of each strategy,
+/// the predicted gain per view, a histogram of the per-face sigma, and the
+/// per-face sigma of every strategy side by side (top view).
+fn write_plots(
+    out: &Path,
+    mesh: &crate::geometry::Mesh,
+    scanned: &[bool],
+    sigmas: &[(String, Vec<f64>)],
+    paths: &[(String, Vec<JournalEntry>)],
+) -> Result<(), crate::io::OutputError> {
+    use crate::io::plot::{xy_plot, PlotSpec, Series};
+    const COLORS: [[u8; 3]; 4] = [[220, 40, 30], [40, 90, 200], [30, 160, 60], [200, 140, 0]];
+    let spec = |title, x, y, log_y| PlotSpec {
+        title,
+        x_label: x,
+        y_label: y,
+        log_x: false,
+        log_y,
+        width: 640,
+        height: 420,
+    };
+    // path: cameras and lights in machine mm
+    let mut pts: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for (name, entries) in paths {
+        pts.push((
+            format!("{} CAMERA", name.to_uppercase()),
+            entries
+                .iter()
+                .map(|e| (e.camera_mm_reported[0], e.camera_mm_reported[1]))
+                .collect(),
+        ));
+        pts.push((
+            format!("{} LIGHT", name.to_uppercase()),
+            entries
+                .iter()
+                .map(|e| (e.light_mm_reported[0], e.light_mm_reported[1]))
+                .collect(),
+        ));
+    }
+    let series: Vec<Series> = pts
+        .iter()
+        .enumerate()
+        .map(|(i, (n, p))| Series {
+            name: n,
+            points: p,
+            color: COLORS[i % 4],
+            line: i % 2 == 1,
+        })
+        .collect();
+    xy_plot(
+        out.join("path.png"),
+        &spec("CAMERA AND LIGHT POSITIONS", "X MM", "Y MM", false),
+        &series,
+    )?;
+    // predicted gain per view
+    let gains: Vec<(String, Vec<(f64, f64)>)> = paths
+        .iter()
+        .map(|(n, e)| {
+            (
+                n.to_uppercase(),
+                e.iter()
+                    .filter_map(|v| v.predicted_gain.map(|g| (v.view as f64, g)))
+                    .collect(),
+            )
+        })
+        .collect();
+    let series: Vec<Series> = gains
+        .iter()
+        .enumerate()
+        .map(|(i, (n, p))| Series {
+            name: n,
+            points: p,
+            color: COLORS[i % 4],
+            line: true,
+        })
+        .collect();
+    xy_plot(
+        out.join("gain.png"),
+        &spec(
+            "PREDICTED GAIN OF THE CHOSEN LIGHT",
+            "VIEW",
+            "GAIN NATS",
+            false,
+        ),
+        &series,
+    )?;
+    // sigma histogram over the scanned faces (log bins)
+    let bins: Vec<f64> = (0..=40)
+        .map(|i| 10f64.powf(-3.0 + 2.5 * i as f64 / 40.0))
+        .collect();
+    let hist: Vec<(String, Vec<(f64, f64)>)> = sigmas
+        .iter()
+        .map(|(n, sg)| {
+            let mut c = vec![0.0f64; bins.len() - 1];
+            for (f, &v) in sg.iter().enumerate() {
+                if scanned[f] {
+                    if let Some(b) = bins.windows(2).position(|w| v >= w[0] && v < w[1]) {
+                        c[b] += 1.0;
+                    }
+                }
+            }
+            let pts = c
+                .iter()
+                .enumerate()
+                .map(|(b, &k)| ((bins[b] * bins[b + 1]).sqrt(), k.max(0.5)))
+                .collect();
+            (n.to_uppercase(), pts)
+        })
+        .collect();
+    let series: Vec<Series> = hist
+        .iter()
+        .enumerate()
+        .map(|(i, (n, p))| Series {
+            name: n,
+            points: p,
+            color: COLORS[i % 4],
+            line: true,
+        })
+        .collect();
+    let mut hs = spec(
+        "PER-FACE SIGMA OVER THE SCANNED FACES",
+        "SIGMA",
+        "FACES",
+        true,
+    );
+    hs.log_x = true;
+    xy_plot(out.join("sigma_histogram.png"), &hs, &series)?;
+    // per-face sigma side by side, top view (x, y of the face centroids)
+    let (mut lo, mut hi) = (
+        Vec3::new(f64::INFINITY, f64::INFINITY, 0.0),
+        Vec3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, 0.0),
+    );
+    for &v in mesh.vertices() {
+        lo = Vec3::new(lo.x.min(v.x), lo.y.min(v.y), 0.0);
+        hi = Vec3::new(hi.x.max(v.x), hi.y.max(v.y), 0.0);
+    }
+    let pw = 320usize;
+    let ph = ((hi.y - lo.y) / (hi.x - lo.x).max(1e-9) * pw as f64).clamp(40.0, 640.0) as usize;
+    let n = sigmas.len().max(1);
+    let mut canvas = crate::io::plot::Canvas::new(n * (pw + 10) + 10, ph + 40);
+    let (smin, smax) = (1e-3f64, 12f64.powf(-0.5));
+    for (k, (name, sg)) in sigmas.iter().enumerate() {
+        let x0 = 10 + k * (pw + 10);
+        canvas.text(x0 as i64, 6, &name.to_uppercase(), [0, 0, 0]);
+        let mut best = vec![f64::INFINITY; pw * ph];
+        for (f, &sf) in sg.iter().enumerate().take(mesh.face_count()) {
+            let c = mesh.centroid(f);
+            let i = ((c.x - lo.x) / (hi.x - lo.x) * (pw - 1) as f64).round() as usize;
+            let j = ((hi.y - c.y) / (hi.y - lo.y).max(1e-9) * (ph - 1) as f64).round() as usize;
+            let cell = &mut best[j.min(ph - 1) * pw + i.min(pw - 1)];
+            *cell = cell.min(sf);
+        }
+        for j in 0..ph {
+            for i in 0..pw {
+                let v = best[j * pw + i];
+                if !v.is_finite() {
+                    continue;
+                }
+                // log scale: dark blue = small sigma, yellow = the prior
+                let t = ((v.max(smin).ln() - smin.ln()) / (smax.ln() - smin.ln())).clamp(0.0, 1.0);
+                let col = [
+                    (255.0 * t) as u8,
+                    (60.0 + 170.0 * t) as u8,
+                    (160.0 * (1.0 - t)) as u8,
+                ];
+                canvas.set((x0 + i) as i64, (24 + j) as i64, col);
+            }
+        }
+    }
+    canvas.write_png(out.join("sigma_maps.png"))
 }
 
 /// The fields of a journalled view the report shows.
@@ -635,7 +813,11 @@ fn write_report(out: &Path, s: &ScanSummary) -> std::io::Result<()> {
             st.albedo_rmse.map_or("-".into(), |r| format!("{r:.4}"))
         );
     }
-    html += "</table><h2>Views</h2><p><a href=\"summary.json\">summary.json</a> &middot; <a href=\"journal.jsonl\">journal</a></p>";
+    html += "</table><h2>Plots</h2><p><img src=\"path.png\" alt=\"path\"> <img src=\"gain.png\" alt=\"gain per view\"></p>\
+             <p><img src=\"sigma_maps.png\" alt=\"per-face sigma\"> <img src=\"sigma_histogram.png\" alt=\"sigma histogram\"></p>\
+             <p><a href=\"path.png\">path.png</a> &middot; <a href=\"gain.png\">gain.png</a> &middot; \
+             <a href=\"sigma_maps.png\">sigma_maps.png</a> &middot; <a href=\"sigma_histogram.png\">sigma_histogram.png</a></p>";
+    html += "<h2>Views</h2><p><a href=\"summary.json\">summary.json</a> &middot; <a href=\"journal.jsonl\">journal</a></p>";
     for (name, st) in &s.strategies {
         html += &format!("<h3>{name}</h3><table><tr><th>view</th><th>camera mm</th><th>light mm</th><th>predicted gain</th><th>frame</th></tr>");
         for v in &st.views {

@@ -69,10 +69,21 @@ fn nbuv_beats_the_fixed_baseline_and_all_outputs_load() {
     // every link of the report resolves
     let html = std::fs::read_to_string(d.join("report.html")).unwrap();
     let mut links = 0;
-    for part in html.split("href=\"").skip(1) {
-        let target = &part[..part.find('"').unwrap()];
-        assert!(d.join(target).exists(), "report links to missing {target}");
-        links += 1;
+    for key in ["href=\"", "src=\""] {
+        for part in html.split(key).skip(1) {
+            let target = &part[..part.find('"').unwrap()];
+            assert!(d.join(target).exists(), "report links to missing {target}");
+            links += 1;
+        }
+    }
+    for plot in [
+        "path.png",
+        "gain.png",
+        "sigma_maps.png",
+        "sigma_histogram.png",
+    ] {
+        let png = nbuv::io::png::read_png(d.join(plot)).unwrap();
+        assert!(png.width >= 200 && png.height >= 60, "{plot}");
     }
     assert!(links >= 10, "{links} links");
     // the journal holds every view, and every frame it names exists
