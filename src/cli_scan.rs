@@ -52,6 +52,7 @@ pub fn scan_cmd(a: ScanArgs) -> Result<()> {
         render: scan_render_settings(),
         faults: Vec::new(),
         fuse_only: a.fuse_only,
+        camera_timeout_at_capture: None,
     };
     let total = strategies.len() as u64 * a.views.unwrap_or(11) as u64;
     let bar = indicatif::ProgressBar::new(total);

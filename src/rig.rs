@@ -50,6 +50,41 @@ pub struct RigOptions {
     pub render: RenderSettings,
     /// Overrides the file's emulated time scale (tests run fast).
     pub time_scale: Option<f64>,
+    /// The camera times out at this capture (counted from 1; tests of a
+    /// camera fault on the simulated rig).
+    pub camera_timeout_at_capture: Option<usize>,
+}
+
+/// A camera that times out at one capture (fault injection).
+struct FaultyCamera {
+    inner: Box<dyn Camera>,
+    captures: usize,
+    fail_at: usize,
+}
+
+impl Camera for FaultyCamera {
+    fn capture(&mut self, n_average: usize) -> Result<CapturedFrame, HwError> {
+        self.captures += 1;
+        if self.captures == self.fail_at {
+            return Err(HwError::new(
+                ErrorKind::Timeout,
+                format!(
+                    "camera: no frame within the time-out (capture {})",
+                    self.captures
+                ),
+            ));
+        }
+        self.inner.capture(n_average)
+    }
+    fn set_exposure_s(&mut self, exposure_s: f64) -> Result<(), HwError> {
+        self.inner.set_exposure_s(exposure_s)
+    }
+    fn set_gain(&mut self, gain: f64) -> Result<(), HwError> {
+        self.inner.set_gain(gain)
+    }
+    fn reseed(&mut self, seed: u64) {
+        self.inner.reseed(seed)
+    }
 }
 
 impl Default for RigOptions {
@@ -60,6 +95,7 @@ impl Default for RigOptions {
             interrupt: None,
             render: RenderSettings::default(),
             time_scale: None,
+            camera_timeout_at_capture: None,
         }
     }
 }
@@ -270,6 +306,14 @@ impl Rig {
                 device,
                 pixel_format,
             } => open_v4l2(config, device, pixel_format.as_deref())?,
+        };
+        let camera: Box<dyn Camera> = match opts.camera_timeout_at_capture {
+            Some(n) => Box::new(FaultyCamera {
+                inner: camera,
+                captures: 0,
+                fail_at: n,
+            }),
+            None => camera,
         };
         Ok(Rig {
             config: config.clone(),

@@ -111,7 +111,15 @@ pub struct ScanSettings {
     /// Only re-fuse the recorded frames (`nbuv fuse`): never open the rig;
     /// a view missing from the journal is an error.
     pub fuse_only: bool,
+    /// The simulated camera times out at this capture (tests).
+    pub camera_timeout_at_capture: Option<usize>,
 }
+
+/// More than this fraction of saturated pixels in a lit frame: retake at
+/// half the exposure.
+const SATURATED_FRACTION_MAX: f64 = 0.002;
+/// Retakes at most.
+const RETAKES_MAX: usize = 4;
 
 /// One journal line: a captured view, written before it is fused.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -424,6 +432,7 @@ fn scan_with(
                                 render: settings.render,
                                 time_scale: settings.time_scale,
                                 faults: settings.faults.clone(),
+                                camera_timeout_at_capture: settings.camera_timeout_at_capture,
                             },
                         )?;
                         *rig = Some(r);
@@ -435,10 +444,26 @@ fn scan_with(
                         .seed
                         .wrapping_mul(1_000_003)
                         .wrapping_add((si * 1000 + t) as u64 * 2);
-                    r.camera.reseed(base);
-                    let lit = r.capture_lit()?;
+                    // lower the exposure and retake while pixels saturate
+                    let mut exposure = config.camera.exposure_s;
+                    r.camera.set_exposure_s(exposure)?;
+                    let mut retake = 0;
+                    let lit = loop {
+                        r.camera.reseed(base + 100 * retake as u64);
+                        let lit = r.capture_lit()?;
+                        let n_sat = lit.data.iter().filter(|&&v| v as f64 >= sat_dn).count();
+                        if (n_sat as f64) <= SATURATED_FRACTION_MAX * lit.data.len() as f64
+                            || retake >= RETAKES_MAX
+                        {
+                            break lit;
+                        }
+                        retake += 1;
+                        exposure *= 0.5;
+                        r.camera.set_exposure_s(exposure)?;
+                    };
                     r.camera.reseed(base + 1);
                     let dark = r.capture_dark()?;
+                    r.camera.set_exposure_s(config.camera.exposure_s)?;
                     let stem = format!("{name}_{t:03}");
                     let lit_file = format!("frames/{stem}_lit.npy");
                     let dark_file = format!("frames/{stem}_dark.npy");
@@ -485,8 +510,11 @@ fn scan_with(
             let view = View {
                 camera_position_m: geometry.camera_at(entry.camera_mm_reported).position(),
                 camera_forward: geometry.camera_direction,
+                // C0 was calibrated at the configured exposure and duty
                 light: SpotLight {
-                    c0: inp.c0,
+                    c0: inp.c0
+                        * (entry.exposure_s / config.camera.exposure_s)
+                        * (entry.led_duty / config.light.duty),
                     ..geometry.light_at(entry.light_mm_reported)
                 },
             };
@@ -513,6 +541,29 @@ fn scan_with(
                 &opts,
             )
             .map_err(|e| ScanError::Compute(e.to_string()))?;
+            let stem = entry.lit_file.trim_end_matches("_lit.npy");
+            let sigma_img: Vec<f32> = d
+                .variance
+                .iter()
+                .zip(&d.valid)
+                .map(|(v, &ok)| if ok { v.sqrt() } else { f32::NAN })
+                .collect();
+            let rho_img: Vec<f32> = d
+                .rho_hat
+                .iter()
+                .zip(&d.valid)
+                .map(|(r, &ok)| if ok { *r } else { f32::NAN })
+                .collect();
+            crate::io::exr::write_exr_f32(out.join(format!("{stem}_rho_hat.exr")), w, h, &rho_img)
+                .and_then(|_| {
+                    crate::io::exr::write_exr_f32(
+                        out.join(format!("{stem}_sigma.exr")),
+                        w,
+                        h,
+                        &sigma_img,
+                    )
+                })
+                .map_err(|e| ScanError::Io(e.to_string()))?;
             let q = ViewQuality::from_frame(
                 &predicted.face_id,
                 &d,
@@ -603,6 +654,33 @@ fn scan_with(
     }
     let text = serde_json::to_string_pretty(&summary).map_err(|e| ScanError::Io(e.to_string()))?;
     std::fs::write(out.join("summary.json"), text).map_err(|e| io_err(out, e))?;
+    // the plan that was carried out: per strategy and view, the commanded
+    // positions, the candidates and their predicted gains
+    let plan: serde_json::Value = paths
+        .iter()
+        .map(|(name, entries)| {
+            let views: Vec<serde_json::Value> = entries
+                .iter()
+                .map(|e| {
+                    serde_json::json!({
+                        "view": e.view,
+                        "camera_mm": e.camera_mm_commanded,
+                        "light_mm": e.light_mm_commanded,
+                        "candidates_mm": e.candidates_mm,
+                        "predicted_gains": e.gains,
+                        "chosen_gain": e.predicted_gain,
+                    })
+                })
+                .collect();
+            (name.clone(), serde_json::Value::Array(views))
+        })
+        .collect::<serde_json::Map<_, _>>()
+        .into();
+    std::fs::write(
+        out.join("plan.json"),
+        serde_json::to_string_pretty(&plan).map_err(|e| ScanError::Io(e.to_string()))?,
+    )
+    .map_err(|e| io_err(out, e))?;
     write_plots(out, &inp.surface.mesh, &scanned, &sigmas, &paths)
         .map_err(|e| ScanError::Io(e.to_string()))?;
     write_report(out, &summary).map_err(|e| io_err(out, e))?;
@@ -817,15 +895,16 @@ fn write_report(out: &Path, s: &ScanSummary) -> std::io::Result<()> {
              <p><img src=\"sigma_maps.png\" alt=\"per-face sigma\"> <img src=\"sigma_histogram.png\" alt=\"sigma histogram\"></p>\
              <p><a href=\"path.png\">path.png</a> &middot; <a href=\"gain.png\">gain.png</a> &middot; \
              <a href=\"sigma_maps.png\">sigma_maps.png</a> &middot; <a href=\"sigma_histogram.png\">sigma_histogram.png</a></p>";
-    html += "<h2>Views</h2><p><a href=\"summary.json\">summary.json</a> &middot; <a href=\"journal.jsonl\">journal</a></p>";
+    html += "<h2>Views</h2><p><a href=\"summary.json\">summary.json</a> &middot; <a href=\"plan.json\">plan.json</a> &middot; <a href=\"journal.jsonl\">journal</a></p>";
     for (name, st) in &s.strategies {
         html += &format!("<h3>{name}</h3><table><tr><th>view</th><th>camera mm</th><th>light mm</th><th>predicted gain</th><th>frame</th></tr>");
         for v in &st.views {
             let Ok(e) = serde_json::from_value::<ViewRow>(v.clone()) else {
                 continue;
             };
+            let stem = e.lit_file.trim_end_matches("_lit.npy");
             html += &format!(
-                "<tr><td>{}</td><td>{:.1}, {:.1}</td><td>{:.1}, {:.1}</td><td>{}</td><td><a href=\"{}\">lit</a></td></tr>",
+                "<tr><td>{}</td><td>{:.1}, {:.1}</td><td>{:.1}, {:.1}</td><td>{}</td><td><a href=\"{}\">lit</a> &middot; <a href=\"{stem}_rho_hat.exr\">rho_hat</a> &middot; <a href=\"{stem}_sigma.exr\">sigma</a></td></tr>",
                 e.view,
                 e.camera_mm_reported[0],
                 e.camera_mm_reported[1],

@@ -31,6 +31,7 @@ fn settings(out: &Path) -> ScanSettings {
         render: RenderSettings::default(),
         faults: Vec::new(),
         fuse_only: false,
+        camera_timeout_at_capture: None,
     }
 }
 
@@ -98,10 +99,20 @@ fn nbuv_beats_the_fixed_baseline_and_all_outputs_load() {
 /// Stop a scan with `stop` (an injected fault or a stop after n views),
 /// check how it ended, resume it and compare with the reference.
 fn stop_and_resume(faults: Vec<Fault>, stop_after: Option<usize>, want_code: u8) {
+    stop_and_resume_with(faults, stop_after, None, want_code)
+}
+
+fn stop_and_resume_with(
+    faults: Vec<Fault>,
+    stop_after: Option<usize>,
+    camera_timeout: Option<usize>,
+    want_code: u8,
+) {
     let dir = tempfile::tempdir().unwrap();
     let mut s = settings(dir.path());
     s.faults = vec![faults];
     s.stop_after_views = stop_after;
+    s.camera_timeout_at_capture = camera_timeout;
     let err: ScanError = scan(&config(), &s, None, |_, _, _, _| {}).expect_err("must stop");
     assert_eq!(err.exit_code(), want_code, "{err}");
     let journal = std::fs::read_to_string(dir.path().join("journal.jsonl")).unwrap_or_default();
@@ -142,4 +153,44 @@ fn controller_reset_mid_scan_stops_and_resumes() {
 #[test]
 fn vanished_port_mid_scan_stops_and_resumes() {
     stop_and_resume(vec![Fault::DisconnectAtLine(40)], None, 3);
+}
+
+#[test]
+fn camera_timeout_mid_scan_stops_and_resumes() {
+    // capture 7: the lit frame of the fourth view
+    stop_and_resume_with(Vec::new(), None, Some(7), 3);
+}
+
+#[test]
+fn saturated_frames_are_retaken_at_a_lower_exposure() {
+    let mut c = config();
+    c.sim.as_mut().unwrap().c0 *= 6.0; // the brightest pixels pass the full well
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = settings(dir.path());
+    s.strategies = vec![Strategy::Fixed];
+    s.views = Some(2);
+    scan(&c, &s, None, |_, _, _, _| {}).expect("scan");
+    let journal = std::fs::read_to_string(dir.path().join("journal.jsonl")).unwrap();
+    for l in journal.lines() {
+        let e: nbuv::scan::JournalEntry = serde_json::from_str(l).unwrap();
+        assert!(
+            e.exposure_s < c.camera.exposure_s,
+            "view {} kept {} s",
+            e.view,
+            e.exposure_s
+        );
+        let (_, _, lit) = nbuv::io::read_npy::<f32>(dir.path().join(&e.lit_file)).unwrap();
+        let full = 0.98 * c.sim.as_ref().unwrap().sensor.full_well_e;
+        let sat = lit.iter().filter(|&&v| v as f64 >= full).count();
+        assert!(
+            sat as f64 <= 0.002 * lit.len() as f64,
+            "{sat} saturated pixels"
+        );
+    }
+    // the retaken frames are descattered with C0 scaled to their exposure
+    let sum: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    let rmse = sum["strategies"]["fixed"]["albedo_rmse"].as_f64().unwrap();
+    assert!(rmse < 0.1, "albedo RMSE {rmse}");
 }
