@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use serde::Deserialize;
 
 use crate::calibrate::cone::fit_cone;
+use crate::calibrate::files::read_sensor_file;
 use crate::calibrate::medium::{fit_medium, model_image, MediumFitOptions};
 use crate::calibrate::ptc::{photon_transfer, PtcOptions, SensorCalibration};
 use crate::calibrate::Estimate;
@@ -52,67 +52,13 @@ struct SensorUse {
     from_file: bool,
 }
 
-#[derive(Debug, Deserialize)]
-struct SensorFile {
-    sensor: SensorFileBody,
-}
-
-#[derive(Debug, Deserialize)]
-struct SensorFileBody {
-    gain_e_per_dn: f64,
-    read_noise_e: f64,
-    full_well_e: f64,
-}
-
 fn load_sensor(path: &Path) -> Result<Option<SensorUse>> {
-    if !path.exists() {
-        return Ok(None);
-    }
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let f: SensorFile = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
-    let s = f.sensor;
-    if !(s.gain_e_per_dn > 0.0 && s.read_noise_e >= 0.0 && s.full_well_e > 0.0) {
-        bail!(
-            "{}: gain, read noise and full well must be positive",
-            path.display()
-        );
-    }
-    Ok(Some(SensorUse {
+    Ok(read_sensor_file(path)?.map(|s| SensorUse {
         gain_e_per_dn: s.gain_e_per_dn,
         read_noise_e: s.read_noise_e,
         full_well_e: s.full_well_e,
         from_file: true,
     }))
-}
-
-/// The current time as ISO 8601 UTC, e.g. `2026-12-14T20:53:02Z`.
-pub fn now_utc() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    iso8601(secs)
-}
-
-/// Seconds since 1970 as ISO 8601 UTC (civil-from-days, proleptic Gregorian).
-pub fn iso8601(secs: u64) -> String {
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
 }
 
 fn est(e: &Estimate) -> toml::Value {
@@ -246,7 +192,10 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
     let fit_table = toml::Value::try_from(&fit).context("serialising the fit")?;
     doc.insert("fit".into(), fit_table);
     let mut inputs = toml::map::Map::new();
-    inputs.insert("date".into(), toml::Value::String(now_utc()));
+    inputs.insert(
+        "date".into(),
+        toml::Value::String(crate::io::time::now_utc()),
+    );
     inputs.insert(
         "rig".into(),
         toml::Value::String(config.path.display().to_string()),
@@ -402,7 +351,10 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
     doc.insert("sensor".into(), toml::Value::Table(body));
     doc.insert("standard_errors".into(), toml::Value::Table(errs));
     let mut inputs = toml::map::Map::new();
-    inputs.insert("date".into(), toml::Value::String(now_utc()));
+    inputs.insert(
+        "date".into(),
+        toml::Value::String(crate::io::time::now_utc()),
+    );
     inputs.insert(
         "rig".into(),
         toml::Value::String(config.path.display().to_string()),
@@ -523,7 +475,7 @@ pub fn intrinsics(a: IntrinsicsArgs) -> Result<()> {
     let header = format!(
         "# Camera intrinsics imported from {} by `nbuv calibrate intrinsics` ({}).\n",
         a.import.display(),
-        now_utc()
+        crate::io::time::now_utc()
     );
     write_text(
         &a.out,
@@ -540,14 +492,4 @@ pub fn intrinsics(a: IntrinsicsArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn iso_dates_match_known_instants() {
-        assert_eq!(super::iso8601(0), "1970-01-01T00:00:00Z");
-        assert_eq!(super::iso8601(951_782_400), "2000-02-29T00:00:00Z");
-        assert_eq!(super::iso8601(1_797_281_330), "2026-12-14T20:48:50Z");
-    }
 }

@@ -6,22 +6,6 @@ use crate::cli::ScanArgs;
 use crate::config::RigConfig;
 use crate::scan::{scan, ScanSettings, Strategy};
 
-/// Renderer settings of the scan's model (and of the simulated camera):
-/// looser refinement of A than a reference render (p99 error of E about
-/// 0.2%, well under the photon noise of a frame), for half the cost.
-fn scan_render_settings() -> crate::render::RenderSettings {
-    let d = crate::render::RenderSettings::default();
-    crate::render::RenderSettings {
-        light_map_size: 512,
-        ambient_grid: crate::render::AdaptiveParams {
-            rel_tol: 2e-2,
-            ..d.ambient_grid
-        },
-        image_rel_tol: 2e-2,
-        ..d
-    }
-}
-
 pub fn scan_cmd(a: ScanArgs) -> Result<()> {
     let mut config = RigConfig::load(&a.rig)?;
     if let Some(w) = a.width {
@@ -49,7 +33,7 @@ pub fn scan_cmd(a: ScanArgs) -> Result<()> {
         stop_after_views: None,
         views: a.views,
         time_scale: None,
-        render: scan_render_settings(),
+        render: crate::render::RenderSettings::fast(),
         faults: Vec::new(),
         fuse_only: a.fuse_only,
         camera_timeout_at_capture: None,

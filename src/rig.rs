@@ -19,9 +19,9 @@ use nbuv_firmware::profile::DEFAULT_PROFILE;
 use crate::calibrate::medium::SheetFrame;
 use crate::calibrate::ptc::FramePair;
 use crate::config::{CameraBackend, PlotterBackend, RigConfig, SheetConfig, Wiring};
-use crate::geometry::{Albedo, Camera as PinholeCamera, SpotLight, Surface};
+use crate::geometry::{Albedo, Surface};
 use crate::hw::grbl::{AxisMap, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile};
-use crate::hw::sim::{SharedDuty, SimCamera, SimRigGeometry};
+use crate::hw::sim::{SharedDuty, SimCamera};
 use crate::hw::{
     Camera, CapturedFrame, EnvelopeLimited, ErrorKind, HwError, Light, Plotter, RigPosition, Target,
 };
@@ -139,19 +139,6 @@ fn expected_settings(n_axes: usize) -> SettingsProfile {
     SettingsProfile {
         expected,
         tolerance: 1e-3,
-    }
-}
-
-/// Where the carriages are in world coordinates.
-pub fn world_camera(geometry: &SimRigGeometry, camera_mm: [f64; 2]) -> PinholeCamera {
-    geometry.camera_at(camera_mm)
-}
-
-/// The light at `light_mm` with intensity `c0`.
-pub fn world_light(geometry: &SimRigGeometry, light_mm: [f64; 2], c0: f64) -> SpotLight {
-    SpotLight {
-        c0,
-        ..geometry.light_at(light_mm)
     }
 }
 

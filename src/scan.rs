@@ -20,6 +20,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use crate::calibrate::files::{read_medium_file, read_sensor_file};
 use crate::config::RigConfig;
 use crate::estimate::atlas::{Atlas, FrameView, TexelFusion};
 use crate::estimate::{
@@ -173,52 +174,17 @@ struct Inputs {
     e_per_dn: f64,
 }
 
-#[derive(Deserialize)]
-struct MediumFile {
-    medium: MediumBody,
-}
-#[derive(Deserialize)]
-struct MediumBody {
-    beta_per_m: f64,
-    g: f64,
-    omega: f64,
-    c0: f64,
-}
-#[derive(Deserialize)]
-struct SensorFile {
-    sensor: SensorBody,
-}
-#[derive(Deserialize)]
-struct SensorBody {
-    gain_e_per_dn: f64,
-    read_noise_e: f64,
-    full_well_e: f64,
-}
-
-fn inputs(config: &RigConfig) -> Result<Inputs, ScanError> {
-    let sim = config.sim.as_ref().ok_or_else(|| {
-        ScanError::Config(format!(
-            "{}: the scan takes its mesh from [sim].scene (a mesh file for a real rig is not supported yet)",
-            config.path.display()
-        ))
-    })?;
-    let scene = crate::scenes::builtin(&sim.scene)
-        .ok_or_else(|| ScanError::Config(format!("unknown scene {:?}", sim.scene)))?;
-    let (medium, c0) = match std::fs::read_to_string(&config.calibration.medium) {
-        Ok(text) => {
-            let f: MediumFile =
-                toml::from_str(&text).map_err(|e| io_err(&config.calibration.medium, e))?;
-            let m = f.medium;
-            (
-                Medium {
-                    beta_per_m: m.beta_per_m,
-                    g: m.g,
-                    omega: m.omega,
-                },
-                m.c0,
-            )
-        }
-        Err(_) => {
+/// The model's surface (`surface`: the scene's mesh) and what the
+/// calibration files say, falling back on the simulated truth.
+fn inputs(
+    config: &RigConfig,
+    sim: &crate::config::SimConfig,
+    surface: Surface,
+) -> Result<Inputs, ScanError> {
+    let bad = |e: crate::calibrate::CalibrationError| ScanError::Config(e.to_string());
+    let (medium, c0) = match read_medium_file(&config.calibration.medium).map_err(bad)? {
+        Some(m) => (m.medium, m.c0),
+        None => {
             eprintln!(
                 "warning: {} not found: descattering with the simulated truth; run `nbuv calibrate medium` first",
                 config.calibration.medium.display()
@@ -227,30 +193,23 @@ fn inputs(config: &RigConfig) -> Result<Inputs, ScanError> {
         }
     };
     let mut sensor = sim.sensor;
-    let mut e_per_dn = sim.sensor.gain_e_per_dn;
-    if let Ok(text) = std::fs::read_to_string(&config.calibration.sensor) {
-        let f: SensorFile =
-            toml::from_str(&text).map_err(|e| io_err(&config.calibration.sensor, e))?;
-        sensor.read_noise_e = f.sensor.read_noise_e;
-        sensor.full_well_e = f.sensor.full_well_e;
-        e_per_dn = f.sensor.gain_e_per_dn;
+    if let Some(f) = read_sensor_file(&config.calibration.sensor).map_err(bad)? {
+        sensor.read_noise_e = f.read_noise_e;
+        sensor.full_well_e = f.full_well_e;
+        sensor.gain_e_per_dn = f.gain_e_per_dn;
     }
     Ok(Inputs {
-        surface: scene.surface,
+        surface,
         medium,
         c0,
         sensor,
-        e_per_dn: e_per_dn / config.camera.gain,
+        e_per_dn: sensor.gain_e_per_dn / config.camera.gain,
     })
 }
 
 /// World position of a carriage at machine `mm`, and back.
 fn to_mm(origin: Vec3, p: Vec3) -> [f64; 2] {
     [(p.x - origin.x) * 1e3, (p.y - origin.y) * 1e3]
-}
-
-fn iso_now() -> String {
-    crate::cli_calibrate::now_utc()
 }
 
 /// Run (or resume) the scan. On any failure the LED is switched off and
@@ -281,14 +240,16 @@ fn scan_with(
     mut progress: impl FnMut(&str, usize, usize, Option<f64>),
     rig: &mut Option<Rig>,
 ) -> Result<ScanSummary, ScanError> {
-    let sim = config
-        .sim
-        .as_ref()
-        .ok_or_else(|| ScanError::Config("the scan needs [sim] (the scene's mesh)".into()))?;
+    let sim = config.sim.as_ref().ok_or_else(|| {
+        ScanError::Config(format!(
+            "{}: the scan takes its mesh and path from [sim].scene (a mesh file for a real rig is not supported yet)",
+            config.path.display()
+        ))
+    })?;
     let scene = crate::scenes::builtin(&sim.scene)
         .ok_or_else(|| ScanError::Config(format!("unknown scene {:?}", sim.scene)))?;
-    let setup = scene.setup.clone();
-    let inp = inputs(config)?;
+    let setup = scene.setup;
+    let inp = inputs(config, sim, scene.surface)?;
     let out = &settings.out;
     let journal_path = out.join("journal.jsonl");
     if journal_path.exists() && !settings.resume {
@@ -492,7 +453,7 @@ fn scan_with(
                         candidates_mm: cands,
                         gains,
                         predicted_gain: predicted,
-                        time: iso_now(),
+                        time: crate::io::time::now_utc(),
                     };
                     let line =
                         serde_json::to_string(&e).map_err(|x| ScanError::Io(x.to_string()))?;
@@ -623,16 +584,8 @@ fn scan_with(
                 wsum += model.lambda[f];
             }
         }
-        let files = crate::report::write_fusion_outputs(
-            out,
-            name,
-            &inp.surface.mesh,
-            &texels,
-            &rho,
-            &sigma,
-        )
-        .map_err(|e| ScanError::Io(e.to_string()))?;
-        let _ = files;
+        crate::report::write_fusion_outputs(out, name, &inp.surface.mesh, &texels, &rho, &sigma)
+            .map_err(|e| ScanError::Io(e.to_string()))?;
         summary.strategies.insert(
             name.to_string(),
             StrategySummary {

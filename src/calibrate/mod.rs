@@ -5,6 +5,7 @@
 //! commands in `cli` move the rig and capture, then call these fits.
 
 pub mod cone;
+pub mod files;
 pub mod linalg;
 pub mod medium;
 pub mod ptc;

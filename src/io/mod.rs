@@ -10,6 +10,7 @@ pub mod frame;
 pub mod npy;
 pub mod plot;
 pub mod png;
+pub mod time;
 
 use std::path::{Path, PathBuf};
 

@@ -31,7 +31,7 @@ use crate::plan::model::{r_min_from_nadir, ScanModel, View};
 use crate::plan::path::{optimise_path, PathSearchSettings};
 use crate::plan::predict::{CameraGeometry, PredictorSettings};
 use crate::plan::PlanError;
-use crate::render::{AdaptiveParams, RenderSettings};
+use crate::render::RenderSettings;
 use crate::scenes::{builtin, BuiltinScene, LightAim};
 
 /// Which candidate light states greedy NBUV searches.
@@ -109,16 +109,7 @@ impl SimConfig {
         // The simulation descatters each frame with its own E and B, so the
         // renderer's small quadrature errors cancel; looser refinement
         // tolerances (p99 error of E 0.2% on hills) halve the cost.
-        let d = RenderSettings::default();
-        let render = RenderSettings {
-            light_map_size: 512,
-            ambient_grid: AdaptiveParams {
-                rel_tol: 2e-2,
-                ..d.ambient_grid
-            },
-            image_rel_tol: 2e-2,
-            ..d
-        };
+        let render = RenderSettings::fast();
         Ok(SimConfig {
             scene: name.to_string(),
             width: 160,

@@ -82,6 +82,23 @@ impl Default for RenderSettings {
 }
 
 impl RenderSettings {
+    /// Looser refinement of A than the default (p99 error of E about 0.2%,
+    /// well under a frame's photon noise) for half the cost: for frames
+    /// that are descattered with E and B rendered by the same settings
+    /// (simulations, the scan's model).
+    pub fn fast() -> Self {
+        let d = RenderSettings::default();
+        RenderSettings {
+            light_map_size: 512,
+            ambient_grid: AdaptiveParams {
+                rel_tol: 2e-2,
+                ..d.ambient_grid
+            },
+            image_rel_tol: 2e-2,
+            ..d
+        }
+    }
+
     /// The brute-force reference settings.
     pub fn reference() -> Self {
         RenderSettings {
