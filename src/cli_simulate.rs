@@ -92,7 +92,7 @@ pub(crate) fn simulate_cmd(a: SimulateArgs) -> Result<()> {
     }
     if let Some(dir) = &a.out {
         let scene = crate::scenes::builtin(&a.scene).context("scene vanished")?;
-        let files = crate::plan::plot::write_plots(dir, &report, &scene.surface.mesh)
+        let files = crate::report::top_view::write_plots(dir, &report, &scene.surface.mesh)
             .with_context(|| format!("writing plots to {}", dir.display()))?;
         for f in files {
             let _ = writeln!(out, "wrote {}", f.display());

@@ -49,7 +49,24 @@ struct RawRig {
     light: RawLight,
     #[serde(default)]
     calibration: RawCalibration,
+    scan: Option<RawScan>,
     sim: Option<RawSim>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScan {
+    surface: Option<String>,
+    mesh: Option<String>,
+    #[serde(default = "default_mesh_albedo")]
+    mesh_albedo: f64,
+    altitude_m: f64,
+    camera_path_mm: Vec<[f64; 2]>,
+    initial_light_offset_mm: [f64; 2],
+    fixed_light_offset_mm: [f64; 2],
+    candidate_radii_mm: Vec<f64>,
+    #[serde(default = "default_azimuths")]
+    candidate_azimuths: usize,
 }
 
 #[derive(Debug, Deserialize)]
@@ -175,6 +192,12 @@ struct RawSim {
     seed: u64,
 }
 
+fn default_mesh_albedo() -> f64 {
+    0.5
+}
+fn default_azimuths() -> usize {
+    8
+}
 fn default_baud() -> u32 {
     115_200
 }
@@ -329,6 +352,53 @@ pub struct CalibrationConfig {
     pub ptc_exposures_s: Vec<f64>,
 }
 
+/// What the scan models the tank's contents with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScanSurface {
+    /// A built-in scene (`hills`, `cube`, `tank`), with its ground-truth
+    /// albedo.
+    Builtin(String),
+    /// A mesh file (OBJ, PLY or STL; world frame, metres). Its albedo is
+    /// unknown: `albedo` is only the value stored with it.
+    File { path: PathBuf, albedo: f64 },
+}
+
+/// The scan (`[scan]`): the mesh, the camera's path and the light states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanConfig {
+    pub surface: ScanSurface,
+    /// Camera height above the surface's base level, m: sets the texture
+    /// resolution R_min (the nadir pixel footprint at this range).
+    pub altitude_m: f64,
+    /// Camera carriage stops, machine mm (GRBL MPos); the first is v(0).
+    pub camera_path_mm: Vec<[f64; 2]>,
+    /// Light minus camera position (world x, y) at v(0), mm.
+    pub initial_light_offset_mm: [f64; 2],
+    /// Light minus camera position (world x, y) of the fixed baseline, mm.
+    pub fixed_light_offset_mm: [f64; 2],
+    /// Radii of the rings of candidate light positions around the camera,
+    /// mm; `candidate_azimuths` positions per ring (default 8: 5 radii give
+    /// the rig's 40 states). Candidates outside the envelope are dropped.
+    pub candidate_radii_mm: Vec<f64>,
+    pub candidate_azimuths: usize,
+}
+
+impl ScanConfig {
+    /// Machine position (mm) of the light carriage for the camera at
+    /// `camera_mm` and the light `offset_mm` beside it (world x, y).
+    pub fn light_mm_for(
+        geometry: &SimRigGeometry,
+        camera_mm: [f64; 2],
+        offset_mm: [f64; 2],
+    ) -> [f64; 2] {
+        let d = (geometry.camera_origin_m - geometry.light_origin_m) * 1e3;
+        [
+            camera_mm[0] + offset_mm[0] + d.x,
+            camera_mm[1] + offset_mm[1] + d.y,
+        ]
+    }
+}
+
 /// The truth of the simulated rig.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimConfig {
@@ -354,6 +424,8 @@ pub struct RigConfig {
     /// Carriage positions to world poses.
     pub geometry: SimRigGeometry,
     pub calibration: CalibrationConfig,
+    /// The scan; `None` if the file has no `[scan]` section.
+    pub scan: Option<ScanConfig>,
     pub sim: Option<SimConfig>,
 }
 
@@ -697,6 +769,98 @@ impl RigConfig {
                 })
             }
         };
+        // scan
+        let scan = match &raw.scan {
+            None => None,
+            Some(s) => {
+                let surface = match (&s.surface, &s.mesh) {
+                    (Some(name), None) => {
+                        if crate::scenes::builtin(name).is_none() {
+                            return Err(field(
+                                "scan.surface",
+                                format!(
+                                    "unknown scene {name:?}: use one of {:?}, or give `mesh` (a file)",
+                                    crate::scenes::BUILTIN_NAMES
+                                ),
+                            ));
+                        }
+                        ScanSurface::Builtin(name.clone())
+                    }
+                    (None, Some(file)) => {
+                        if !(s.mesh_albedo > 0.0 && s.mesh_albedo <= 1.0) {
+                            return Err(field(
+                                "scan.mesh_albedo",
+                                format!("must be in (0, 1], got {}", s.mesh_albedo),
+                            ));
+                        }
+                        ScanSurface::File {
+                            path: resolve(file),
+                            albedo: s.mesh_albedo,
+                        }
+                    }
+                    _ => return Err(field(
+                        "scan",
+                        "give exactly one of `surface` (a built-in scene) and `mesh` (a mesh file)"
+                            .into(),
+                    )),
+                };
+                let altitude_m = finite_pos("scan.altitude_m", s.altitude_m)?;
+                if s.camera_path_mm.is_empty() {
+                    return Err(field(
+                        "scan.camera_path_mm",
+                        "list at least one camera stop (the first is v(0))".into(),
+                    ));
+                }
+                for (k, &c) in s.camera_path_mm.iter().enumerate() {
+                    let f = format!("scan.camera_path_mm[{k}]");
+                    envelope
+                        .check(&crate::hw::Target::camera(c))
+                        .map_err(|err| field(&f, err.to_string()))?;
+                    for (name, off) in [
+                        ("initial_light_offset_mm", s.initial_light_offset_mm),
+                        ("fixed_light_offset_mm", s.fixed_light_offset_mm),
+                    ] {
+                        if name == "initial_light_offset_mm" && k > 0 {
+                            continue;
+                        }
+                        let l = ScanConfig::light_mm_for(&geometry, c, off);
+                        envelope
+                            .check(&crate::hw::Target::both(c, l))
+                            .map_err(|err| {
+                                field(
+                                    &format!("scan.{name}"),
+                                    format!("with the camera at stop {k} {c:?} mm: {err}"),
+                                )
+                            })?;
+                    }
+                }
+                if s.candidate_radii_mm.is_empty()
+                    || s.candidate_radii_mm
+                        .iter()
+                        .any(|r| !(r.is_finite() && *r > 0.0))
+                {
+                    return Err(field(
+                        "scan.candidate_radii_mm",
+                        "list one or more positive radii".into(),
+                    ));
+                }
+                if s.candidate_azimuths == 0 {
+                    return Err(field(
+                        "scan.candidate_azimuths",
+                        "must be at least 1".into(),
+                    ));
+                }
+                Some(ScanConfig {
+                    surface,
+                    altitude_m,
+                    camera_path_mm: s.camera_path_mm.clone(),
+                    initial_light_offset_mm: s.initial_light_offset_mm,
+                    fixed_light_offset_mm: s.fixed_light_offset_mm,
+                    candidate_radii_mm: s.candidate_radii_mm.clone(),
+                    candidate_azimuths: s.candidate_azimuths,
+                })
+            }
+        };
         let needs_sim = matches!(plotter.backend, PlotterBackend::Sim { .. })
             || matches!(camera.backend, CameraBackend::Sim);
         if needs_sim && sim.is_none() {
@@ -714,6 +878,7 @@ impl RigConfig {
             light,
             geometry,
             calibration,
+            scan,
             sim,
         })
     }
@@ -778,6 +943,42 @@ mod tests {
                 "calibration.sheet.states[0]",
             ),
             (text, "plotter.backend"),
+            (
+                repo_rig().replacen(
+                    "[-150.0, -200.0],\n]",
+                    "[-150.0, -200.0], [-700.0, -200.0],\n]",
+                    1,
+                ),
+                "scan.camera_path_mm[11]",
+            ),
+            (
+                repo_rig().replacen(
+                    "fixed_light_offset_mm = [60.0, 0.0]",
+                    "fixed_light_offset_mm = [200.0, 0.0]",
+                    1,
+                ),
+                "scan.fixed_light_offset_mm",
+            ),
+            (
+                repo_rig().replacen(
+                    "surface = \"tank\"",
+                    "surface = \"tank\"\nmesh = \"relief.ply\"",
+                    1,
+                ),
+                "scan",
+            ),
+            (
+                repo_rig().replacen("surface = \"tank\"", "surface = \"moon\"", 1),
+                "scan.surface",
+            ),
+            (
+                repo_rig().replacen(
+                    "candidate_radii_mm = [20.0, 40.0, 60.0, 80.0, 100.0]",
+                    "candidate_radii_mm = []",
+                    1,
+                ),
+                "scan.candidate_radii_mm",
+            ),
         ];
         for (text, fieldname) in cases {
             assert_ne!(text, repo_rig(), "the case for {fieldname} changed nothing");
@@ -793,6 +994,49 @@ mod tests {
         let e = RigConfig::parse(&format!("{}\nbogus = 1\n", repo_rig()), Path::new("r.toml"))
             .unwrap_err();
         assert!(e.to_string().contains("bogus"), "{e}");
+    }
+
+    /// The default file with the backends switched to the real rig, no
+    /// `[sim]`, and the relief's mesh from a file.
+    fn real_rig() -> String {
+        let t = repo_rig();
+        let t = t[..t.find("# The simulated rig's truth").unwrap()].to_string();
+        let t = t
+            .replacen("\nbackend = \"sim\"", "\nbackend = \"grbl\"", 1)
+            .replacen("ports = []", "ports = [\"/dev/ttyUSB0\"]", 1)
+            .replacen(
+                "\nbackend = \"sim\"",
+                "\nbackend = \"v4l2\"\ndevice = \"/dev/video0\"",
+                1,
+            )
+            .replacen("surface = \"tank\"", "mesh = \"models/relief.ply\"", 1);
+        assert!(!t.contains("\nbackend = \"sim\""), "{t}");
+        t
+    }
+
+    #[test]
+    fn the_real_rig_scans_a_mesh_file_without_sim() {
+        let c = RigConfig::parse(&real_rig(), Path::new("/lab/rig.toml")).unwrap();
+        assert!(matches!(c.plotter.backend, PlotterBackend::Grbl { .. }));
+        assert!(matches!(c.camera.backend, CameraBackend::V4l2 { .. }));
+        assert!(c.sim.is_none());
+        let scan = c.scan.unwrap();
+        assert_eq!(
+            scan.surface,
+            ScanSurface::File {
+                path: PathBuf::from("/lab/models/relief.ply"),
+                albedo: 0.5
+            }
+        );
+        assert_eq!(scan.camera_path_mm.len(), 11);
+        assert_eq!(scan.candidate_radii_mm.len() * scan.candidate_azimuths, 40);
+        // the light beside the camera, with the carriage origins apart
+        let mut g = c.geometry.clone();
+        g.light_origin_m.x -= 0.1;
+        assert_eq!(
+            ScanConfig::light_mm_for(&g, [-300.0, -200.0], [60.0, 0.0]),
+            [-140.0, -200.0]
+        );
     }
 
     #[test]

@@ -21,21 +21,22 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::calibrate::files::{read_medium_file, read_sensor_file};
-use crate::config::RigConfig;
+use crate::config::{RigConfig, ScanConfig, ScanSurface};
 use crate::estimate::atlas::{Atlas, FrameView, TexelFusion};
 use crate::estimate::{
     descatter, entropy_sum, total_uncertainty, DescatterOptions, FaceFusion, QualityParams,
     ViewQuality,
 };
-use crate::geometry::{Bvh, SpotLight, Surface};
+use crate::geometry::{Albedo, Bvh, SpotLight, Surface};
 use crate::hw::{HwError, Plotter};
 use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
-use crate::plan::candidates::{rig_40, LightTemplate, TravelEnvelope};
+use crate::plan::candidates::{ring_positions, LightTemplate, TravelEnvelope};
 use crate::plan::frames::render_view;
 use crate::plan::model::r_min_from_nadir;
 use crate::plan::{choose_light, CameraGeometry, PredictorSettings, ScanModel, View};
 use crate::render::RenderSettings;
+use crate::report::top_view::{positions_png, sigma_png, PathPanel};
 use crate::rig::{Rig, RigOptions, TankContents};
 
 /// Why a scan stopped.
@@ -168,38 +169,68 @@ pub struct ScanSummary {
 /// What the estimator needs to know of the rig.
 struct Inputs {
     surface: Surface,
+    /// Whether `surface.albedo` is the truth (the simulated rig's scene).
+    albedo_is_truth: bool,
     medium: Medium,
     c0: f64,
     sensor: Sensor,
     e_per_dn: f64,
 }
 
-/// The model's surface (`surface`: the scene's mesh) and what the
-/// calibration files say, falling back on the simulated truth.
-fn inputs(
-    config: &RigConfig,
-    sim: &crate::config::SimConfig,
-    surface: Surface,
-) -> Result<Inputs, ScanError> {
+/// The model's surface (`[scan]`: a built-in scene or a mesh file) and
+/// what the calibration files say; on the simulated rig a missing file
+/// falls back on the simulated truth, on a real rig it is an error.
+fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, ScanError> {
+    let sim = config.sim.as_ref();
+    let (surface, albedo_is_truth) = match &scan.surface {
+        ScanSurface::Builtin(name) => {
+            let scene = crate::scenes::builtin(name)
+                .ok_or_else(|| ScanError::Config(format!("unknown scene {name:?}")))?;
+            (scene.surface, sim.is_some_and(|s| &s.scene == name))
+        }
+        ScanSurface::File { path, albedo } => {
+            let mesh = crate::geometry::load_mesh(path).map_err(|e| {
+                ScanError::Config(format!("{}: scan.mesh: {e}", config.path.display()))
+            })?;
+            (Surface::new(mesh, Albedo::Uniform(*albedo)), false)
+        }
+    };
     let bad = |e: crate::calibrate::CalibrationError| ScanError::Config(e.to_string());
-    let (medium, c0) = match read_medium_file(&config.calibration.medium).map_err(bad)? {
-        Some(m) => (m.medium, m.c0),
-        None => {
+    let (medium, c0) = match (read_medium_file(&config.calibration.medium).map_err(bad)?, sim) {
+        (Some(m), _) => (m.medium, m.c0),
+        (None, Some(sim)) => {
             eprintln!(
                 "warning: {} not found: descattering with the simulated truth; run `nbuv calibrate medium` first",
                 config.calibration.medium.display()
             );
             (sim.medium, sim.c0)
         }
+        (None, None) => {
+            return Err(ScanError::Config(format!(
+                "{} not found: the scan needs the water's beta and g and the LED's C0; run `nbuv calibrate medium` first",
+                config.calibration.medium.display()
+            )))
+        }
     };
-    let mut sensor = sim.sensor;
-    if let Some(f) = read_sensor_file(&config.calibration.sensor).map_err(bad)? {
-        sensor.read_noise_e = f.read_noise_e;
-        sensor.full_well_e = f.full_well_e;
-        sensor.gain_e_per_dn = f.gain_e_per_dn;
-    }
+    let sensor = match (read_sensor_file(&config.calibration.sensor).map_err(bad)?, sim) {
+        (Some(f), s) => {
+            let mut sensor = s.map(|s| s.sensor).unwrap_or_default();
+            sensor.read_noise_e = f.read_noise_e;
+            sensor.full_well_e = f.full_well_e;
+            sensor.gain_e_per_dn = f.gain_e_per_dn;
+            sensor
+        }
+        (None, Some(sim)) => sim.sensor,
+        (None, None) => {
+            return Err(ScanError::Config(format!(
+                "{} not found: the scan needs the sensor's gain, read noise and full well; run `nbuv calibrate sensor` first",
+                config.calibration.sensor.display()
+            )))
+        }
+    };
     Ok(Inputs {
         surface,
+        albedo_is_truth,
         medium,
         c0,
         sensor,
@@ -240,16 +271,14 @@ fn scan_with(
     mut progress: impl FnMut(&str, usize, usize, Option<f64>),
     rig: &mut Option<Rig>,
 ) -> Result<ScanSummary, ScanError> {
-    let sim = config.sim.as_ref().ok_or_else(|| {
+    let plan = config.scan.as_ref().ok_or_else(|| {
         ScanError::Config(format!(
-            "{}: the scan takes its mesh and path from [sim].scene (a mesh file for a real rig is not supported yet)",
+            "{}: no [scan] section: the scan needs the mesh (`surface` or `mesh`), `altitude_m`, `camera_path_mm`, the light offsets and `candidate_radii_mm` (see the default rig.toml)",
             config.path.display()
         ))
     })?;
-    let scene = crate::scenes::builtin(&sim.scene)
-        .ok_or_else(|| ScanError::Config(format!("unknown scene {:?}", sim.scene)))?;
-    let setup = scene.setup;
-    let inp = inputs(config, sim, scene.surface)?;
+    let seed = config.sim.as_ref().map_or(0, |s| s.seed);
+    let inp = inputs(config, plan)?;
     let out = &settings.out;
     let journal_path = out.join("journal.jsonl");
     if journal_path.exists() && !settings.resume {
@@ -276,7 +305,7 @@ fn scan_with(
 
     let bvh = Bvh::new(&inp.surface.mesh);
     let k = config.camera.intrinsics;
-    let r_min = r_min_from_nadir(&k, setup.altitude_m, 0.25);
+    let r_min = r_min_from_nadir(&k, plan.altitude_m, 0.25);
     let model = ScanModel::new(
         &inp.surface,
         &bvh,
@@ -299,9 +328,10 @@ fn scan_with(
     };
     let n_views = settings
         .views
-        .unwrap_or(setup.view_count)
-        .min(setup.camera_positions_m.len());
-    let cams: Vec<Vec3> = setup.camera_positions_m[..n_views].to_vec();
+        .unwrap_or(plan.camera_path_mm.len())
+        .min(plan.camera_path_mm.len());
+    let cams: Vec<[f64; 2]> = plan.camera_path_mm[..n_views].to_vec();
+    let radii_m: Vec<f64> = plan.candidate_radii_mm.iter().map(|r| r * 1e-3).collect();
     let predictor = PredictorSettings::default();
     let atlas = Arc::new(
         Atlas::build(&inp.surface.mesh, r_min)
@@ -329,7 +359,8 @@ fn scan_with(
         let mut fusion = FaceFusion::new(model.lambda.clone());
         let mut texels = TexelFusion::new(atlas.clone());
         let mut entries = Vec::new();
-        for (t, &c) in cams.iter().enumerate() {
+        for (t, &cam_mm) in cams.iter().enumerate() {
+            let c = geometry.camera_at(cam_mm).position();
             let done = recorded
                 .iter()
                 .find(|e| e.strategy == name && e.view == t)
@@ -350,13 +381,20 @@ fn scan_with(
                         )));
                     }
                     // choose the light
-                    let (light_m, cands, gains, predicted) = if t == 0 {
-                        (c + setup.initial_baseline_m, vec![], vec![], None)
+                    let beside = |off| ScanConfig::light_mm_for(geometry, cam_mm, off);
+                    let (light_mm, cands, gains, predicted) = if t == 0 {
+                        (beside(plan.initial_light_offset_mm), vec![], vec![], None)
                     } else if strategy == Strategy::Fixed {
-                        (c + setup.fixed_baseline_m, vec![], vec![], None)
+                        (beside(plan.fixed_light_offset_mm), vec![], vec![], None)
                     } else {
+                        // rings around the light's position right beside the camera
+                        let centre = geometry.light_at(beside([0.0, 0.0])).position;
                         let lights: Vec<SpotLight> =
-                            rig_40(c, [0.02, 0.04, 0.06, 0.08, 0.10], template, &light_env);
+                            ring_positions(centre, &radii_m, plan.candidate_azimuths)
+                                .into_iter()
+                                .filter(|p| light_env.contains(*p))
+                                .map(|p| template.at(p, geometry.light_direction))
+                                .collect();
                         if lights.is_empty() {
                             return Err(ScanError::Compute(format!(
                                 "no candidate light inside the envelope at view {t}"
@@ -364,7 +402,7 @@ fn scan_with(
                         }
                         let cam = View {
                             camera_position_m: c,
-                            camera_forward: -Vec3::Z,
+                            camera_forward: geometry.camera_direction,
                             light: lights[0],
                         }
                         .camera(k);
@@ -373,7 +411,7 @@ fn scan_with(
                             choose_light(&model, &geom, &lights, &fusion.q_ml(), &predictor)
                                 .ok_or_else(|| ScanError::Compute("no candidate".into()))?;
                         (
-                            lights[choice.index].position,
+                            to_mm(geometry.light_origin_m, lights[choice.index].position),
                             lights
                                 .iter()
                                 .map(|l| to_mm(geometry.light_origin_m, l.position))
@@ -382,8 +420,6 @@ fn scan_with(
                             Some(choice.gain),
                         )
                     };
-                    let cam_mm = to_mm(geometry.camera_origin_m, c);
-                    let light_mm = to_mm(geometry.light_origin_m, light_m);
                     if rig.is_none() {
                         let r = Rig::open(
                             config,
@@ -401,8 +437,7 @@ fn scan_with(
                     }
                     let r = rig.as_mut().expect("opened above");
                     let pos = r.move_to(cam_mm, light_mm)?;
-                    let base = sim
-                        .seed
+                    let base = seed
                         .wrapping_mul(1_000_003)
                         .wrapping_add((si * 1000 + t) as u64 * 2);
                     // lower the exposure and retake while pixels saturate
@@ -561,7 +596,9 @@ fn scan_with(
         .map(|f| q_sums.iter().any(|q| q[f] > prior * (1.0 + 1e-12)))
         .collect();
     summary.scanned_faces = scanned.iter().filter(|&&s| s).count();
-    let truth: Vec<f64> = (0..nf).map(|f| inp.surface.face_mean_albedo(f)).collect();
+    let truth: Option<Vec<f64>> = inp
+        .albedo_is_truth
+        .then(|| (0..nf).map(|f| inp.surface.face_mean_albedo(f)).collect());
     let mut sigmas: Vec<(String, Vec<f64>)> = Vec::new();
     let mut paths: Vec<(String, Vec<JournalEntry>)> = Vec::new();
     for (name, fusion, texels, entries) in results {
@@ -578,10 +615,12 @@ fn scan_with(
         };
         let lam = pick(&model.lambda);
         let (mut se, mut wsum) = (0.0, 0.0);
-        for f in 0..nf {
-            if scanned[f] {
-                se += model.lambda[f] * (rho[f] - truth[f]).powi(2);
-                wsum += model.lambda[f];
+        if let Some(truth) = &truth {
+            for f in 0..nf {
+                if scanned[f] {
+                    se += model.lambda[f] * (rho[f] - truth[f]).powi(2);
+                    wsum += model.lambda[f];
+                }
             }
         }
         crate::report::write_fusion_outputs(out, name, &inp.surface.mesh, &texels, &rho, &sigma)
@@ -634,7 +673,7 @@ fn scan_with(
         serde_json::to_string_pretty(&plan).map_err(|e| ScanError::Io(e.to_string()))?,
     )
     .map_err(|e| io_err(out, e))?;
-    write_plots(out, &inp.surface.mesh, &scanned, &sigmas, &paths)
+    write_plots(out, geometry, &inp.surface.mesh, &scanned, &sigmas, &paths)
         .map_err(|e| ScanError::Io(e.to_string()))?;
     write_report(out, &summary).map_err(|e| io_err(out, e))?;
     Ok(summary)
@@ -645,6 +684,7 @@ fn scan_with(
 /// per-face sigma of every strategy side by side (top view).
 fn write_plots(
     out: &Path,
+    geometry: &crate::hw::sim::SimRigGeometry,
     mesh: &crate::geometry::Mesh,
     scanned: &[bool],
     sigmas: &[(String, Vec<f64>)],
@@ -661,39 +701,22 @@ fn write_plots(
         width: 640,
         height: 420,
     };
-    // path: cameras and lights in machine mm
-    let mut pts: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
-    for (name, entries) in paths {
-        pts.push((
-            format!("{} CAMERA", name.to_uppercase()),
-            entries
-                .iter()
-                .map(|e| (e.camera_mm_reported[0], e.camera_mm_reported[1]))
-                .collect(),
-        ));
-        pts.push((
-            format!("{} LIGHT", name.to_uppercase()),
-            entries
-                .iter()
-                .map(|e| (e.light_mm_reported[0], e.light_mm_reported[1]))
-                .collect(),
-        ));
-    }
-    let series: Vec<Series> = pts
+    // path: cameras and lights over the mesh, at the reported positions
+    let panels: Vec<PathPanel> = paths
         .iter()
-        .enumerate()
-        .map(|(i, (n, p))| Series {
-            name: n,
-            points: p,
-            color: COLORS[i % 4],
-            line: i % 2 == 1,
+        .map(|(name, entries)| PathPanel {
+            name: name.clone(),
+            stops: entries
+                .iter()
+                .map(|e| {
+                    let c = geometry.camera_at(e.camera_mm_reported).position();
+                    let l = geometry.light_at(e.light_mm_reported).position;
+                    ([c.x, c.y], [l.x, l.y])
+                })
+                .collect(),
         })
         .collect();
-    xy_plot(
-        out.join("path.png"),
-        &spec("CAMERA AND LIGHT POSITIONS", "X MM", "Y MM", false),
-        &series,
-    )?;
+    positions_png(&out.join("path.png"), mesh, &panels)?;
     // predicted gain per view
     let gains: Vec<(String, Vec<(f64, f64)>)> = paths
         .iter()
@@ -767,49 +790,12 @@ fn write_plots(
     );
     hs.log_x = true;
     xy_plot(out.join("sigma_histogram.png"), &hs, &series)?;
-    // per-face sigma side by side, top view (x, y of the face centroids)
-    let (mut lo, mut hi) = (
-        Vec3::new(f64::INFINITY, f64::INFINITY, 0.0),
-        Vec3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, 0.0),
-    );
-    for &v in mesh.vertices() {
-        lo = Vec3::new(lo.x.min(v.x), lo.y.min(v.y), 0.0);
-        hi = Vec3::new(hi.x.max(v.x), hi.y.max(v.y), 0.0);
-    }
-    let pw = 320usize;
-    let ph = ((hi.y - lo.y) / (hi.x - lo.x).max(1e-9) * pw as f64).clamp(40.0, 640.0) as usize;
-    let n = sigmas.len().max(1);
-    let mut canvas = crate::io::plot::Canvas::new(n * (pw + 10) + 10, ph + 40);
-    let (smin, smax) = (1e-3f64, 12f64.powf(-0.5));
-    for (k, (name, sg)) in sigmas.iter().enumerate() {
-        let x0 = 10 + k * (pw + 10);
-        canvas.text(x0 as i64, 6, &name.to_uppercase(), [0, 0, 0]);
-        let mut best = vec![f64::INFINITY; pw * ph];
-        for (f, &sf) in sg.iter().enumerate().take(mesh.face_count()) {
-            let c = mesh.centroid(f);
-            let i = ((c.x - lo.x) / (hi.x - lo.x) * (pw - 1) as f64).round() as usize;
-            let j = ((hi.y - c.y) / (hi.y - lo.y).max(1e-9) * (ph - 1) as f64).round() as usize;
-            let cell = &mut best[j.min(ph - 1) * pw + i.min(pw - 1)];
-            *cell = cell.min(sf);
-        }
-        for j in 0..ph {
-            for i in 0..pw {
-                let v = best[j * pw + i];
-                if !v.is_finite() {
-                    continue;
-                }
-                // log scale: dark blue = small sigma, yellow = the prior
-                let t = ((v.max(smin).ln() - smin.ln()) / (smax.ln() - smin.ln())).clamp(0.0, 1.0);
-                let col = [
-                    (255.0 * t) as u8,
-                    (60.0 + 170.0 * t) as u8,
-                    (160.0 * (1.0 - t)) as u8,
-                ];
-                canvas.set((x0 + i) as i64, (24 + j) as i64, col);
-            }
-        }
-    }
-    canvas.write_png(out.join("sigma_maps.png"))
+    // per-face sigma side by side, top view
+    let sg: Vec<(&str, &[f64])> = sigmas
+        .iter()
+        .map(|(n, v)| (n.as_str(), v.as_slice()))
+        .collect();
+    sigma_png(&out.join("sigma_maps.png"), mesh, &sg)
 }
 
 /// The fields of a journalled view the report shows.

@@ -82,6 +82,43 @@ impl Canvas {
         }
     }
 
+    /// A canvas filled with `bg`.
+    pub fn filled(width: usize, height: usize, bg: [u8; 3]) -> Self {
+        Canvas {
+            width,
+            height,
+            rgb: bg
+                .iter()
+                .copied()
+                .cycle()
+                .take(width * height * 3)
+                .collect(),
+        }
+    }
+
+    /// A filled disc of radius `r` pixels centred on (x, y).
+    pub fn disc(&mut self, x: f64, y: f64, r: f64, c: [u8; 3]) {
+        let ri = r.ceil() as i64;
+        for dy in -ri..=ri {
+            for dx in -ri..=ri {
+                if ((dx * dx + dy * dy) as f64) <= r * r {
+                    self.set(x.round() as i64 + dx, y.round() as i64 + dy, c);
+                }
+            }
+        }
+    }
+
+    /// Paste `other` with its top-left corner at (x0, y0).
+    pub fn blit(&mut self, other: &Canvas, x0: usize, y0: usize) {
+        for y in 0..other.height {
+            for x in 0..other.width {
+                let k = 3 * (y * other.width + x);
+                let c = [other.rgb[k], other.rgb[k + 1], other.rgb[k + 2]];
+                self.set((x0 + x) as i64, (y0 + y) as i64, c);
+            }
+        }
+    }
+
     /// Set one pixel (ignored outside).
     pub fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {

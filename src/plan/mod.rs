@@ -10,7 +10,6 @@ pub mod frames;
 pub mod greedy;
 pub mod model;
 pub mod path;
-pub mod plot;
 pub mod predict;
 pub mod simulate;
 

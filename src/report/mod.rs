@@ -20,6 +20,7 @@
 pub mod maps;
 pub mod ply_faces;
 pub mod textured_mesh;
+pub mod top_view;
 
 use std::path::PathBuf;
 

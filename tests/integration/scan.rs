@@ -194,3 +194,79 @@ fn saturated_frames_are_retaken_at_a_lower_exposure() {
     let rmse = sum["strategies"]["fixed"]["albedo_rmse"].as_f64().unwrap();
     assert!(rmse < 0.1, "albedo RMSE {rmse}");
 }
+
+#[test]
+fn a_mesh_file_and_a_configured_path_drive_the_scan() {
+    // the relief's mesh from a file (as on a real rig: no ground truth),
+    // and a path of our own off the tank's centre line
+    let dir = tempfile::tempdir().unwrap();
+    let mesh_path = dir.path().join("relief.ply");
+    let tank = nbuv::scenes::builtin("tank").unwrap().surface.mesh;
+    nbuv::geometry::save_mesh(&tank, &mesh_path).unwrap();
+    let mut c = config();
+    let plan = c.scan.as_mut().unwrap();
+    plan.surface = nbuv::config::ScanSurface::File {
+        path: mesh_path,
+        albedo: 0.5,
+    };
+    plan.camera_path_mm = vec![[-320.0, -180.0], [-290.0, -180.0]];
+    let out = dir.path().join("run");
+    let mut s = settings(&out);
+    s.views = None;
+    let summary = scan(&c, &s, None, |_, _, _, _| {}).expect("scan");
+    for (name, st) in &summary.strategies {
+        assert!(st.albedo_rmse.is_none(), "{name}: no truth, no RMSE");
+    }
+    let u = |n: &str| summary.strategies[n].total_uncertainty;
+    assert!(
+        u("nbuv") < u("fixed"),
+        "U nbuv {} fixed {}",
+        u("nbuv"),
+        u("fixed")
+    );
+    let journal = std::fs::read_to_string(out.join("journal.jsonl")).unwrap();
+    let entries: Vec<nbuv::scan::JournalEntry> = journal
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(entries.len(), 4);
+    for e in &entries {
+        assert_eq!(
+            e.camera_mm_commanded,
+            c.scan.as_ref().unwrap().camera_path_mm[e.view]
+        );
+        if e.strategy == "fixed" || e.view == 0 {
+            let want = [e.camera_mm_commanded[0] + 60.0, e.camera_mm_commanded[1]];
+            assert!((e.light_mm_commanded[0] - want[0]).abs() < 1e-9, "{e:?}");
+            assert!((e.light_mm_commanded[1] - want[1]).abs() < 1e-9, "{e:?}");
+        } else {
+            assert_eq!(e.candidates_mm.len(), 40);
+        }
+    }
+    let obj = nbuv::geometry::load_mesh(&out.join("nbuv.obj")).unwrap();
+    assert_eq!(obj.face_count(), tank.face_count());
+}
+
+#[test]
+fn a_real_rig_without_calibration_files_is_refused_before_anything_moves() {
+    let mut c = config();
+    c.sim = None;
+    c.plotter.backend = nbuv::config::PlotterBackend::Grbl {
+        ports: vec!["/nonexistent/ttyUSB0".into()],
+        baud: 115_200,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let e = scan(&c, &settings(dir.path()), None, |_, _, _, _| {}).expect_err("refused");
+    assert_eq!(e.exit_code(), 2, "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("/nonexistent/medium.toml") && msg.contains("nbuv calibrate medium"),
+        "{msg}"
+    );
+    assert!(!dir.path().join("journal.jsonl").exists());
+    // no [scan] section: a clear error too
+    let mut c = config();
+    c.scan = None;
+    let e = scan(&c, &settings(dir.path()), None, |_, _, _, _| {}).expect_err("refused");
+    assert!(e.to_string().contains("[scan]"), "{e}");
+}
