@@ -48,8 +48,14 @@ fn reference() -> &'static (tempfile::TempDir, String) {
 
 #[test]
 fn nbuv_beats_the_fixed_baseline_and_all_outputs_load() {
-    let (dir, text) = reference();
-    let s: serde_json::Value = serde_json::from_str(text).unwrap();
+    // the full path of the default rig (11 views), at 160 x 120
+    let dir = tempfile::tempdir().unwrap();
+    let mut full = settings(dir.path());
+    full.views = None;
+    scan(&config(), &full, None, |_, _, _, _| {}).expect("scan");
+    let text = std::fs::read_to_string(dir.path().join("summary.json")).unwrap();
+    let s: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(s["strategies"]["nbuv"]["views"].as_array().unwrap().len(), 11);
     let u = |n: &str| s["strategies"][n]["total_uncertainty"].as_f64().unwrap();
     assert!(
         u("nbuv") < u("fixed"),
@@ -89,7 +95,7 @@ fn nbuv_beats_the_fixed_baseline_and_all_outputs_load() {
     assert!(links >= 10, "{links} links");
     // the journal holds every view, and every frame it names exists
     let journal = std::fs::read_to_string(d.join("journal.jsonl")).unwrap();
-    assert_eq!(journal.lines().count(), 8);
+    assert_eq!(journal.lines().count(), 22);
     for l in journal.lines() {
         let e: nbuv::scan::JournalEntry = serde_json::from_str(l).unwrap();
         assert!(d.join(&e.lit_file).exists() && d.join(&e.dark_file).exists());
