@@ -55,7 +55,10 @@ fn nbuv_beats_the_fixed_baseline_and_all_outputs_load() {
     scan(&config(), &full, None, |_, _, _, _| {}).expect("scan");
     let text = std::fs::read_to_string(dir.path().join("summary.json")).unwrap();
     let s: serde_json::Value = serde_json::from_str(&text).unwrap();
-    assert_eq!(s["strategies"]["nbuv"]["views"].as_array().unwrap().len(), 11);
+    assert_eq!(
+        s["strategies"]["nbuv"]["views"].as_array().unwrap().len(),
+        11
+    );
     let u = |n: &str| s["strategies"][n]["total_uncertainty"].as_f64().unwrap();
     assert!(
         u("nbuv") < u("fixed"),

@@ -1,6 +1,6 @@
-//! `nbuv scan` as a process: killed with SIGKILL at a random view, then
-//! resumed, it ends with the same summary as an uninterrupted run; `nbuv
-//! fuse` redoes the fusion offline.
+//! `nbuv scan` as a process: killed with SIGKILL at a random view, or
+//! stopped by Ctrl-C, then resumed, it ends with the same summary as an
+//! uninterrupted run; `nbuv fuse` redoes the fusion offline.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -77,6 +77,44 @@ fn killed_process_resumes_to_the_same_summary() {
     assert_eq!(
         std::fs::read_to_string(d.join("a/summary.json")).unwrap(),
         sa
+    );
+
+    // Ctrl-C (SIGINT) mid-scan: a safe stop with its own exit code, the
+    // journal kept, and the resumed run ends like the uninterrupted one
+    let child = Command::new(env!("CARGO_BIN_EXE_nbuv"))
+        .args(scan_args("c"))
+        .current_dir(d)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let journal = d.join("c/journal.jsonl");
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&journal).map_or(0, |s| s.lines().count()) < 2
+        && t0.elapsed() < Duration::from_secs(120)
+    {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("--resume"), "says how to resume: {err}");
+    assert!(!d.join("c/summary.json").exists());
+    let kept = std::fs::read_to_string(&journal).unwrap().lines().count();
+    assert!((2..8).contains(&kept), "{kept} views journalled");
+    let mut resume = scan_args("c");
+    resume.splice(3..5, ["--resume".to_string(), "c".to_string()]);
+    let r = nbuv(d, &resume.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(
+        std::fs::read_to_string(d.join("c/summary.json")).unwrap(),
+        sa,
+        "resumed after Ctrl-C"
     );
 
     // a new scan over a recorded run is refused with the configuration code
