@@ -59,20 +59,23 @@ pub struct ScanArgs {
     /// The rig file.
     #[arg(long, default_value = "rig.toml")]
     pub rig: PathBuf,
-    /// Strategies to run: nbuv, fixed, or both (NBUV first).
-    #[arg(long, default_value = "both", value_parser = ["nbuv", "fixed", "both"])]
-    pub strategy: String,
-    /// Run directory (refused if it already holds a scan, unless --resume).
-    #[arg(long, default_value = "runs/scan")]
-    pub out: PathBuf,
+    /// Strategies to run: nbuv, fixed, or both (NBUV first) [default: both;
+    /// with --resume, the scan's own].
+    #[arg(long, value_parser = ["nbuv", "fixed", "both"])]
+    pub strategy: Option<String>,
+    /// Run directory (refused if it already holds a scan, unless --resume)
+    /// [default: runs/scan, or runs/scan-2, -3, ... if that holds one].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Continue the scan recorded in this run directory.
     #[arg(long)]
     pub resume: Option<PathBuf>,
-    /// Take only the first N views of the path.
+    /// Take only the first N views of the path [with --resume: the
+    /// scan's own].
     #[arg(long)]
     pub views: Option<usize>,
     /// Camera width in pixels for a quick run (height follows at 4:3;
-    /// simulated camera only).
+    /// simulated camera only) [with --resume: the scan's own].
     #[arg(long)]
     pub width: Option<u32>,
     /// Only redo the fusion from the recorded frames (see `nbuv fuse`).
@@ -88,13 +91,13 @@ pub struct FuseArgs {
     /// fusion of the same frames).
     #[arg(long, default_value = "rig.toml")]
     pub rig: PathBuf,
-    /// Strategies to fuse: nbuv, fixed, or both.
-    #[arg(long, default_value = "both", value_parser = ["nbuv", "fixed", "both"])]
-    pub strategy: String,
-    /// Views the scan took (as given to `nbuv scan --views`).
+    /// Strategies to fuse: nbuv, fixed, or both [default: the scan's].
+    #[arg(long, value_parser = ["nbuv", "fixed", "both"])]
+    pub strategy: Option<String>,
+    /// Views the scan took [default: the scan's, from its run.json].
     #[arg(long)]
     pub views: Option<usize>,
-    /// Camera width the scan used (as given to `nbuv scan --width`).
+    /// Camera width the scan used [default: the scan's, from its run.json].
     #[arg(long)]
     pub width: Option<u32>,
 }
@@ -235,7 +238,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Fuse(a) => crate::cli_scan::scan_cmd(ScanArgs {
             rig: a.rig,
             strategy: a.strategy,
-            out: a.run.clone(),
+            out: Some(a.run.clone()),
             resume: Some(a.run),
             views: a.views,
             width: a.width,

@@ -1,13 +1,68 @@
 //! `nbuv scan`: the experiment on the rig.
 
-use anyhow::Result;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
 
 use crate::cli::ScanArgs;
 use crate::config::RigConfig;
 use crate::scan::{scan, ScanSettings, Strategy};
 
-pub fn scan_cmd(a: ScanArgs) -> Result<()> {
+/// `run.json`: how the scan was started, so that `--resume` and `nbuv
+/// fuse` go on with the same camera size, views and strategies.
+#[derive(Debug, Serialize, Deserialize)]
+struct RunRecord {
+    rig: PathBuf,
+    width: Option<u32>,
+    views: Option<usize>,
+    strategy: String,
+}
+
+/// `runs/scan`, or the first of `runs/scan-2`, `-3`, ... that holds no scan.
+fn default_out() -> PathBuf {
+    let base = Path::new("runs");
+    (1..)
+        .map(|n| match n {
+            1 => base.join("scan"),
+            n => base.join(format!("scan-{n}")),
+        })
+        .find(|d| !d.join("journal.jsonl").exists())
+        .expect("an unused run directory")
+}
+
+pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
+    let (out, resume) = match &a.resume {
+        Some(dir) => (dir.clone(), true),
+        None => (a.out.clone().unwrap_or_else(default_out), false),
+    };
+    let record_path = out.join("run.json");
+    if resume {
+        match std::fs::read_to_string(&record_path) {
+            Ok(text) => {
+                let r: RunRecord = serde_json::from_str(&text)
+                    .with_context(|| format!("{}: not a run record", record_path.display()))?;
+                a.width = a.width.or(r.width);
+                a.views = a.views.or(r.views);
+                a.strategy = a.strategy.or(Some(r.strategy));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e).with_context(|| format!("reading {}", record_path.display())),
+        }
+    }
+    let strategy = a.strategy.clone().unwrap_or_else(|| "both".into());
     let mut config = RigConfig::load(&a.rig)?;
+    if !resume && !out.join("journal.jsonl").exists() {
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let r = RunRecord {
+            rig: a.rig.clone(),
+            width: a.width,
+            views: a.views,
+            strategy: strategy.clone(),
+        };
+        std::fs::write(&record_path, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("writing {}", record_path.display()))?;
+    }
     if let Some(w) = a.width {
         if !(32..=4096).contains(&w) {
             anyhow::bail!("--width must be 32..=4096 pixels, got {w}");
@@ -17,14 +72,10 @@ pub fn scan_cmd(a: ScanArgs) -> Result<()> {
         config.camera.intrinsics = crate::geometry::Intrinsics::from_hfov(w, w * 3 / 4, hfov);
         config.geometry.intrinsics = config.camera.intrinsics;
     }
-    let strategies = match a.strategy.as_str() {
+    let strategies = match strategy.as_str() {
         "nbuv" => vec![Strategy::Nbuv],
         "fixed" => vec![Strategy::Fixed],
         _ => vec![Strategy::Nbuv, Strategy::Fixed],
-    };
-    let (out, resume) = match &a.resume {
-        Some(dir) => (dir.clone(), true),
-        None => (a.out.clone(), false),
     };
     let settings = ScanSettings {
         strategies: strategies.clone(),
@@ -38,7 +89,8 @@ pub fn scan_cmd(a: ScanArgs) -> Result<()> {
         fuse_only: a.fuse_only,
         camera_timeout_at_capture: None,
     };
-    let total = strategies.len() as u64 * a.views.unwrap_or(11) as u64;
+    let path_len = config.scan.as_ref().map_or(1, |s| s.camera_path_mm.len());
+    let total = strategies.len() as u64 * a.views.unwrap_or(path_len).min(path_len) as u64;
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} views  eta {eta}  {msg}")

@@ -69,10 +69,8 @@ fn killed_process_resumes_to_the_same_summary() {
 
     // offline fusion of the recorded frames reproduces the summary
     std::fs::remove_file(d.join("a/summary.json")).unwrap();
-    let f = nbuv(
-        d,
-        &["fuse", "a", "--rig", RIG, "--width", "160", "--views", "4"],
-    );
+    // (camera size, views and strategies come from the run's run.json)
+    let f = nbuv(d, &["fuse", "a", "--rig", RIG]);
     assert!(f.status.success(), "{}", String::from_utf8_lossy(&f.stderr));
     assert_eq!(
         std::fs::read_to_string(d.join("a/summary.json")).unwrap(),
@@ -126,4 +124,30 @@ fn killed_process_resumes_to_the_same_summary() {
             .collect::<Vec<_>>(),
     );
     assert_eq!(again.status.code(), Some(2));
+}
+
+#[test]
+fn without_out_each_scan_gets_a_fresh_run_directory() {
+    let dir = tempdir();
+    let d = dir.path();
+    let args = [
+        "scan",
+        "--rig",
+        RIG,
+        "--width",
+        "64",
+        "--views",
+        "1",
+        "--strategy",
+        "fixed",
+    ];
+    for want in ["runs/scan", "runs/scan-2"] {
+        let r = nbuv(d, &args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        assert!(
+            String::from_utf8_lossy(&r.stdout).contains(want),
+            "prints where the outputs are"
+        );
+        assert!(d.join(want).join("summary.json").exists(), "{want}");
+    }
 }
