@@ -232,13 +232,19 @@ pub fn render_with_primary(
         .map(|(&l, &d)| l && d > 0.0)
         .collect();
 
-    // A with its normal gradient and the normal it was computed for: cells
-    // interpolate all seven and each pixel corrects to first order for its
-    // own face normal (A is flat-shaded, so it jumps at every face edge).
-    let ambient_at = |i: usize, j: usize| -> [f64; 7] {
+    // A through its vector irradiance V = dA/dn = int w L(s, w) dw over the
+    // hemisphere: A = n . V exactly for the normal V was computed with. A is
+    // flat-shaded and jumps with the face normal at every face edge; V is
+    // smooth in position across them (the normal enters V only through the
+    // horizon, where the integrand is already small). Cells interpolate V,
+    // and each pixel takes n . V for its own face normal. (Interpolating A
+    // with a first-order normal correction instead leaves the covariance
+    // of the corners' normals and V as an error, ~0.3% on faceted slopes,
+    // which failed the refinement checks.)
+    let ambient_at = |i: usize, j: usize| -> [f64; 3] {
         match primary.hit(i, j) {
             Some(hp) => {
-                let (a, g) = ambient_irradiance_and_gradient(
+                let (_, v) = ambient_irradiance_and_gradient(
                     light,
                     medium,
                     vis,
@@ -247,17 +253,14 @@ pub fn render_with_primary(
                     hp.normal,
                     settings.ambient,
                 );
-                [a, g.x, g.y, g.z, hp.normal.x, hp.normal.y, hp.normal.z]
+                [v.x, v.y, v.z]
             }
-            None => [0.0; 7],
+            None => [0.0; 3],
         }
     };
-    let ambient_finish = |(i, j): (usize, usize), v: [f64; 7]| -> f64 {
+    let ambient_finish = |(i, j): (usize, usize), v: [f64; 3]| -> f64 {
         match primary.hit(i, j) {
-            Some(hp) => {
-                let dn = hp.normal - Vec3::new(v[4], v[5], v[6]);
-                (v[0] + dn.dot(Vec3::new(v[1], v[2], v[3]))).max(0.0)
-            }
+            Some(hp) => hp.normal.dot(Vec3::new(v[0], v[1], v[2])).max(0.0),
             None => 0.0,
         }
     };
