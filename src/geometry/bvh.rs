@@ -28,6 +28,7 @@
 //! and `e2 = c - a`), so a face the BVH reports has bit-identical `t`, `u`,
 //! `v` and `front` to the brute-force reference.
 
+use std::mem::MaybeUninit;
 use crate::geometry::mesh::Mesh;
 use crate::geometry::raycast::BARY_EPS;
 use crate::geometry::raycast::{Hit, Ray};
@@ -413,8 +414,9 @@ impl Bvh {
         pre.hit_box(&self.root_bounds, t_min, t_max)?;
         let (o, d) = (ray.origin, ray.dir);
 
-        let mut stack_ref = [0u64; STACK];
-        let mut stack_t = [0f64; STACK];
+        // Not zeroed (1 KiB per ray, a measurable share of short shadow
+        // rays): only entries below `sp` are read, and each was written.
+        let mut stack: [MaybeUninit<(u64, f64)>; STACK] = [MaybeUninit::uninit(); STACK];
         let mut sp = 0usize;
         let mut cur = self.root;
         let mut best_t = t_max;
@@ -430,8 +432,7 @@ impl Bvh {
                 let hit_far = mask & (1 << far) != 0;
                 if hit_near {
                     if hit_far {
-                        stack_ref[sp] = node.child[far];
-                        stack_t[sp] = t[far];
+                        stack[sp].write((node.child[far], t[far]));
                         sp += 1;
                     }
                     cur = node.child(near);
@@ -460,8 +461,10 @@ impl Bvh {
                     return best;
                 }
                 sp -= 1;
-                if stack_t[sp] <= best_t {
-                    cur = ChildRef::unpack(stack_ref[sp]);
+                // SAFETY: entry `sp` < the count pushed was written above.
+                let (r, t) = unsafe { stack[sp].assume_init() };
+                if t <= best_t {
+                    cur = ChildRef::unpack(r);
                     break;
                 }
             }

@@ -187,32 +187,45 @@ pub fn inscattered_radiance(
     let th0 = ((r0 - r_star) / b).atan();
     let th1 = ((r1 - r_star) / b).atan();
     let beta = medium.beta_per_m;
+    // At r = r* + b tan(theta) the point is b / cos(theta) from the light
+    // and the scattering angle's cosine is -sin(theta).
     let integrand = |th: f64| -> f64 {
-        let r = r_star + b * th.tan();
-        let p = origin + dir * r;
-        let v = p - l;
-        let dist = v.norm();
-        let cos_t = -v.dot(dir) / dist;
-        medium.phase(cos_t) * (-beta * (dist + r)).exp()
+        let (s, c) = th.sin_cos();
+        // (1 + s) / c without cancellation at either end
+        let path = if s < 0.0 { c / (1.0 - s) } else { (1.0 + s) / c };
+        medium.phase(-s) * (-beta * (r_star + b * path)).exp()
     };
     let rule = unit_rule(q.nodes);
     let mut total = 0.0;
     if q.shadow_probes == 0 || !vis.has_occluders() {
         total += rule.integrate(th0, th1, integrand);
     } else {
-        let at = |th: f64| origin + dir * (r_star + b * th.tan());
+        let at = |r: f64| origin + dir * r;
         let n = q.shadow_probes.max(2);
         let step = (th1 - th0) / n as f64;
-        // probe at sub-interval midpoints; boundaries between probes found
-        // by bisection
+        // Probes at equal steps of theta, their tangents by the addition
+        // theorem (one tan for all); each probe's position only has to lie
+        // in [r0, r1]. Boundaries between probes are found by bisection in
+        // r and mapped back to theta.
+        let tan_step = step.tan();
+        let mut tan_k = (th0 + 0.5 * step).tan();
+        let r_of = |t: f64| (r_star + b * t).clamp(r0, r1);
         let mut seg_start = th0;
-        let mut prev_th = th0 + 0.5 * step;
-        let mut prev_lit = vis.visible(at(prev_th));
-        for i in 1..n {
-            let th = th0 + (i as f64 + 0.5) * step;
-            let lit = vis.visible(at(th));
+        let mut prev_r = r_of(tan_k);
+        let mut prev_lit = vis.visible(at(prev_r));
+        for _ in 1..n {
+            // (a non-positive denominator can only come from rounding at
+            // the far end, theta -> pi/2: the probe goes to r1)
+            let den = 1.0 - tan_k * tan_step;
+            tan_k = if den > 0.0 {
+                (tan_k + tan_step) / den
+            } else {
+                f64::INFINITY
+            };
+            let r = r_of(tan_k).max(prev_r);
+            let lit = vis.visible(at(r));
             if lit != prev_lit {
-                let (mut lo, mut hi) = (prev_th, th);
+                let (mut lo, mut hi) = (prev_r, r);
                 for _ in 0..q.bisection_steps {
                     let mid = 0.5 * (lo + hi);
                     if vis.visible(at(mid)) == prev_lit {
@@ -221,14 +234,14 @@ pub fn inscattered_radiance(
                         hi = mid;
                     }
                 }
-                let edge = 0.5 * (lo + hi);
+                let edge = (((0.5 * (lo + hi)) - r_star) / b).atan().clamp(seg_start, th1);
                 if prev_lit {
                     total += rule.integrate(seg_start, edge, integrand);
                 }
                 seg_start = edge;
                 prev_lit = lit;
             }
-            prev_th = th;
+            prev_r = r;
         }
         if prev_lit {
             total += rule.integrate(seg_start, th1, integrand);

@@ -252,7 +252,10 @@ fn ambient_pass(
             }
             breaks = [lo, (alpha_c - h).clamp(lo, top), top];
         }
-        let f = |delta: f64| -> [f64; 4] {
+        // The integrand at delta; `free` says the probes found this piece
+        // of the azimuth unblocked up to the beam's far side, so the ray
+        // needs no cast to find where the mesh cuts it.
+        let f = |delta: f64, free: bool| -> [f64; 4] {
             let (sd, cd) = delta.sin_cos();
             let w = w0 * cd + u * sd;
             let cosn = a * cd + b * sd;
@@ -263,7 +266,11 @@ fn ambient_pass(
             let Some((_, r1)) = cone_interval(light, origin, w, far) else {
                 return [0.0; 4];
             };
-            let r_max = occluder.free_distance(origin, w, r1);
+            let r_max = if free {
+                r1
+            } else {
+                occluder.free_distance(origin, w, r1)
+            };
             if r_max <= 0.0 {
                 return [0.0; 4];
             }
@@ -289,7 +296,7 @@ fn ambient_pass(
             }
             let np = q.occlusion_probes;
             if np < 2 {
-                add_into(&mut total, rule.integrate_vec(a0, b0, f));
+                add_into(&mut total, rule.integrate_vec(a0, b0, |d| f(d, false)));
                 continue;
             }
             let step = (b0 - a0) / np as f64;
@@ -311,13 +318,15 @@ fn ambient_pass(
                         }
                     }
                     let edge = 0.5 * (lo_d + hi_d);
-                    add_into(&mut total, rule.integrate_vec(start, edge, f));
+                    let free = !prev_b;
+                    add_into(&mut total, rule.integrate_vec(start, edge, |d| f(d, free)));
                     start = edge;
                     prev_b = bk;
                 }
                 prev_d = dk;
             }
-            add_into(&mut total, rule.integrate_vec(start, b0, f));
+            let free = !prev_b;
+            add_into(&mut total, rule.integrate_vec(start, b0, |d| f(d, free)));
         }
         total
     };
