@@ -54,6 +54,26 @@ pub fn cone_interval(light: &SpotLight, origin: Vec3, dir: Vec3, r_max: f64) -> 
     let a = wd * wd - c2 * dir.norm2();
     let b = 2.0 * (od * wd - c2 * o.dot(dir));
     let k = od * od - c2 * o.norm2();
+    cone_interval_of(ConeRay { a, b, k, od, wd }, r_max)
+}
+
+/// A ray `o + r w` against the cone (light at the origin of `o`, axis `d`,
+/// `c2` the squared cosine of the half-angle): `f(r) = a r^2 + b r + k`
+/// is non-negative inside the double cone, `od = o.d`, `wd = w.d`. Lets a
+/// caller that casts many rays from one point build it cheaply.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ConeRay {
+    pub a: f64,
+    pub b: f64,
+    pub k: f64,
+    pub od: f64,
+    pub wd: f64,
+}
+
+/// [`cone_interval`] from the ray's coefficients.
+#[inline]
+pub(crate) fn cone_interval_of(c: ConeRay, r_max: f64) -> Option<(f64, f64)> {
+    let ConeRay { a, b, k, od, wd } = c;
     // Intervals of the double cone f(r) = a r^2 + b r + k >= 0.
     let mut pieces: [(f64, f64); 2] = [(f64::NAN, f64::NAN); 2];
     let mut np = 0;
@@ -173,13 +193,30 @@ pub fn inscattered_radiance(
     r_max: f64,
     q: LineQuadrature,
 ) -> f64 {
+    if medium.scattering_per_m() <= 0.0 || light.c0 <= 0.0 {
+        return 0.0;
+    }
+    match cone_interval(light, origin, dir, r_max) {
+        Some(iv) => inscattered_radiance_on(light, medium, vis, origin, dir, iv, q),
+        None => 0.0,
+    }
+}
+
+/// [`inscattered_radiance`] over the ray's part `(r0, r1)` inside the cone
+/// (as [`cone_interval`] gives it), for callers that already know it.
+pub(crate) fn inscattered_radiance_on(
+    light: &SpotLight,
+    medium: &Medium,
+    vis: &dyn LightVisibility,
+    origin: Vec3,
+    dir: Vec3,
+    (r0, r1): (f64, f64),
+    q: LineQuadrature,
+) -> f64 {
     let sigma_s = medium.scattering_per_m();
     if sigma_s <= 0.0 || light.c0 <= 0.0 {
         return 0.0;
     }
-    let Some((r0, r1)) = cone_interval(light, origin, dir, r_max) else {
-        return 0.0;
-    };
     let l = light.position;
     let rel = origin - l;
     let r_star = -rel.dot(dir);

@@ -6,7 +6,10 @@ use std::f64::consts::PI;
 
 use crate::geometry::light::SpotLight;
 use crate::math::Vec3;
-use crate::optics::beam::{cone_interval, inscattered_radiance, LightVisibility, LineQuadrature};
+use crate::optics::beam::{
+    cone_interval_of, inscattered_radiance_on, ConeRay, LightVisibility,
+    LineQuadrature,
+};
 use crate::optics::medium::Medium;
 use crate::optics::quadrature::{add_into, unit_rule};
 
@@ -105,7 +108,7 @@ impl AmbientQuadrature {
 /// `A = int_{n.w > 0} (n.w) L(s, w) dw`,
 ///
 /// where `L(s, w)` is the single-scattered radiance arriving from direction
-/// `w` ([`inscattered_radiance`] along the ray from `s`, cut where the ray
+/// `w` ([`inscattered_radiance`](crate::optics::inscattered_radiance) along the ray from `s`, cut where the ray
 /// meets the mesh: `vis(z, s)`). This is the design's volume integral
 /// `int beta omega P C0 cone vis exp(-beta(l_Lz + l_zS)) (n.w) vis /
 /// (l_Lz^2 l_zS^2) dV` written in spherical coordinates about `s`
@@ -214,6 +217,13 @@ fn ambient_pass(
     let origin = s + n * 1e-7;
     let cos_c = light.cos_half_angle();
     let s_in_cone = (-w0).dot(light.direction) >= cos_c;
+    // The cone's quadratic along rays from `origin` (see `cone_interval`):
+    // the parts that do not depend on the direction.
+    let c2 = cos_c * cos_c;
+    let o_l = origin - light.position;
+    let od = o_l.dot(light.direction);
+    let k_cone = od * od - c2 * o_l.norm2();
+    let (w0d, ow0) = (w0.dot(light.direction), o_l.dot(w0));
     // Longest useful ray: far beyond the beam's extent near s.
     let rule = unit_rule(q.n_delta);
     let per_phi = |phi: f64| -> [f64; 4] {
@@ -221,6 +231,23 @@ fn ambient_pass(
         let (sp, cp) = phi.sin_cos();
         let b = cp * n1 + sp * n2;
         let u = e1 * cp + e2 * sp;
+        let (ud_c, ou) = (u.dot(light.direction), o_l.dot(u));
+        // the ray toward delta against the cone, as far as `far`
+        let far = 4.0 * dist_l + 1.0;
+        let in_cone = |sd: f64, cd: f64| {
+            let wd = cd * w0d + sd * ud_c;
+            let ow = cd * ow0 + sd * ou;
+            cone_interval_of(
+                ConeRay {
+                    a: wd * wd - c2,
+                    b: 2.0 * (od * wd - c2 * ow),
+                    k: k_cone,
+                    od,
+                    wd,
+                },
+                far,
+            )
+        };
         // n.w(delta) = a cos(delta) + b sin(delta); positive range in [0, pi]
         let zero = a.atan2(-b); // root in (-pi, pi]
         let (lo, hi) = if a >= 0.0 {
@@ -262,8 +289,7 @@ fn ambient_pass(
             if cosn <= 0.0 {
                 return [0.0; 4];
             }
-            let far = 4.0 * dist_l + 1.0;
-            let Some((_, r1)) = cone_interval(light, origin, w, far) else {
+            let Some((r0, r1)) = in_cone(sd, cd) else {
                 return [0.0; 4];
             };
             let r_max = if free {
@@ -271,10 +297,10 @@ fn ambient_pass(
             } else {
                 occluder.free_distance(origin, w, r1)
             };
-            if r_max <= 0.0 {
+            if r_max <= r0 {
                 return [0.0; 4];
             }
-            let l = sd * inscattered_radiance(light, medium, vis, origin, w, r_max, q.line);
+            let l = sd * inscattered_radiance_on(light, medium, vis, origin, w, (r0, r_max), q.line);
             [cosn * l, w.x * l, w.y * l, w.z * l]
         };
         // Whether the ray toward delta meets the mesh inside the beam: where
@@ -283,8 +309,7 @@ fn ambient_pass(
         let blocked = |delta: f64| -> bool {
             let (sd, cd) = delta.sin_cos();
             let w = w0 * cd + u * sd;
-            let far = 4.0 * dist_l + 1.0;
-            match cone_interval(light, origin, w, far) {
+            match in_cone(sd, cd) {
                 Some((_, r1)) => occluder.blocked(origin, w, r1),
                 None => false,
             }
