@@ -50,7 +50,11 @@ impl LightMap {
         let frame = Pose::looking(light.position, light.direction, Vec3::Z);
         let half_extent = light.half_angle_rad.tan() * 1.02 + 1e-9;
         let texel = 2.0 * half_extent / size as f64;
-        let tris = raster::project_mesh(mesh, &frame);
+        let tris = raster::project_mesh(
+            mesh,
+            &frame,
+            Some((-half_extent, half_extent, -half_extent, half_extent)),
+        );
         let to_texel = |x: f64| ((x + half_extent) / texel - 0.5).clamp(0.0, size as f64 - 1.0);
         let mut texels = raster::rasterize(
             &tris,
@@ -62,9 +66,31 @@ impl LightMap {
                     -half_extent + (j as f64 + 0.5) * texel,
                 ))
             },
+            Some(raster::AffineGrid {
+                x0: -half_extent + 0.5 * texel,
+                dx: texel,
+                y0: -half_extent + 0.5 * texel,
+                dy: texel,
+            }),
             |t| {
                 let (x0, x1, y0, y1) = t.bounds;
                 if x1 < -half_extent || x0 > half_extent || y1 < -half_extent || y0 > half_extent {
+                    return None;
+                }
+                // Only texels within the cone (and a margin) are ever read:
+                // skip triangles whose bounds lie outside the disc of radius
+                // `half_extent` (the cone's tangent plus 2%).
+                let nearest_to_axis = |lo: f64, hi: f64| {
+                    if lo > 0.0 {
+                        lo
+                    } else if hi < 0.0 {
+                        hi
+                    } else {
+                        0.0
+                    }
+                };
+                let (cx, cy) = (nearest_to_axis(x0, x1), nearest_to_axis(y0, y1));
+                if cx * cx + cy * cy > half_extent * half_extent {
                     return None;
                 }
                 Some((
@@ -79,11 +105,18 @@ impl LightMap {
             |d| d.0 as f64,
         );
         // depth along the light's axis to distance along each texel's ray
-        texels.par_iter_mut().enumerate().for_each(|(k, t)| {
-            let x = -half_extent + ((k % size) as f64 + 0.5) * texel;
-            let y = -half_extent + ((k / size) as f64 + 0.5) * texel;
-            t.0 = (t.0 as f64 * (x * x + y * y + 1.0).sqrt()) as f32;
-        });
+        texels
+            .par_chunks_mut(size)
+            .enumerate()
+            .for_each(|(j, row)| {
+                let y = -half_extent + (j as f64 + 0.5) * texel;
+                for (i, t) in row.iter_mut().enumerate() {
+                    if t.0.is_finite() {
+                        let x = -half_extent + (i as f64 + 0.5) * texel;
+                        t.0 = (t.0 as f64 * (x * x + y * y + 1.0).sqrt()) as f32;
+                    }
+                }
+            });
         let planes: Vec<(Vec3, f64)> = (0..mesh.face_count())
             .into_par_iter()
             .map(|f| {
@@ -157,7 +190,9 @@ impl LightMap {
         self.texels[j * self.size + i].0 as f64
     }
 
-    /// Distance stored in the texel nearest to the direction of `p`.
+    /// Distance stored in the texel nearest to the direction of `p`
+    /// (infinite where the texel sees no surface; texels outside the cone's
+    /// disc, plus a 2% margin, are left empty).
     pub fn distance_toward(&self, p: Vec3) -> Option<f64> {
         let (x, y) = self.texel_of(p)?;
         // x, y >= -0.5, so truncation of x + 0.5 rounds to the nearest texel
@@ -183,27 +218,30 @@ impl LightMap {
         let tol = (4.0 * texel_angle * tan_i + 2e-4).min(0.05);
         // the 3 x 3 texels around the nearest one hold the bilinear footprint
         let (i0, j0) = ((x + 0.5) as isize, (y + 0.5) as isize);
-        let mut lit = 0;
-        let mut dark = 0;
+        let (lit_above, dark_below) = (d * (1.0 - tol), d * (1.0 - 2.0 * tol) - 1e-4);
+        // all lit, all dark, or mixed (stop at the first disagreement)
+        let mut state: Option<bool> = None;
+        let last = self.size as isize - 1;
         for dj in -1..=1 {
+            let j = (j0 + dj).clamp(0, last) as usize;
+            let row = &self.texels[j * self.size..(j + 1) * self.size];
             for di in -1..=1 {
-                let i = (i0 + di).clamp(0, self.size as isize - 1) as usize;
-                let j = (j0 + dj).clamp(0, self.size as isize - 1) as usize;
-                let t = self.at(i, j);
-                if t >= d * (1.0 - tol) {
-                    lit += 1;
-                } else if t < d * (1.0 - 2.0 * tol) - 1e-4 {
-                    dark += 1;
+                let t = row[(i0 + di).clamp(0, last) as usize].0 as f64;
+                let here = if t >= lit_above {
+                    true
+                } else if t < dark_below {
+                    false
+                } else {
+                    return None;
+                };
+                match state {
+                    None => state = Some(here),
+                    Some(s) if s != here => return None,
+                    Some(_) => {}
                 }
             }
         }
-        if lit == 9 {
-            Some(true)
-        } else if dark == 9 {
-            Some(false)
-        } else {
-            None
-        }
+        state
     }
 
     /// Whether surface point `s` (with unit normal `n`) sees the light:

@@ -165,12 +165,19 @@ pub fn surface_shadows(
     bvh: &Bvh,
     light: &SpotLight,
 ) -> Vec<bool> {
+    // `SpotLight::in_cone` with the cosine taken once
+    let c2 = light.cos_half_angle().powi(2);
+    let in_cone = |p: Vec3| {
+        let v = p - light.position;
+        let along = v.dot(light.direction);
+        along > 0.0 && along * along >= c2 * v.norm2()
+    };
     primary
         .hits
         .par_iter()
         .with_min_len(primary.width)
         .map(|hit| match hit {
-            Some(hp) if light.in_cone(hp.point) => match map {
+            Some(hp) if in_cone(hp.point) => match map {
                 Some(m) => m.surface_lit(bvh, hp.point, hp.normal),
                 None => light_map::exact_surface_lit(bvh, light.position, hp.point, hp.normal),
             },

@@ -54,27 +54,40 @@ impl PrimaryVisibility {
         let k = &camera.intrinsics;
         let (w, h) = (k.width as usize, k.height as usize);
         let origin = camera.position();
-        let coords: Vec<Option<(f64, f64)>> = (0..w * h)
-            .into_par_iter()
-            .with_min_len(w)
-            .map(|p| k.pixel_to_normalized((p % w) as f64, (p / w) as f64))
-            .collect();
+        let distorted = !k.distortion.is_zero();
+        // Normalised coordinates of the pixel centres: stored only with
+        // distortion (its inverse is iterative); otherwise computed on use.
+        let stored: Vec<Option<(f64, f64)>> = if distorted {
+            (0..w * h)
+                .into_par_iter()
+                .with_min_len(w)
+                .map(|p| k.pixel_to_normalized((p % w) as f64, (p / w) as f64))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let coord = |i: usize, j: usize| -> Option<(f64, f64)> {
+            if distorted {
+                stored[j * w + i]
+            } else {
+                k.pixel_to_normalized(i as f64, j as f64)
+            }
+        };
         // Normalised extent of the image: clamping a triangle's bounds to it
         // keeps the distortion in its invertible region and loses no pixel.
-        let ext = coords
-            .par_iter()
-            .flatten()
-            .fold(
-                || {
+        let ext = (0..h)
+            .into_par_iter()
+            .map(|j| {
+                (0..w).filter_map(|i| coord(i, j)).fold(
                     (
                         f64::INFINITY,
                         f64::NEG_INFINITY,
                         f64::INFINITY,
                         f64::NEG_INFINITY,
-                    )
-                },
-                |a, &(x, y)| (a.0.min(x), a.1.max(x), a.2.min(y), a.3.max(y)),
-            )
+                    ),
+                    |a, (x, y)| (a.0.min(x), a.1.max(x), a.2.min(y), a.3.max(y)),
+                )
+            })
             .reduce(
                 || {
                     (
@@ -86,7 +99,6 @@ impl PrimaryVisibility {
                 },
                 |a, b| (a.0.min(b.0), a.1.max(b.1), a.2.min(b.2), a.3.max(b.3)),
             );
-        let distorted = !k.distortion.is_zero();
         let span = |t: &raster::Projected| -> Option<(usize, usize, usize, usize)> {
             let (x0, x1, y0, y1) = t.bounds;
             if x1 < ext.0 || x0 > ext.1 || y1 < ext.2 || y0 > ext.3 {
@@ -122,23 +134,31 @@ impl PrimaryVisibility {
             }
             Some((lo(u0), iu1 as usize, lo(v0), iv1 as usize))
         };
-        let tris = raster::project_mesh(bvh.mesh(), &camera.pose);
+        let tris = raster::project_mesh(bvh.mesh(), &camera.pose, Some(ext));
         let nearest = raster::rasterize(
             &tris,
             w,
             h,
-            |i, j| coords[j * w + i],
+            coord,
+            // without distortion, x = (u - cx) / fx and y = (v - cy) / fy
+            (!distorted && k.fx > 0.0).then_some(raster::AffineGrid {
+                x0: -k.cx / k.fx,
+                dx: 1.0 / k.fx,
+                y0: -k.cy / k.fy,
+                dy: 1.0 / k.fy,
+            }),
             span,
             (f64::INFINITY, u32::MAX, false),
             |r, f, front| (r, f, front),
             |c| c.0,
         );
         let normals = bvh.mesh().normals();
-        let (dirs, hits): (Vec<Option<Vec3>>, Vec<Option<PixelHit>>) = coords
+        let (dirs, hits): (Vec<Option<Vec3>>, Vec<Option<PixelHit>>) = nearest
             .par_iter()
-            .zip(nearest.par_iter())
+            .enumerate()
             .with_min_len(w)
-            .map(|(xy, &(z, face, front))| {
+            .map(|(p, &(z, face, front))| {
+                let xy = coord(p % w, p / w);
                 let local = xy.map(|(x, y)| Vec3::new(x, y, 1.0));
                 let d = local.map(|v| camera.pose.dir_to_world(v).normalized());
                 let hit = match (d, local) {

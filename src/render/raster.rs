@@ -54,8 +54,14 @@ impl Projected {
     }
 }
 
-/// Project every face of `mesh` into `frame`, clipping at the near plane.
-pub fn project_mesh(mesh: &Mesh, frame: &Pose) -> Vec<Projected> {
+/// Project every face of `mesh` into `frame`, clipping at the near plane;
+/// with `keep` = `(x_min, x_max, y_min, y_max)` on the projection plane,
+/// only the triangles whose bounds overlap it.
+pub fn project_mesh(
+    mesh: &Mesh,
+    frame: &Pose,
+    keep: Option<(f64, f64, f64, f64)>,
+) -> Vec<Projected> {
     (0..mesh.face_count())
         .into_par_iter()
         .flat_map_iter(|f| {
@@ -78,6 +84,11 @@ pub fn project_mesh(mesh: &Mesh, frame: &Pose) -> Vec<Projected> {
                     ys.iter().cloned().fold(f64::INFINITY, f64::min),
                     ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
                 );
+                if let Some((x0, x1, y0, y1)) = keep {
+                    if bounds.1 < x0 || bounds.0 > x1 || bounds.3 < y0 || bounds.2 > y1 {
+                        return None;
+                    }
+                }
                 // (b - a) x (q - a) for edge a -> b, as a x + b y + c
                 let sign = area2.signum();
                 let edge = |a: (f64, f64), b: (f64, f64)| {
@@ -96,19 +107,69 @@ pub fn project_mesh(mesh: &Mesh, frame: &Pose) -> Vec<Projected> {
         .collect()
 }
 
+/// A sample grid whose coordinates are affine in the indices:
+/// sample (i, j) is at `(x0 + i dx, y0 + j dy)` up to rounding, `dx > 0`.
+/// Lets the rasteriser narrow each row of a triangle's rectangle to the
+/// samples its edges can contain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AffineGrid {
+    pub x0: f64,
+    pub dx: f64,
+    pub y0: f64,
+    pub dy: f64,
+}
+
+impl AffineGrid {
+    /// The inclusive range of sample columns in `[i0, i1]` that may lie
+    /// inside triangle `t` on row `j` (conservative: every sample in it is
+    /// still tested exactly), or `None`.
+    #[inline]
+    fn row_span(&self, t: &Projected, j: usize, i0: usize, i1: usize) -> Option<(usize, usize)> {
+        let y = self.y0 + j as f64 * self.dy;
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for &(a, b, c) in &t.edges {
+            // a x + b y + c >= 0, loosened far beyond the rounding of the
+            // samples' coordinates (normalised coordinates are O(1))
+            let tol = 1e-9 * (a.abs() + b.abs() + c.abs());
+            let rest = b * y + c + tol;
+            if a > 0.0 {
+                lo = lo.max(-rest / a);
+            } else if a < 0.0 {
+                hi = hi.min(-rest / a);
+            } else if rest < 0.0 {
+                return None;
+            }
+        }
+        if !(lo <= hi) {
+            return None;
+        }
+        let to_i = |x: f64| (x - self.x0) / self.dx;
+        let (ul, uh) = (to_i(lo).floor(), to_i(hi).ceil());
+        let a = if ul > i0 as f64 { ul as usize } else { i0 };
+        if uh < a as f64 {
+            return None;
+        }
+        let b = if uh < i1 as f64 { uh as usize } else { i1 };
+        (a <= b).then_some((a, b))
+    }
+}
+
 /// Rasterise `tris` onto a `w` x `h` grid of samples. `coord(i, j)` is the
 /// normalised coordinate of sample (i, j) (`None`: no ray), `span(t)` the
 /// inclusive sample rectangle `(i0, i1, j0, j1)` that may contain triangle
 /// `t`'s samples (conservative), and each sample keeps the nearest hit as
 /// `make(depth_z, face, front)` starting from `empty`; `depth(&T)` reads a
 /// kept depth back. Depths are along the local z axis: multiply by
-/// `|(x, y, 1)|` for the distance along the ray.
+/// `|(x, y, 1)|` for the distance along the ray. `affine`, if the
+/// coordinates are affine in the indices, lets rows skip samples outside
+/// a triangle without testing them (same result).
 #[allow(clippy::too_many_arguments)]
 pub fn rasterize<T, C, S, M, D>(
     tris: &[Projected],
     w: usize,
     h: usize,
     coord: C,
+    affine: Option<AffineGrid>,
     span: S,
     empty: T,
     make: M,
@@ -149,6 +210,13 @@ where
                 let (i0, i1, j0, j1) = spans[k as usize].expect("binned triangles have spans");
                 for j in j0.max(j_base)..=j1.min(j_base + band - 1) {
                     let row = &mut chunk[(j - j_base) * w..(j - j_base + 1) * w];
+                    let (i0, i1) = match &affine {
+                        Some(g) => match g.row_span(t, j, i0, i1) {
+                            Some(r) => r,
+                            None => continue,
+                        },
+                        None => (i0, i1),
+                    };
                     for (i, cell) in row.iter_mut().enumerate().take(i1 + 1).skip(i0) {
                         let Some((x, y)) = coord(i, j) else { continue };
                         if let Some((z, front)) = t.hit(x, y) {
