@@ -10,12 +10,6 @@
 //! Discontinuities therefore cost evaluations along their length only.
 
 use rayon::prelude::*;
-/// TEMP debug
-pub static DBG: [std::sync::atomic::AtomicUsize; 40] = [const { std::sync::atomic::AtomicUsize::new(0) }; 40];
-/// TEMP
-pub static DBGE: std::sync::Mutex<Vec<(usize, usize, usize)>> = std::sync::Mutex::new(Vec::new());
-pub static DBGV: std::sync::Mutex<Vec<(usize, usize, usize, f64, f64, f64, f64)>> = std::sync::Mutex::new(Vec::new());
-fn dbg(k: usize) { DBG[k].fetch_add(1, std::sync::atomic::Ordering::Relaxed); }
 
 /// Tolerances of the adaptive fill.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -205,7 +199,7 @@ impl<F, P, S, C> Ctx<'_, F, P, S, C> {
                     Some(k) => c[k],
                     None => {
                         fresh.push((i, j, vals.len()));
-                        *memo.cache.entry((i, j)).or_insert_with(|| { if K == 3 { DBGE.lock().unwrap().push((i, j, wi.max(wj))); } (self.f)(i, j) })
+                        *memo.cache.entry((i, j)).or_insert_with(|| (self.f)(i, j))
                     }
                 });
             }
@@ -221,8 +215,6 @@ impl<F, P, S, C> Ctx<'_, F, P, S, C> {
             && fresh
                 .iter()
                 .all(|&(i, j, _)| compatible(corners[0], (i, j)));
-        let lvl = (wi.max(wj) as f64).log2() as usize + if K == 3 { 6 } else { 0 };
-        if !geometric_ok { dbg(lvl * 3); } else { dbg(lvl*3+1); }
         if geometric_ok && c.iter().all(|v| v.iter().all(|x| x.is_finite())) {
             let finished: Vec<f64> = fresh
                 .iter()
@@ -240,13 +232,6 @@ impl<F, P, S, C> Ctx<'_, F, P, S, C> {
                 (exact - interp).abs()
                     <= self.p.rel_tol * scale + self.p.abs_tol + (self.slack)((i, j))
             });
-            if !all_match { dbg(lvl*3+2);
-                if K == 3 { for (&(i, j, _), &exact) in fresh.iter().zip(&finished) {
-                    let (u, v) = frac(i, j);
-                    let interp = (self.finish)((i, j), bilinear(&c, u, v));
-                    DBGV.lock().unwrap().push((wi, i, j, exact, interp, self.p.rel_tol * scale, (self.slack)((i, j))));
-                } }
-            }
             if all_match {
                 // Accepted: interpolate through all the cell's exact nodes
                 // (quadratic along each axis with three of them), which
