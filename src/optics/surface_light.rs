@@ -324,12 +324,26 @@ fn ambient_pass(
                 add_into(&mut total, rule.integrate_vec(a0, b0, |d| f(d, false)));
                 continue;
             }
+            // Probes just inside the start (toward the light, where the
+            // integrand peaks) and at the midpoints of np equal steps. Nodes
+            // of a sub-interval the probes found unblocked need no cast,
+            // except beyond the last probe (toward the horizon, where the
+            // relief itself may cut the rays unseen by any probe).
             let step = (b0 - a0) / np as f64;
+            let probe_at = |m: usize| -> f64 {
+                if m == 0 {
+                    a0 + 1e-3 * (b0 - a0)
+                } else {
+                    a0 + (m as f64 - 0.5) * step
+                }
+            };
+            let last_probe = probe_at(np);
+            let f = |d: f64, free: bool| f(d, free && d <= last_probe);
             let mut start = a0;
-            let mut prev_d = a0 + 0.5 * step;
+            let mut prev_d = probe_at(0);
             let mut prev_b = blocked(prev_d);
-            for k in 1..np {
-                let dk = a0 + (k as f64 + 0.5) * step;
+            for m in 1..np + 1 {
+                let dk = probe_at(m);
                 let bk = blocked(dk);
                 if bk != prev_b {
                     silhouette.set(true);

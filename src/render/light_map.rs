@@ -24,6 +24,8 @@ pub struct LightMap {
     position: Vec3,
     /// Half-extent of the map on the gnomonic plane.
     half_extent: f64,
+    /// `size / (2 half_extent)`: texels per unit of the gnomonic plane.
+    texels_per_unit: f64,
     size: usize,
     /// Per texel: distance to the first surface along its centre ray,
     /// metres (infinite where the ray escapes), and the face seen there
@@ -161,6 +163,7 @@ impl LightMap {
             frame,
             position: light.position,
             half_extent,
+            texels_per_unit: 0.5 * size as f64 / half_extent,
             size,
             texels,
             block_min_m,
@@ -177,7 +180,7 @@ impl LightMap {
         if q.z <= NEAR_M {
             return None;
         }
-        let scale = 0.5 * self.size as f64 / self.half_extent;
+        let scale = self.texels_per_unit;
         let inv_z = 1.0 / q.z;
         let x = (q.x * inv_z + self.half_extent) * scale - 0.5;
         let y = (q.y * inv_z + self.half_extent) * scale - 0.5;
@@ -269,10 +272,12 @@ impl LightVisibility for LightMap {
         let Some((x, y)) = self.texel_of(p) else {
             return true;
         };
-        let d = (p - self.position).norm();
+        // squared distances: no square root on this hot path
+        let d2 = (p - self.position).norm2();
         let i = ((x + 0.5) as usize).min(self.size - 1);
         let j = ((y + 0.5) as usize).min(self.size - 1);
-        if d < self.block_min_m[(j / BLOCK) * self.blocks + i / BLOCK] as f64 {
+        let block_min = self.block_min_m[(j / BLOCK) * self.blocks + i / BLOCK] as f64;
+        if d2 < block_min * block_min {
             return true;
         }
         // Lit if on the light's side of the plane of the face the texel

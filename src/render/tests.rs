@@ -378,6 +378,82 @@ fn fast_path_matches_brute_force_away_from_shadow_edges() {
     assert!((sf - ss).abs() < 1e-3 * ss, "image sums {sf} vs {ss}");
 }
 
+/// The fast path against brute force (same quadrature, every pixel exact,
+/// exact shadow rays) on the tank's faceted relief, where A is flat-shaded
+/// and jumps at every face edge: the interpolation of A's vector
+/// irradiance must reproduce those jumps, within 0.5% per pixel away from
+/// shadow and depth edges and 0.1% on the image sum.
+#[test]
+fn fast_path_matches_brute_force_on_the_faceted_tank() {
+    let tank = crate::scenes::builtin("tank").unwrap();
+    let bvh = Bvh::new(&tank.surface.mesh);
+    let scene = Scene {
+        surface: &tank.surface,
+        bvh: &bvh,
+        medium: Medium::new(5.0, 0.6),
+    };
+    // the ridge's steep faceted flank, half in the beam
+    let cam = Camera::new(
+        Intrinsics::from_hfov(96, 72, 30f64.to_radians()),
+        Pose::looking(Vec3::new(-0.06, 0.0, 0.20), -Vec3::Z, Vec3::Y),
+    );
+    let light = SpotLight::new(
+        Vec3::new(0.06, 0.0, 0.20),
+        -Vec3::Z,
+        30f64.to_radians(),
+        1e4,
+    );
+    let fast = render(&scene, &cam, &light, &RenderSettings::default());
+    let reference = RenderSettings {
+        brute_force: true,
+        ..RenderSettings::default()
+    };
+    let slow = render(&scene, &cam, &light, &reference);
+    let (w, h) = (fast.width, fast.height);
+    // the view holds faces of many orientations
+    let normals: std::collections::HashSet<i32> = fast.face_id.iter().copied().collect();
+    assert!(normals.len() > 200, "faces in view: {}", normals.len());
+    let mut worst = 0.0f64;
+    let mut worst_at = String::new();
+    let mut compared = 0;
+    for j in 2..h - 2 {
+        for i in 2..w - 2 {
+            let k = j * w + i;
+            let near_edge = (j - 2..=j + 2).any(|jj| {
+                (i - 2..=i + 2).any(|ii| {
+                    let k2 = jj * w + ii;
+                    slow.lit[k2] != slow.lit[k]
+                        || (slow.depth_m[k2] - slow.depth_m[k]).abs() > 2e-3
+                })
+            });
+            if near_edge || slow.clean[k] <= 0.0 {
+                continue;
+            }
+            let e = (fast.clean[k] - slow.clean[k]).abs() / slow.clean[k];
+            if e > worst {
+                worst = e;
+                worst_at = format!(
+                    "({i},{j}): A {} vs {}, D {} vs {}",
+                    fast.ambient[k], slow.ambient[k], fast.direct[k], slow.direct[k]
+                );
+            }
+            compared += 1;
+        }
+    }
+    // the fast path must have interpolated most pixels
+    assert!(
+        fast.ambient_evaluations * 3 < w * h * 2,
+        "exact A evaluations {} of {}",
+        fast.ambient_evaluations,
+        w * h
+    );
+    assert!(compared > w * h / 3, "compared {compared}");
+    assert!(worst < 5e-3, "worst relative difference {worst} at {worst_at}");
+    let sf: f64 = fast.clean.iter().sum();
+    let ss: f64 = slow.clean.iter().sum();
+    assert!((sf - ss).abs() < 1e-3 * ss, "image sums {sf} vs {ss}");
+}
+
 /// The default renderer against a converged quadrature (brute force, 24 x 16
 /// directions with silhouette splitting, fine line integrals) on the tank's
 /// self-shadowing relief: the quantities the design aims at, per pixel and
