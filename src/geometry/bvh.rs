@@ -28,11 +28,11 @@
 //! and `e2 = c - a`), so a face the BVH reports has bit-identical `t`, `u`,
 //! `v` and `front` to the brute-force reference.
 
-use std::mem::MaybeUninit;
 use crate::geometry::mesh::Mesh;
 use crate::geometry::raycast::BARY_EPS;
 use crate::geometry::raycast::{Hit, Ray};
 use crate::math::Vec3;
+use std::mem::MaybeUninit;
 
 /// Largest number of SAH bins per axis (small nodes use fewer).
 pub const SAH_BINS: usize = 16;

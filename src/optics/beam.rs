@@ -229,7 +229,11 @@ pub(crate) fn inscattered_radiance_on(
     let integrand = |th: f64| -> f64 {
         let (s, c) = th.sin_cos();
         // (1 + s) / c without cancellation at either end
-        let path = if s < 0.0 { c / (1.0 - s) } else { (1.0 + s) / c };
+        let path = if s < 0.0 {
+            c / (1.0 - s)
+        } else {
+            (1.0 + s) / c
+        };
         medium.phase(-s) * (-beta * (r_star + b * path)).exp()
     };
     let rule = unit_rule(q.nodes);
@@ -271,7 +275,9 @@ pub(crate) fn inscattered_radiance_on(
                         hi = mid;
                     }
                 }
-                let edge = (((0.5 * (lo + hi)) - r_star) / b).atan().clamp(seg_start, th1);
+                let edge = (((0.5 * (lo + hi)) - r_star) / b)
+                    .atan()
+                    .clamp(seg_start, th1);
                 if prev_lit {
                     total += rule.integrate(seg_start, edge, integrand);
                 }

@@ -7,8 +7,7 @@ use std::f64::consts::PI;
 use crate::geometry::light::SpotLight;
 use crate::math::Vec3;
 use crate::optics::beam::{
-    cone_interval_of, inscattered_radiance_on, ConeRay, LightVisibility,
-    LineQuadrature,
+    cone_interval_of, inscattered_radiance_on, ConeRay, LightVisibility, LineQuadrature,
 };
 use crate::optics::medium::Medium;
 use crate::optics::quadrature::{add_into, unit_rule};
@@ -300,7 +299,8 @@ fn ambient_pass(
             if r_max <= r0 {
                 return [0.0; 4];
             }
-            let l = sd * inscattered_radiance_on(light, medium, vis, origin, w, (r0, r_max), q.line);
+            let l =
+                sd * inscattered_radiance_on(light, medium, vis, origin, w, (r0, r_max), q.line);
             [cosn * l, w.x * l, w.y * l, w.z * l]
         };
         // Whether the ray toward delta meets the mesh inside the beam: where

@@ -92,18 +92,26 @@ where
         p,
         w,
     };
-    let bands: Vec<(usize, Vec<(usize, f64)>)> = (0..ys.len().saturating_sub(1).max(1))
+    // Tasks: each band of cells in halves (the refinement's cost is very
+    // uneven across the image; smaller tasks balance the threads better).
+    // Nodes on the seam between halves may be evaluated by both.
+    let ncx = nx.saturating_sub(1).max(1);
+    let halves = if ncx >= 8 { 2 } else { 1 };
+    let bands: Vec<(usize, Vec<(usize, f64)>)> = (0..ys.len().saturating_sub(1).max(1) * halves)
         .into_par_iter()
-        .map(|cy| {
+        .map(|task| {
+            let (cy, half) = (task / halves, task % halves);
             let mut writes = Vec::new();
             let mut memo = Memo::default();
             if ys.len() == 1 {
-                for i in 0..w {
-                    writes.push((ys[0] * w + i, finish((i, ys[0]), f(i, ys[0]))));
+                if half == 0 {
+                    for i in 0..w {
+                        writes.push((ys[0] * w + i, finish((i, ys[0]), f(i, ys[0]))));
+                    }
                 }
-                return (w, writes);
+                return (writes.len(), writes);
             }
-            for cx in 0..nx.saturating_sub(1).max(1) {
+            for cx in half * ncx / halves..(half + 1) * ncx / halves {
                 let (i0, i1) = (xs[cx], *xs.get(cx + 1).unwrap_or(&xs[cx]));
                 let (j0, j1) = (ys[cy], ys[cy + 1]);
                 let corner = |a: usize, b: usize| nodes[(cy + b) * nx + (cx + a).min(nx - 1)];

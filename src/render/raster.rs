@@ -140,7 +140,8 @@ impl AffineGrid {
                 return None;
             }
         }
-        if !(lo <= hi) {
+        // (a NaN bound fails this too)
+        if lo.partial_cmp(&hi).is_none_or(|o| o.is_gt()) {
             return None;
         }
         let to_i = |x: f64| (x - self.x0) / self.dx;

@@ -422,8 +422,7 @@ fn fast_path_matches_brute_force_on_the_faceted_tank() {
             let near_edge = (j - 2..=j + 2).any(|jj| {
                 (i - 2..=i + 2).any(|ii| {
                     let k2 = jj * w + ii;
-                    slow.lit[k2] != slow.lit[k]
-                        || (slow.depth_m[k2] - slow.depth_m[k]).abs() > 2e-3
+                    slow.lit[k2] != slow.lit[k] || (slow.depth_m[k2] - slow.depth_m[k]).abs() > 2e-3
                 })
             });
             if near_edge || slow.clean[k] <= 0.0 {
@@ -448,7 +447,10 @@ fn fast_path_matches_brute_force_on_the_faceted_tank() {
         w * h
     );
     assert!(compared > w * h / 3, "compared {compared}");
-    assert!(worst < 5e-3, "worst relative difference {worst} at {worst_at}");
+    assert!(
+        worst < 5e-3,
+        "worst relative difference {worst} at {worst_at}"
+    );
     let sf: f64 = fast.clean.iter().sum();
     let ss: f64 = slow.clean.iter().sum();
     assert!((sf - ss).abs() < 1e-3 * ss, "image sums {sf} vs {ss}");
@@ -652,11 +654,12 @@ fn backscatter_agrees_with_independent_monte_carlo() {
 }
 
 /// Open (issue 2): right beside a large occluder (floor points in a 4 cm
-/// box's shadow) the default ambient quadrature is off by up to ~9%
-/// (mean ~2.7%); refinement at silhouettes halves that at 4x the cost; 48 x
-/// 32 directions converge. The test keeps the 0.5% aim.
+/// box's shadow) the default ambient quadrature is off by up to ~4% (mean
+/// ~2%) at these six points; 48 x 32 directions converge. The Monte-Carlo
+/// error (~1%) leaves this test a 4-sigma allowance that the renderer now
+/// meets, but the 0.5% aim is not shown: kept ignored until it is.
 #[test]
-#[ignore = "open: A beside a large occluder is off by up to ~9% at the default quadrature"]
+#[ignore = "open: A beside a large occluder is off by up to ~4% at the default quadrature (aim 0.5%)"]
 fn ambient_in_shadow_agrees_with_independent_monte_carlo() {
     let mesh = floor_and_box(true);
     let l = light(5000.0);
