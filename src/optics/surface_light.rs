@@ -6,7 +6,9 @@ use std::f64::consts::PI;
 
 use crate::geometry::light::SpotLight;
 use crate::math::Vec3;
-use crate::optics::beam::{cone_interval, inscattered_radiance, LightVisibility, LineQuadrature};
+use crate::optics::beam::{
+    cone_interval_of, inscattered_radiance_on, ConeRay, LightVisibility, LineQuadrature,
+};
 use crate::optics::medium::Medium;
 use crate::optics::quadrature::{add_into, unit_rule};
 
@@ -105,7 +107,7 @@ impl AmbientQuadrature {
 /// `A = int_{n.w > 0} (n.w) L(s, w) dw`,
 ///
 /// where `L(s, w)` is the single-scattered radiance arriving from direction
-/// `w` ([`inscattered_radiance`] along the ray from `s`, cut where the ray
+/// `w` ([`inscattered_radiance`](crate::optics::inscattered_radiance) along the ray from `s`, cut where the ray
 /// meets the mesh: `vis(z, s)`). This is the design's volume integral
 /// `int beta omega P C0 cone vis exp(-beta(l_Lz + l_zS)) (n.w) vis /
 /// (l_Lz^2 l_zS^2) dV` written in spherical coordinates about `s`
@@ -214,6 +216,13 @@ fn ambient_pass(
     let origin = s + n * 1e-7;
     let cos_c = light.cos_half_angle();
     let s_in_cone = (-w0).dot(light.direction) >= cos_c;
+    // The cone's quadratic along rays from `origin` (see `cone_interval`):
+    // the parts that do not depend on the direction.
+    let c2 = cos_c * cos_c;
+    let o_l = origin - light.position;
+    let od = o_l.dot(light.direction);
+    let k_cone = od * od - c2 * o_l.norm2();
+    let (w0d, ow0) = (w0.dot(light.direction), o_l.dot(w0));
     // Longest useful ray: far beyond the beam's extent near s.
     let rule = unit_rule(q.n_delta);
     let per_phi = |phi: f64| -> [f64; 4] {
@@ -221,6 +230,23 @@ fn ambient_pass(
         let (sp, cp) = phi.sin_cos();
         let b = cp * n1 + sp * n2;
         let u = e1 * cp + e2 * sp;
+        let (ud_c, ou) = (u.dot(light.direction), o_l.dot(u));
+        // the ray toward delta against the cone, as far as `far`
+        let far = 4.0 * dist_l + 1.0;
+        let in_cone = |sd: f64, cd: f64| {
+            let wd = cd * w0d + sd * ud_c;
+            let ow = cd * ow0 + sd * ou;
+            cone_interval_of(
+                ConeRay {
+                    a: wd * wd - c2,
+                    b: 2.0 * (od * wd - c2 * ow),
+                    k: k_cone,
+                    od,
+                    wd,
+                },
+                far,
+            )
+        };
         // n.w(delta) = a cos(delta) + b sin(delta); positive range in [0, pi]
         let zero = a.atan2(-b); // root in (-pi, pi]
         let (lo, hi) = if a >= 0.0 {
@@ -252,22 +278,29 @@ fn ambient_pass(
             }
             breaks = [lo, (alpha_c - h).clamp(lo, top), top];
         }
-        let f = |delta: f64| -> [f64; 4] {
+        // The integrand at delta; `free` says the probes found this piece
+        // of the azimuth unblocked up to the beam's far side, so the ray
+        // needs no cast to find where the mesh cuts it.
+        let f = |delta: f64, free: bool| -> [f64; 4] {
             let (sd, cd) = delta.sin_cos();
             let w = w0 * cd + u * sd;
             let cosn = a * cd + b * sd;
             if cosn <= 0.0 {
                 return [0.0; 4];
             }
-            let far = 4.0 * dist_l + 1.0;
-            let Some((_, r1)) = cone_interval(light, origin, w, far) else {
+            let Some((r0, r1)) = in_cone(sd, cd) else {
                 return [0.0; 4];
             };
-            let r_max = occluder.free_distance(origin, w, r1);
-            if r_max <= 0.0 {
+            let r_max = if free {
+                r1
+            } else {
+                occluder.free_distance(origin, w, r1)
+            };
+            if r_max <= r0 {
                 return [0.0; 4];
             }
-            let l = sd * inscattered_radiance(light, medium, vis, origin, w, r_max, q.line);
+            let l =
+                sd * inscattered_radiance_on(light, medium, vis, origin, w, (r0, r_max), q.line);
             [cosn * l, w.x * l, w.y * l, w.z * l]
         };
         // Whether the ray toward delta meets the mesh inside the beam: where
@@ -276,8 +309,7 @@ fn ambient_pass(
         let blocked = |delta: f64| -> bool {
             let (sd, cd) = delta.sin_cos();
             let w = w0 * cd + u * sd;
-            let far = 4.0 * dist_l + 1.0;
-            match cone_interval(light, origin, w, far) {
+            match in_cone(sd, cd) {
                 Some((_, r1)) => occluder.blocked(origin, w, r1),
                 None => false,
             }
@@ -289,15 +321,29 @@ fn ambient_pass(
             }
             let np = q.occlusion_probes;
             if np < 2 {
-                add_into(&mut total, rule.integrate_vec(a0, b0, f));
+                add_into(&mut total, rule.integrate_vec(a0, b0, |d| f(d, false)));
                 continue;
             }
+            // Probes just inside the start (toward the light, where the
+            // integrand peaks) and at the midpoints of np equal steps. Nodes
+            // of a sub-interval the probes found unblocked need no cast,
+            // except beyond the last probe (toward the horizon, where the
+            // relief itself may cut the rays unseen by any probe).
             let step = (b0 - a0) / np as f64;
+            let probe_at = |m: usize| -> f64 {
+                if m == 0 {
+                    a0 + 1e-3 * (b0 - a0)
+                } else {
+                    a0 + (m as f64 - 0.5) * step
+                }
+            };
+            let last_probe = probe_at(np);
+            let f = |d: f64, free: bool| f(d, free && d <= last_probe);
             let mut start = a0;
-            let mut prev_d = a0 + 0.5 * step;
+            let mut prev_d = probe_at(0);
             let mut prev_b = blocked(prev_d);
-            for k in 1..np {
-                let dk = a0 + (k as f64 + 0.5) * step;
+            for m in 1..np + 1 {
+                let dk = probe_at(m);
                 let bk = blocked(dk);
                 if bk != prev_b {
                     silhouette.set(true);
@@ -311,13 +357,15 @@ fn ambient_pass(
                         }
                     }
                     let edge = 0.5 * (lo_d + hi_d);
-                    add_into(&mut total, rule.integrate_vec(start, edge, f));
+                    let free = !prev_b;
+                    add_into(&mut total, rule.integrate_vec(start, edge, |d| f(d, free)));
                     start = edge;
                     prev_b = bk;
                 }
                 prev_d = dk;
             }
-            add_into(&mut total, rule.integrate_vec(start, b0, f));
+            let free = !prev_b;
+            add_into(&mut total, rule.integrate_vec(start, b0, |d| f(d, free)));
         }
         total
     };
