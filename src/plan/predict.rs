@@ -35,8 +35,8 @@ use crate::estimate::patch_variance;
 use crate::geometry::{Camera, Ray, SpotLight};
 use crate::math::Vec3;
 use crate::optics::{
-    ambient_irradiance_and_gradient, direct_irradiance, inscattered_radiance, AmbientQuadrature,
-    LineQuadrature,
+    ambient_irradiance_and_gradient, inscattered_radiance, AmbientQuadrature, LineQuadrature,
+    Medium,
 };
 use crate::plan::model::{ScanModel, View};
 use crate::render::LightMap;
@@ -93,8 +93,11 @@ const BARY: [[f64; 3]; SAMPLES] = [
 struct Sample {
     point: Vec3,
     range_m: f64,
-    u: f64,
-    v: f64,
+    /// `exp(-beta range) / pi`: the camera side's factor of E.
+    attenuation: f64,
+    /// The four ambient-grid nodes around the sample's pixel and their
+    /// bilinear weights.
+    ambient_nodes: [(u32, f64); 4],
 }
 
 /// One face as the camera sees it.
@@ -104,6 +107,13 @@ pub struct FaceView {
     pub face: u32,
     /// Projected area, pixels (whole triangle).
     pub area_px: f64,
+    /// Unit camera ray to the first seen sample.
+    first_dir: Vec3,
+    /// The backscatter-grid nodes around the first seen sample with their
+    /// bilinear weights, if all four see the surface at about the sample's
+    /// range (B is smooth there and is interpolated); `None`: B is
+    /// integrated along the face's own ray.
+    backscatter_nodes: Option<[(u32, f64); 4]>,
     samples: Vec<Sample>,
 }
 
@@ -186,6 +196,8 @@ impl Grid {
 }
 
 /// The camera side of a view: what each face looks like from the camera.
+/// Everything here depends on the camera pose only, so one greedy decision
+/// computes it once for all its candidate lights.
 #[derive(Debug, Clone)]
 pub struct CameraGeometry {
     /// Camera centre, world metres.
@@ -194,6 +206,8 @@ pub struct CameraGeometry {
     pub faces: Vec<FaceView>,
     ambient_grid: Grid,
     backscatter_grid: Grid,
+    /// Backscatter-grid nodes some face interpolates from.
+    backscatter_used: Vec<bool>,
 }
 
 impl CameraGeometry {
@@ -204,6 +218,9 @@ impl CameraGeometry {
         let origin = camera.position();
         let k = &camera.intrinsics;
         let (w, h) = (k.width as f64, k.height as f64);
+        let beta = model.medium.beta_per_m;
+        let ambient_grid = Grid::cast(model, camera, settings.ambient_grid);
+        let backscatter_grid = Grid::cast(model, camera, settings.backscatter_grid);
         let faces: Vec<FaceView> = (0..mesh.face_count())
             .into_par_iter()
             .with_min_len(256)
@@ -240,25 +257,48 @@ impl CameraGeometry {
                     if bvh.occluded(&Ray::new(origin, d / r), r * (1.0 - 1e-6) - 1e-7) {
                         continue;
                     }
-                    samples.push(Sample {
-                        point: p,
-                        range_m: r,
-                        u,
-                        v,
-                    });
+                    samples.push((
+                        Sample {
+                            point: p,
+                            range_m: r,
+                            attenuation: (-beta * r).exp() / PI,
+                            ambient_nodes: ambient_grid
+                                .around(u, v)
+                                .map(|(i, wgt)| (i as u32, wgt)),
+                        },
+                        (u, v),
+                    ));
                 }
-                (!samples.is_empty()).then_some(FaceView {
+                let (first, (u0, v0)) = *samples.first()?;
+                // B interpolated where the four nodes around the face see
+                // the surface at about its range (B is smooth there), else
+                // integrated along the face's ray.
+                let around = backscatter_grid.around(u0, v0);
+                let smooth = around.iter().all(|&(i, _)| {
+                    backscatter_grid.nodes[i]
+                        .is_some_and(|n| (n.range_m - first.range_m).abs() < 0.03 * first.range_m)
+                });
+                Some(FaceView {
                     face: f as u32,
                     area_px,
-                    samples,
+                    first_dir: (first.point - origin) * (1.0 / first.range_m),
+                    backscatter_nodes: smooth.then(|| around.map(|(i, wgt)| (i as u32, wgt))),
+                    samples: samples.into_iter().map(|s| s.0).collect(),
                 })
             })
             .collect();
+        let mut backscatter_used = vec![false; backscatter_grid.nodes.len()];
+        for fv in &faces {
+            for &(i, _) in fv.backscatter_nodes.iter().flatten() {
+                backscatter_used[i as usize] = true;
+            }
+        }
         CameraGeometry {
             origin,
             faces,
-            ambient_grid: Grid::cast(model, camera, settings.ambient_grid),
-            backscatter_grid: Grid::cast(model, camera, settings.backscatter_grid),
+            ambient_grid,
+            backscatter_grid,
+            backscatter_used,
         }
     }
 }
@@ -350,10 +390,10 @@ pub fn predict_faces_with_map(
         })
         .collect();
     let any: Vec<&(f64, Vec3, Vec3)> = nodes.iter().flatten().collect();
-    let ambient_at = |u: f64, v: f64, normal: Vec3| -> f64 {
+    let ambient_at = |around: &[(u32, f64); 4], normal: Vec3| -> f64 {
         let (mut s, mut ws) = (0.0, 0.0);
-        for (i, wgt) in ag.around(u, v) {
-            if let Some((a, g, n)) = nodes[i] {
+        for &(i, wgt) in around {
+            if let Some((a, g, n)) = nodes[i as usize] {
                 s += wgt * (a + (normal - n).dot(g)).max(0.0);
                 ws += wgt;
             }
@@ -369,33 +409,33 @@ pub fn predict_faces_with_map(
             0.0
         }
     };
-    // B at the backscatter grid's nodes, along their own rays.
+    // B at the backscatter grid's nodes that some face interpolates from,
+    // along their own rays.
     let bg = &geom.backscatter_grid;
-    let b_nodes: Vec<Option<(f64, f64)>> = bg
+    let b_nodes: Vec<f64> = bg
         .nodes
         .iter()
-        .map(|n| {
-            n.map(|n| {
-                let b = inscattered_radiance(
-                    light,
-                    medium,
-                    map,
-                    geom.origin,
-                    n.dir,
-                    n.range_m,
-                    settings.backscatter,
-                );
-                (b, n.range_m)
-            })
+        .zip(&geom.backscatter_used)
+        .map(|(n, &used)| match n {
+            Some(n) if used => inscattered_radiance(
+                light,
+                medium,
+                map,
+                geom.origin,
+                n.dir,
+                n.range_m,
+                settings.backscatter,
+            ),
+            _ => 0.0,
         })
         .collect();
-    let beta = medium.beta_per_m;
     let rn = model.sensor.read_noise_e;
     let full = model.sensor.full_well_e;
     let rho_bar = model.rho_bar;
     let areas = mesh.areas_m2();
     let r_min = model.quality.r_min_px_per_m2;
     let eta = model.quality.eta;
+    let cone = Cone::of(light);
     geom.faces
         .par_iter()
         .with_min_len(64)
@@ -403,39 +443,29 @@ pub fn predict_faces_with_map(
             let f = fv.face as usize;
             let normal = mesh.normals()[f];
             let first = fv.samples[0];
-            let dir = (first.point - geom.origin) * (1.0 / first.range_m);
-            // B interpolated where the four nodes around the face see the
-            // surface at about its range (B is smooth there), else exact.
-            let mut b = 0.0;
-            let mut smooth = true;
-            for (i, wgt) in bg.around(first.u, first.v) {
-                match b_nodes[i] {
-                    Some((bn, r)) if (r - first.range_m).abs() < 0.03 * first.range_m => {
-                        b += wgt * bn
-                    }
-                    _ => {
-                        smooth = false;
-                        break;
-                    }
-                }
-            }
-            if !smooth {
-                b = inscattered_radiance(
+            let b = match &fv.backscatter_nodes {
+                Some(around) => around
+                    .iter()
+                    .map(|&(i, wgt)| wgt * b_nodes[i as usize])
+                    .sum(),
+                None => inscattered_radiance(
                     light,
                     medium,
                     map,
                     geom.origin,
-                    dir,
+                    fv.first_dir,
                     first.range_m,
                     settings.backscatter,
-                );
-            }
+                ),
+            };
             let (mut sum_var, mut good) = (0.0, 0usize);
             for s in &fv.samples {
-                let lit = light.in_cone(s.point) && map.surface_lit(model.bvh, s.point, normal);
-                let d = direct_irradiance(light, medium, s.point, normal, lit);
-                let a = ambient_at(s.u, s.v, normal);
-                let e = (d + a) * (-beta * s.range_m).exp() / PI;
+                let d = cone
+                    .direct(light, medium, s.point, normal)
+                    .filter(|_| map.surface_lit(model.bvh, s.point, normal))
+                    .unwrap_or(0.0);
+                let a = ambient_at(&s.ambient_nodes, normal);
+                let e = (d + a) * s.attenuation;
                 if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
                     continue;
                 }
@@ -459,6 +489,40 @@ pub fn predict_faces_with_map(
         .collect()
 }
 
+/// The light's cone with its cosine computed once per light.
+#[derive(Debug, Clone, Copy)]
+struct Cone {
+    cos2_half_angle: f64,
+}
+
+impl Cone {
+    fn of(light: &SpotLight) -> Self {
+        Cone {
+            cos2_half_angle: light.cos_half_angle().powi(2),
+        }
+    }
+
+    /// The direct irradiance of [`crate::optics::direct_irradiance`] for a lit point `s`
+    /// with normal `n`, `None` outside the cone (the shadow test is the
+    /// caller's, and is skipped there). Same formula, with the cone's
+    /// cosine computed once.
+    #[inline]
+    fn direct(&self, light: &SpotLight, medium: &Medium, s: Vec3, n: Vec3) -> Option<f64> {
+        let v = light.position - s;
+        let d2 = v.norm2();
+        let along = -v.dot(light.direction);
+        if !(along > 0.0 && along * along >= self.cos2_half_angle * d2) {
+            return None;
+        }
+        let d = d2.sqrt();
+        let cos = n.dot(v) / d;
+        if cos <= 0.0 {
+            return Some(0.0);
+        }
+        Some(light.c0 * cos * (-medium.beta_per_m * d).exp() / d2)
+    }
+}
+
 /// Predicted qualities of one view from scratch (camera side included).
 pub fn predict_view(
     model: &ScanModel,
@@ -477,4 +541,47 @@ pub fn densify(sparse: &[(u32, f64)], faces: usize) -> Vec<f64> {
         q[f as usize] += v;
     }
     q
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optics::direct_irradiance;
+
+    #[test]
+    fn cone_direct_term_is_the_optics_direct_irradiance() {
+        let medium = Medium::new(5.0, 0.6);
+        let light = SpotLight::new(
+            Vec3::new(0.05, -0.02, 0.3),
+            Vec3::new(0.2, 0.1, -1.0),
+            25f64.to_radians(),
+            4000.0,
+        );
+        let cone = Cone::of(&light);
+        let (mut inside, mut outside) = (0, 0);
+        for i in 0..41 {
+            for j in 0..41 {
+                let s = Vec3::new(
+                    -0.4 + 0.02 * i as f64,
+                    -0.4 + 0.02 * j as f64,
+                    0.01 * j as f64,
+                );
+                let n = Vec3::new(0.1 * (i as f64 - 20.0) / 20.0, 0.3, 1.0).normalized();
+                let exact = direct_irradiance(&light, &medium, s, n, true);
+                match cone.direct(&light, &medium, s, n) {
+                    Some(d) => {
+                        assert!(light.in_cone(s));
+                        assert_eq!(d, exact, "at {s:?}");
+                        inside += 1;
+                    }
+                    None => {
+                        assert!(!light.in_cone(s));
+                        assert_eq!(exact, 0.0);
+                        outside += 1;
+                    }
+                }
+            }
+        }
+        assert!(inside > 100 && outside > 100, "{inside} {outside}");
+    }
 }

@@ -26,16 +26,18 @@ pub struct LightMap {
     half_extent: f64,
     size: usize,
     /// Per texel: distance to the first surface along its centre ray,
-    /// metres (infinite where the ray escapes), and the face seen there
-    /// (`u32::MAX`: none). Kept together: one cache line per lookup.
+    /// metres (infinite where the ray escapes), and the index in `planes`
+    /// of the face seen there (`u32::MAX`: none). Kept together: one cache
+    /// line per lookup.
     texels: Vec<(f32, u32)>,
     /// Minimum of `dist_m` over each BLOCK x BLOCK block (and its one-block
     /// neighbourhood): a point nearer to the light than that is lit without
     /// a look at the fine map. Small enough to stay in cache.
     block_min_m: Vec<f32>,
     blocks: usize,
-    /// Per mesh face, its plane as (unit normal, offset) oriented so that
-    /// the light is on the positive side: `n . p - d > 0` for p on the
+    /// Per face the map may see (faces inside its frustum), its plane as
+    /// (unit normal, offset) oriented so that the light is on the positive
+    /// side: `n . p - d > 0` for p on the
     /// light's side.
     planes: Vec<(Vec3, f64)>,
 }
@@ -50,7 +52,24 @@ impl LightMap {
         let frame = Pose::looking(light.position, light.direction, Vec3::Z);
         let half_extent = light.half_angle_rad.tan() * 1.02 + 1e-9;
         let texel = 2.0 * half_extent / size as f64;
-        let tris = raster::project_mesh(mesh, &frame);
+        // only faces that can meet a texel's ray; each keeps the index of
+        // its plane in `planes` in place of its face index
+        let mut tris = raster::project_mesh_in_frustum(mesh, &frame, half_extent);
+        let planes: Vec<(Vec3, f64)> = tris
+            .iter_mut()
+            .enumerate()
+            .map(|(k, t)| {
+                let f = t.face as usize;
+                t.face = k as u32;
+                let n = mesh.normals()[f];
+                let d = n.dot(mesh.triangle(f)[0]);
+                if n.dot(light.position) - d >= 0.0 {
+                    (n, d)
+                } else {
+                    (-n, -d)
+                }
+            })
+            .collect();
         let to_texel = |x: f64| ((x + half_extent) / texel - 0.5).clamp(0.0, size as f64 - 1.0);
         let mut texels = raster::rasterize(
             &tris,
@@ -84,18 +103,6 @@ impl LightMap {
             let y = -half_extent + ((k / size) as f64 + 0.5) * texel;
             t.0 = (t.0 as f64 * (x * x + y * y + 1.0).sqrt()) as f32;
         });
-        let planes: Vec<(Vec3, f64)> = (0..mesh.face_count())
-            .into_par_iter()
-            .map(|f| {
-                let n = mesh.normals()[f];
-                let d = n.dot(mesh.triangle(f)[0]);
-                if n.dot(light.position) - d >= 0.0 {
-                    (n, d)
-                } else {
-                    (-n, -d)
-                }
-            })
-            .collect();
         let blocks = size.div_ceil(BLOCK);
         let raw: Vec<f32> = (0..blocks * blocks)
             .into_par_iter()

@@ -58,42 +58,79 @@ impl Projected {
 pub fn project_mesh(mesh: &Mesh, frame: &Pose) -> Vec<Projected> {
     (0..mesh.face_count())
         .into_par_iter()
-        .flat_map_iter(|f| {
-            let [a, b, c] = mesh.triangle(f).map(|v| frame.to_local(v));
-            let n = (b - a).cross(c - a);
-            let d = n.dot(a);
-            let (parts, count) = clip_near([a, b, c]);
-            parts.into_iter().take(count).filter_map(move |poly| {
-                let p = poly.map(|q| (q.x / q.z, q.y / q.z));
-                let area2 =
-                    (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
-                if !area2.is_finite() || area2 == 0.0 {
-                    return None;
-                }
-                let xs = [p[0].0, p[1].0, p[2].0];
-                let ys = [p[0].1, p[1].1, p[2].1];
-                let bounds = (
-                    xs.iter().cloned().fold(f64::INFINITY, f64::min),
-                    xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-                    ys.iter().cloned().fold(f64::INFINITY, f64::min),
-                    ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-                );
-                // (b - a) x (q - a) for edge a -> b, as a x + b y + c
-                let sign = area2.signum();
-                let edge = |a: (f64, f64), b: (f64, f64)| {
-                    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-                    (-dy * sign, dx * sign, (dy * a.0 - dx * a.1) * sign)
-                };
-                Some(Projected {
-                    edges: [edge(p[1], p[2]), edge(p[2], p[0]), edge(p[0], p[1])],
-                    n,
-                    d,
-                    face: f as u32,
-                    bounds,
-                })
-            })
-        })
+        .flat_map_iter(|f| project_triangle(f, mesh.triangle(f).map(|v| frame.to_local(v))))
         .collect()
+}
+
+/// The projected (clipped) parts of face `f` with local corners `[a, b, c]`.
+fn project_triangle(f: usize, [a, b, c]: [Vec3; 3]) -> impl Iterator<Item = Projected> {
+    let n = (b - a).cross(c - a);
+    let d = n.dot(a);
+    let (parts, count) = clip_near([a, b, c]);
+    parts.into_iter().take(count).filter_map(move |poly| {
+        let p = poly.map(|q| (q.x / q.z, q.y / q.z));
+        let area2 = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
+        if !area2.is_finite() || area2 == 0.0 {
+            return None;
+        }
+        let xs = [p[0].0, p[1].0, p[2].0];
+        let ys = [p[0].1, p[1].1, p[2].1];
+        let bounds = (
+            xs.iter().cloned().fold(f64::INFINITY, f64::min),
+            xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            ys.iter().cloned().fold(f64::INFINITY, f64::min),
+            ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        );
+        // (b - a) x (q - a) for edge a -> b, as a x + b y + c
+        let sign = area2.signum();
+        let edge = |a: (f64, f64), b: (f64, f64)| {
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            (-dy * sign, dx * sign, (dy * a.0 - dx * a.1) * sign)
+        };
+        Some(Projected {
+            edges: [edge(p[1], p[2]), edge(p[2], p[0]), edge(p[0], p[1])],
+            n,
+            d,
+            face: f as u32,
+            bounds,
+        })
+    })
+}
+
+/// [`project_mesh`] restricted to the faces that can meet a ray through
+/// `(x, y, 1)` with `|x|, |y| <= half_extent`: a face whose three corners
+/// lie beyond one side plane of that frustum (or behind the near plane)
+/// is left out before it is clipped and projected. The planes are convex,
+/// so a left-out face has no point inside the frustum; rasterising samples
+/// inside it gives the same result as with [`project_mesh`].
+pub fn project_mesh_in_frustum(mesh: &Mesh, frame: &Pose, half_extent: f64) -> Vec<Projected> {
+    let he = half_extent;
+    let outside = |q: &[Vec3; 3]| {
+        let all = |f: &dyn Fn(&Vec3) -> bool| q.iter().all(f);
+        all(&|v| v.z < NEAR_M)
+            || all(&|v| v.x - he * v.z > 0.0)
+            || all(&|v| -v.x - he * v.z > 0.0)
+            || all(&|v| v.y - he * v.z > 0.0)
+            || all(&|v| -v.y - he * v.z > 0.0)
+    };
+    // chunks of faces into plain vectors: fewer moves of the 144-byte
+    // triangles than a flattening parallel collect
+    const CHUNK: usize = 4096;
+    let n = mesh.face_count();
+    let parts: Vec<Vec<Projected>> = (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let mut out = Vec::new();
+            for f in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                let q = mesh.triangle(f).map(|v| frame.to_local(v));
+                if !outside(&q) {
+                    out.extend(project_triangle(f, q));
+                }
+            }
+            out
+        })
+        .collect();
+    parts.concat()
 }
 
 /// Rasterise `tris` onto a `w` x `h` grid of samples. `coord(i, j)` is the
