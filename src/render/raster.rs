@@ -67,33 +67,41 @@ fn project_triangle(f: usize, [a, b, c]: [Vec3; 3]) -> impl Iterator<Item = Proj
     let n = (b - a).cross(c - a);
     let d = n.dot(a);
     let (parts, count) = clip_near([a, b, c]);
-    parts.into_iter().take(count).filter_map(move |poly| {
-        let p = poly.map(|q| (q.x / q.z, q.y / q.z));
-        let area2 = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
-        if !area2.is_finite() || area2 == 0.0 {
-            return None;
-        }
-        let xs = [p[0].0, p[1].0, p[2].0];
-        let ys = [p[0].1, p[1].1, p[2].1];
-        let bounds = (
-            xs.iter().cloned().fold(f64::INFINITY, f64::min),
-            xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-            ys.iter().cloned().fold(f64::INFINITY, f64::min),
-            ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-        );
-        // (b - a) x (q - a) for edge a -> b, as a x + b y + c
-        let sign = area2.signum();
-        let edge = |a: (f64, f64), b: (f64, f64)| {
-            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-            (-dy * sign, dx * sign, (dy * a.0 - dx * a.1) * sign)
-        };
-        Some(Projected {
-            edges: [edge(p[1], p[2]), edge(p[2], p[0]), edge(p[0], p[1])],
-            n,
-            d,
-            face: f as u32,
-            bounds,
-        })
+    parts
+        .into_iter()
+        .take(count)
+        .filter_map(move |poly| project_part(f, n, d, poly))
+}
+
+/// One clipped part `poly` (in front of the near plane) of face `f`, whose
+/// unclipped plane is `n . q = d`.
+#[inline]
+fn project_part(f: usize, n: Vec3, d: f64, poly: [Vec3; 3]) -> Option<Projected> {
+    let p = poly.map(|q| (q.x / q.z, q.y / q.z));
+    let area2 = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
+    if !area2.is_finite() || area2 == 0.0 {
+        return None;
+    }
+    let xs = [p[0].0, p[1].0, p[2].0];
+    let ys = [p[0].1, p[1].1, p[2].1];
+    let bounds = (
+        xs.iter().cloned().fold(f64::INFINITY, f64::min),
+        xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        ys.iter().cloned().fold(f64::INFINITY, f64::min),
+        ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+    );
+    // (b - a) x (q - a) for edge a -> b, as a x + b y + c
+    let sign = area2.signum();
+    let edge = |a: (f64, f64), b: (f64, f64)| {
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        (-dy * sign, dx * sign, (dy * a.0 - dx * a.1) * sign)
+    };
+    Some(Projected {
+        edges: [edge(p[1], p[2]), edge(p[2], p[0]), edge(p[0], p[1])],
+        n,
+        d,
+        face: f as u32,
+        bounds,
     })
 }
 
@@ -105,26 +113,42 @@ fn project_triangle(f: usize, [a, b, c]: [Vec3; 3]) -> impl Iterator<Item = Proj
 /// inside it gives the same result as with [`project_mesh`].
 pub fn project_mesh_in_frustum(mesh: &Mesh, frame: &Pose, half_extent: f64) -> Vec<Projected> {
     let he = half_extent;
-    let outside = |q: &[Vec3; 3]| {
-        let all = |f: &dyn Fn(&Vec3) -> bool| q.iter().all(f);
-        all(&|v| v.z < NEAR_M)
-            || all(&|v| v.x - he * v.z > 0.0)
-            || all(&|v| -v.x - he * v.z > 0.0)
-            || all(&|v| v.y - he * v.z > 0.0)
-            || all(&|v| -v.y - he * v.z > 0.0)
-    };
+    // each vertex once: local coordinates and the frustum planes it lies
+    // beyond (bits: near, +x, -x, +y, -y)
+    let local: Vec<(Vec3, u8)> = mesh
+        .vertices()
+        .par_iter()
+        .with_min_len(4096)
+        .map(|&v| {
+            let q = frame.to_local(v);
+            let code = (q.z < NEAR_M) as u8
+                | ((q.x - he * q.z > 0.0) as u8) << 1
+                | ((-q.x - he * q.z > 0.0) as u8) << 2
+                | ((q.y - he * q.z > 0.0) as u8) << 3
+                | ((-q.y - he * q.z > 0.0) as u8) << 4;
+            (q, code)
+        })
+        .collect();
     // chunks of faces into plain vectors: fewer moves of the 144-byte
     // triangles than a flattening parallel collect
     const CHUNK: usize = 4096;
-    let n = mesh.face_count();
-    let parts: Vec<Vec<Projected>> = (0..n.div_ceil(CHUNK))
+    let faces = mesh.faces();
+    let parts: Vec<Vec<Projected>> = (0..faces.len().div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let mut out = Vec::new();
-            for f in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                let q = mesh.triangle(f).map(|v| frame.to_local(v));
-                if !outside(&q) {
-                    out.extend(project_triangle(f, q));
+            for f in c * CHUNK..((c + 1) * CHUNK).min(faces.len()) {
+                let [a, b, d] = faces[f].map(|i| local[i as usize]);
+                if a.1 & b.1 & d.1 != 0 {
+                    continue;
+                }
+                if (a.1 | b.1 | d.1) & 1 == 0 {
+                    // wholly in front of the near plane: no clipping
+                    let (p, q, r) = (a.0, b.0, d.0);
+                    let n = (q - p).cross(r - p);
+                    out.extend(project_part(f, n, n.dot(p), [p, q, r]));
+                } else {
+                    out.extend(project_triangle(f, [a.0, b.0, d.0]));
                 }
             }
             out
@@ -236,6 +260,59 @@ pub fn clip_near(t: [Vec3; 3]) -> ([[Vec3; 3]; 2], usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frustum_culled_projection_rasterises_like_the_full_one() {
+        // a bumpy floor seen from a frame tilted so that some faces lie
+        // behind it, some cross its near plane and many are outside the
+        // frustum
+        let mesh = crate::scenes::heightfield(
+            -0.5,
+            -0.4,
+            1.0,
+            0.8,
+            40,
+            32,
+            |x, y| 0.05 * (9.0 * x).sin() * (7.0 * y).cos(),
+            "bumps",
+        );
+        for (pos, aim, he) in [
+            (Vec3::new(0.05, 0.0, 0.3), Vec3::new(0.1, 0.0, -1.0), 0.4),
+            (Vec3::new(-0.2, 0.1, 0.04), Vec3::new(1.0, 0.2, -0.3), 0.7),
+        ] {
+            let frame = Pose::looking(pos, aim, Vec3::Z);
+            let size = 96;
+            let texel = 2.0 * he / size as f64;
+            let run = |tris: &[Projected]| {
+                rasterize(
+                    tris,
+                    size,
+                    size,
+                    |i, j| {
+                        Some((
+                            -he + (i as f64 + 0.5) * texel,
+                            -he + (j as f64 + 0.5) * texel,
+                        ))
+                    },
+                    |_| Some((0, size - 1, 0, size - 1)),
+                    (f64::INFINITY, u32::MAX),
+                    |z, f, _| (z, f),
+                    |d| d.0,
+                )
+            };
+            let all = project_mesh(&mesh, &frame);
+            let culled = project_mesh_in_frustum(&mesh, &frame, he);
+            assert!(
+                culled.len() < all.len() / 2,
+                "{} of {}",
+                culled.len(),
+                all.len()
+            );
+            let (a, b) = (run(&all), run(&culled));
+            assert!(a.iter().filter(|t| t.1 != u32::MAX).count() > size * size / 2);
+            assert_eq!(a, b);
+        }
+    }
 
     #[test]
     fn clipping_keeps_the_part_in_front() {
