@@ -357,7 +357,8 @@ pub fn predict_faces(
     light: &SpotLight,
     settings: &PredictorSettings,
 ) -> Vec<FacePrediction> {
-    let map = LightMap::build(light, &model.surface.mesh, settings.light_map_size);
+    let map = LightMap::build(light, &model.surface.mesh, settings.light_map_size)
+        .with_neighbourhood_bounds();
     predict_faces_with_map(model, geom, light, settings, &map)
 }
 
@@ -377,7 +378,7 @@ pub fn shared_light_map(
     let envelope = SpotLight::new(position, -Vec3::Z, h, 1.0);
     let ratio = h.tan() / light_half_angle_rad.tan().max(1e-6);
     let size = ((settings.light_map_size as f64 * ratio.max(1.0)).ceil() as usize).min(4096);
-    LightMap::build(&envelope, &model.surface.mesh, size)
+    LightMap::build(&envelope, &model.surface.mesh, size).with_neighbourhood_bounds()
 }
 
 /// [`predict_faces`] with a prebuilt light map (see [`shared_light_map`]).

@@ -35,6 +35,11 @@ pub struct LightMap {
     /// a look at the fine map. Small enough to stay in cache.
     block_min_m: Vec<f32>,
     blocks: usize,
+    /// Optional (see [`LightMap::with_neighbourhood_bounds`]): per texel the
+    /// minimum and maximum distance over its 3 x 3 neighbourhood (clamped at
+    /// the border), so that [`LightMap::classify_surface`] reads one entry
+    /// instead of nine.
+    neighbourhood: Option<Vec<(f32, f32)>>,
     /// Per face the map may see (faces inside its frustum), its plane as
     /// (unit normal, offset) oriented so that the light is on the positive
     /// side: `n . p - d > 0` for p on the
@@ -139,8 +144,39 @@ impl LightMap {
             texels,
             block_min_m,
             blocks,
+            neighbourhood: None,
             planes,
         }
+    }
+
+    /// This map with the 3 x 3 neighbourhood bounds of every texel, for
+    /// callers that classify many surface points per map (the view
+    /// predictor). The classification is the same with or without them.
+    pub fn with_neighbourhood_bounds(mut self) -> Self {
+        let n = self.size;
+        // separable: along rows, then along columns (clamped at the border)
+        let mut rows = Vec::with_capacity(n * n);
+        for row in self.texels.chunks_exact(n) {
+            for i in 0..n {
+                let (l, c, r) = (
+                    row[i.saturating_sub(1)].0,
+                    row[i].0,
+                    row[(i + 1).min(n - 1)].0,
+                );
+                rows.push((l.min(c).min(r), l.max(c).max(r)));
+            }
+        }
+        let mut bounds = Vec::with_capacity(n * n);
+        for j in 0..n {
+            let up = &rows[j.saturating_sub(1) * n..][..n];
+            let mid = &rows[j * n..][..n];
+            let down = &rows[(j + 1).min(n - 1) * n..][..n];
+            for ((u, m), d) in up.iter().zip(mid).zip(down) {
+                bounds.push((u.0.min(m.0).min(d.0), u.1.max(m.1).max(d.1)));
+            }
+        }
+        self.neighbourhood = Some(bounds);
+        self
     }
 
     /// Texel coordinates (continuous) of world point `p`, if in front of the
@@ -190,6 +226,22 @@ impl LightMap {
         let tol = (4.0 * texel_angle * tan_i + 2e-4).min(0.05);
         // the 3 x 3 texels around the nearest one hold the bilinear footprint
         let (i0, j0) = ((x + 0.5) as isize, (y + 0.5) as isize);
+        if let Some(bounds) = &self.neighbourhood {
+            // all nine lit iff their minimum is, all nine dark iff their
+            // maximum is
+            let (i, j) = (
+                (i0.clamp(0, self.size as isize - 1)) as usize,
+                (j0.clamp(0, self.size as isize - 1)) as usize,
+            );
+            let (lo, hi) = bounds[j * self.size + i];
+            return if lo as f64 >= d * (1.0 - tol) {
+                Some(true)
+            } else if (hi as f64) < d * (1.0 - 2.0 * tol) - 1e-4 {
+                Some(false)
+            } else {
+                None
+            };
+        }
         let mut lit = 0;
         let mut dark = 0;
         for dj in -1..=1 {
@@ -327,6 +379,21 @@ mod tests {
             ambiguous < n / 10,
             "only edges are ambiguous: {ambiguous}/{n}"
         );
+        // the neighbourhood bounds give the same classification, also at
+        // the map's border and near the occluder's edges
+        let fast = map.clone().with_neighbourhood_bounds();
+        let mut compared = 0;
+        for i in 0..120 {
+            for j in 0..120 {
+                let s = Vec3::new(-0.3 + i as f64 * 0.005, -0.3 + j as f64 * 0.005, 0.0);
+                for n in [Vec3::Z, Vec3::new(0.6, 0.0, 0.8)] {
+                    let a = map.classify_surface(s, n);
+                    assert_eq!(fast.classify_surface(s, n), a, "at {s:?}");
+                    compared += a.is_some() as usize;
+                }
+            }
+        }
+        assert!(compared > 10_000);
         // water below the occluder is dark, beside it lit
         assert!(!map.visible(Vec3::new(0.05, 0.0, 0.05)));
         assert!(map.visible(Vec3::new(-0.1, 0.0, 0.05)));
