@@ -169,7 +169,7 @@ fn path_cube(c: &mut Criterion) {
     let env = TravelEnvelope::unbounded();
     let mut group = c.benchmark_group("plan");
     group.sample_size(10);
-    group.measurement_time(Duration::from_secs(60));
+    group.measurement_time(Duration::from_secs(15));
     group.bench_function("path_cube", |b| {
         b.iter(|| {
             let r = optimise_path(

@@ -7,7 +7,8 @@ use crate::estimate::information_gain;
 use crate::geometry::SpotLight;
 use crate::plan::model::ScanModel;
 use crate::plan::predict::{
-    predict_faces, predict_faces_with_map, shared_light_map, CameraGeometry, PredictorSettings,
+    predict_faces, predict_faces_sharing, shared_light_map, CameraGeometry, FacePrediction,
+    PredictorSettings,
 };
 
 /// The outcome of one greedy decision.
@@ -95,18 +96,30 @@ pub fn choose_light(
                 .fold(f64::INFINITY, f64::min);
             let shared = (members.len() > 1 && reach * 1.01 < SpotLight::MAX_HALF_ANGLE_RAD)
                 .then(|| shared_light_map(model, *pos, reach * 1.01, narrowest, settings));
-            members
-                .par_iter()
-                .map(|&i| {
-                    let l = &candidates[i];
-                    let faces = match &shared {
-                        Some(map) => predict_faces_with_map(model, geom, l, settings, map),
-                        None => predict_faces(model, geom, l, settings),
-                    };
-                    let q: Vec<(u32, f64)> = faces.iter().map(|f| (f.face, f.q)).collect();
-                    (i, sparse_gain(&model.lambda, q_ml, &q))
-                })
-                .collect()
+            let gain = |faces: &[FacePrediction]| {
+                let q: Vec<(u32, f64)> = faces.iter().map(|f| (f.face, f.q)).collect();
+                sparse_gain(&model.lambda, q_ml, &q)
+            };
+            match &shared {
+                // one shadow test per sample for all orientations
+                Some(map) => {
+                    let lights: Vec<SpotLight> = members.iter().map(|&i| candidates[i]).collect();
+                    predict_faces_sharing(model, geom, &lights, settings, map)
+                        .iter()
+                        .zip(members)
+                        .map(|(faces, &i)| (i, gain(faces)))
+                        .collect()
+                }
+                None => members
+                    .par_iter()
+                    .map(|&i| {
+                        (
+                            i,
+                            gain(&predict_faces(model, geom, &candidates[i], settings)),
+                        )
+                    })
+                    .collect(),
+            }
         })
         .collect();
     for (i, g) in per_group.into_iter().flatten() {

@@ -214,6 +214,8 @@ pub struct CameraGeometry {
     backscatter_grid: Grid,
     /// Backscatter-grid nodes some face interpolates from.
     backscatter_used: Vec<bool>,
+    /// Index of each face's first sample in the flat list of all samples.
+    sample_offset: Vec<u32>,
 }
 
 impl CameraGeometry {
@@ -299,12 +301,19 @@ impl CameraGeometry {
                 backscatter_used[i as usize] = true;
             }
         }
+        let mut sample_offset = Vec::with_capacity(faces.len());
+        let mut total = 0u32;
+        for fv in &faces {
+            sample_offset.push(total);
+            total += fv.samples.len() as u32;
+        }
         CameraGeometry {
             origin,
             faces,
             ambient_grid,
             backscatter_grid,
             backscatter_used,
+            sample_offset,
         }
     }
 }
@@ -389,6 +398,70 @@ pub fn predict_faces_with_map(
     settings: &PredictorSettings,
     map: &LightMap,
 ) -> Vec<FacePrediction> {
+    predict_faces_impl(model, geom, light, settings, map, None)
+}
+
+/// [`predict_faces_with_map`] for several lights at one position sharing
+/// `map` (the paper's orientations): the shadow test and the direct term
+/// without its cone depend only on the light's position, so they are
+/// computed once per sample for all of `lights` (for samples inside any of
+/// their cones). The result is that of [`predict_faces_with_map`] for each
+/// light.
+pub fn predict_faces_sharing(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    lights: &[SpotLight],
+    settings: &PredictorSettings,
+    map: &LightMap,
+) -> Vec<Vec<FacePrediction>> {
+    let Some(first) = lights.first() else {
+        return Vec::new();
+    };
+    if lights.iter().any(|l| l.position != first.position) {
+        return lights
+            .par_iter()
+            .map(|l| predict_faces_with_map(model, geom, l, settings, map))
+            .collect();
+    }
+    let mesh = &model.surface.mesh;
+    let cones: Vec<Cone> = lights.iter().map(Cone::of).collect();
+    let cones = &cones;
+    let direct: Vec<f64> = geom
+        .faces
+        .par_iter()
+        .with_min_len(256)
+        .flat_map_iter(|fv| {
+            let normal = mesh.normals()[fv.face as usize];
+            fv.samples.iter().map(move |s| {
+                let inside = lights
+                    .iter()
+                    .zip(cones)
+                    .any(|(l, c)| c.contains(l, s.point));
+                if inside && map.surface_lit(model.bvh, s.point, normal) {
+                    Cone::unconed(first, &model.medium, s.point, normal)
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect();
+    lights
+        .par_iter()
+        .map(|l| predict_faces_impl(model, geom, l, settings, map, Some(&direct)))
+        .collect()
+}
+
+/// The predictor for one light; `direct`: per sample (flat, see
+/// `CameraGeometry::sample_offset`) the lit direct term without its cone
+/// from [`predict_faces_sharing`], else computed here.
+fn predict_faces_impl(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    light: &SpotLight,
+    settings: &PredictorSettings,
+    map: &LightMap,
+    direct: Option<&[f64]>,
+) -> Vec<FacePrediction> {
     let mesh = &model.surface.mesh;
     let medium = &model.medium;
     // A and dA/dn at the grid nodes.
@@ -460,8 +533,9 @@ pub fn predict_faces_with_map(
     let cone = Cone::of(light);
     geom.faces
         .par_iter()
+        .enumerate()
         .with_min_len(64)
-        .filter_map(|fv| {
+        .filter_map(|(fi, fv)| {
             let f = fv.face as usize;
             let normal = mesh.normals()[f];
             let first = fv.samples[0];
@@ -481,11 +555,16 @@ pub fn predict_faces_with_map(
                 ),
             };
             let (mut sum_var, mut good) = (0.0, 0usize);
-            for s in &fv.samples {
-                let d = cone
-                    .direct(light, medium, s.point, normal)
-                    .filter(|_| map.surface_lit(model.bvh, s.point, normal))
-                    .unwrap_or(0.0);
+            for (j, s) in fv.samples.iter().enumerate() {
+                let d = if !cone.contains(light, s.point) {
+                    0.0
+                } else if let Some(direct) = direct {
+                    direct[geom.sample_offset[fi] as usize + j]
+                } else if map.surface_lit(model.bvh, s.point, normal) {
+                    Cone::unconed(light, medium, s.point, normal)
+                } else {
+                    0.0
+                };
                 let a = ambient_at(&s.ambient_nodes, normal);
                 let e = (d + a) * s.attenuation;
                 if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
@@ -524,24 +603,28 @@ impl Cone {
         }
     }
 
-    /// The direct irradiance of [`crate::optics::direct_irradiance`] for a lit point `s`
-    /// with normal `n`, `None` outside the cone (the shadow test is the
-    /// caller's, and is skipped there). Same formula, with the cone's
-    /// cosine computed once.
+    /// Whether `s` lies inside the light's cone (as
+    /// [`SpotLight::in_cone`], with the cosine computed once).
     #[inline]
-    fn direct(&self, light: &SpotLight, medium: &Medium, s: Vec3, n: Vec3) -> Option<f64> {
+    fn contains(&self, light: &SpotLight, s: Vec3) -> bool {
+        let v = s - light.position;
+        let along = v.dot(light.direction);
+        along > 0.0 && along * along >= self.cos2_half_angle * v.norm2()
+    }
+
+    /// The direct irradiance of [`crate::optics::direct_irradiance`] at a
+    /// lit point `s` with normal `n` inside the cone, without the cone
+    /// test (the same formula).
+    #[inline]
+    fn unconed(light: &SpotLight, medium: &Medium, s: Vec3, n: Vec3) -> f64 {
         let v = light.position - s;
         let d2 = v.norm2();
-        let along = -v.dot(light.direction);
-        if !(along > 0.0 && along * along >= self.cos2_half_angle * d2) {
-            return None;
-        }
         let d = d2.sqrt();
         let cos = n.dot(v) / d;
         if cos <= 0.0 {
-            return Some(0.0);
+            return 0.0;
         }
-        Some(light.c0 * cos * (-medium.beta_per_m * d).exp() / d2)
+        light.c0 * cos * (-medium.beta_per_m * d).exp() / d2
     }
 }
 
@@ -571,6 +654,70 @@ mod tests {
     use crate::optics::direct_irradiance;
 
     #[test]
+    fn lights_sharing_a_position_predict_as_each_alone() {
+        use crate::estimate::QualityParams;
+        use crate::geometry::{Bvh, Intrinsics, Surface};
+        use crate::optics::Sensor;
+        // a floor with a steep bump that shadows part of the view
+        let mesh = crate::scenes::heightfield(
+            -0.3,
+            -0.3,
+            0.6,
+            0.6,
+            60,
+            60,
+            |x, y| 0.15 * (-(x * x + y * y) / (2.0 * 0.02f64.powi(2))).exp(),
+            "bump",
+        );
+        let surface = Surface::new(mesh, crate::geometry::Albedo::Uniform(0.5));
+        let bvh = Bvh::new(&surface.mesh);
+        let k = Intrinsics::from_hfov(80, 60, 60f64.to_radians());
+        let model = ScanModel::new(
+            &surface,
+            &bvh,
+            Medium::new(5.0, 0.6),
+            Sensor::default(),
+            k,
+            0.5,
+            QualityParams::new(1e4),
+        );
+        let c = Vec3::new(0.0, 0.0, 0.3);
+        let s = PredictorSettings::default();
+        let cam = View {
+            camera_position_m: c,
+            camera_forward: -Vec3::Z,
+            light: SpotLight::new(c, -Vec3::Z, 0.5, 1.0),
+        }
+        .camera(k);
+        let geom = CameraGeometry::compute(&model, &cam, &s);
+        let p = c + Vec3::new(0.12, 0.0, 0.0);
+        let lights: Vec<SpotLight> = crate::plan::candidates::paper_orientations()
+            .into_iter()
+            .map(|d| SpotLight::new(p, d, 30f64.to_radians(), 20_000.0))
+            .collect();
+        let map = shared_light_map(&model, p, 55f64.to_radians(), 30f64.to_radians(), &s);
+        let shared = predict_faces_sharing(&model, &geom, &lights, &s, &map);
+        assert_eq!(shared.len(), lights.len());
+        for (l, faces) in lights.iter().zip(&shared) {
+            let alone = predict_faces_with_map(&model, &geom, l, &s, &map);
+            assert!(alone.len() > 500, "{} faces", alone.len());
+            assert_eq!(faces, &alone);
+        }
+        // the bump shadows samples that face the nadir light inside its cone
+        let nadir = lights[0];
+        let dark = geom
+            .faces
+            .iter()
+            .flat_map(|f| f.samples.iter().map(move |x| (f.face, x.point)))
+            .filter(|&(f, x)| {
+                let n = model.surface.mesh.normals()[f as usize];
+                nadir.in_cone(x) && n.dot(p - x) > 0.0 && !map.surface_lit(&bvh, x, n)
+            })
+            .count();
+        assert!(dark > 10, "{dark} shadowed samples");
+    }
+
+    #[test]
     fn cone_direct_term_is_the_optics_direct_irradiance() {
         let medium = Medium::new(5.0, 0.6);
         let light = SpotLight::new(
@@ -590,17 +737,13 @@ mod tests {
                 );
                 let n = Vec3::new(0.1 * (i as f64 - 20.0) / 20.0, 0.3, 1.0).normalized();
                 let exact = direct_irradiance(&light, &medium, s, n, true);
-                match cone.direct(&light, &medium, s, n) {
-                    Some(d) => {
-                        assert!(light.in_cone(s));
-                        assert_eq!(d, exact, "at {s:?}");
-                        inside += 1;
-                    }
-                    None => {
-                        assert!(!light.in_cone(s));
-                        assert_eq!(exact, 0.0);
-                        outside += 1;
-                    }
+                assert_eq!(cone.contains(&light, s), light.in_cone(s));
+                if light.in_cone(s) {
+                    assert_eq!(Cone::unconed(&light, &medium, s, n), exact, "at {s:?}");
+                    inside += 1;
+                } else {
+                    assert_eq!(exact, 0.0);
+                    outside += 1;
                 }
             }
         }
