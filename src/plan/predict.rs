@@ -59,25 +59,32 @@ pub struct PredictorSettings {
 impl Default for PredictorSettings {
     fn default() -> Self {
         // Chosen for speed at the accuracy of the 9 x 7 ambient grid (its
-        // interpolation is the predictor's largest error, about 1% of the
-        // gain on hills against a 17 x 13 grid): against 8 x 6 directions,
-        // 3 occlusion probes, a 21 x 16 backscatter grid and a 256-texel
-        // map, these change the candidates' gains by at most 0.07% (tank)
-        // and 0.31% (hills, 288 candidates), with the same choice.
+        // interpolation is about 1% of the gain on hills against a 17 x 13
+        // grid). Against the earlier 8 x 6 ambient directions, 3 occlusion
+        // probes, 6 (ambient) and 5 (backscatter) shadow probes per line, a
+        // 21 x 16 backscatter grid and a 256-texel map, these change the
+        // 288 or 40 candidates' gains by at most 0.08% (tank), 0.28%
+        // (hills) and 1.1% (cube, where the 8 x 6 directions themselves are
+        // 2.8% from 16 x 12), with the same choice. Fewer polar nodes (4)
+        // would cost 5% on the cube.
         PredictorSettings {
             ambient_grid: (9, 7),
             backscatter_grid: (41, 31),
             ambient: AmbientQuadrature {
                 n_phi: 6,
-                n_delta: 4,
-                line: LineQuadrature::AMBIENT,
+                n_delta: 6,
+                line: LineQuadrature {
+                    nodes: 4,
+                    shadow_probes: 3,
+                    bisection_steps: 6,
+                },
                 occlusion_probes: 2,
                 occlusion_bisection: 6,
                 refine_at_silhouettes: false,
             },
             backscatter: LineQuadrature {
                 nodes: 6,
-                shadow_probes: 5,
+                shadow_probes: 3,
                 bisection_steps: 6,
             },
             light_map_size: 128,
