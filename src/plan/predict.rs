@@ -325,21 +325,6 @@ impl CameraGeometry {
     }
 }
 
-impl CameraGeometry {
-    /// Faces whose backscatter is integrated along their own ray (the
-    /// range varies too much between the grid nodes around them), and
-    /// backscatter-grid nodes that some face interpolates from.
-    pub fn backscatter_work(&self) -> (usize, usize) {
-        let exact = self
-            .faces
-            .iter()
-            .filter(|f| f.backscatter_nodes.is_none())
-            .count();
-        let nodes = self.backscatter_used.iter().filter(|&&u| u).count();
-        (exact, nodes)
-    }
-}
-
 /// What the predictor expects of one face.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FacePrediction {

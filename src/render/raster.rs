@@ -133,12 +133,14 @@ pub fn project_mesh_in_frustum(mesh: &Mesh, frame: &Pose, half_extent: f64) -> V
     // triangles than a flattening parallel collect
     const CHUNK: usize = 4096;
     let faces = mesh.faces();
-    let parts: Vec<Vec<Projected>> = (0..faces.len().div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
+    let parts: Vec<Vec<Projected>> = faces
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
             let mut out = Vec::new();
-            for f in c * CHUNK..((c + 1) * CHUNK).min(faces.len()) {
-                let [a, b, d] = faces[f].map(|i| local[i as usize]);
+            for (k, face) in chunk.iter().enumerate() {
+                let f = c * CHUNK + k;
+                let [a, b, d] = face.map(|i| local[i as usize]);
                 if a.1 & b.1 & d.1 != 0 {
                     continue;
                 }
