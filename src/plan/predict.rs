@@ -35,8 +35,8 @@ use crate::estimate::patch_variance;
 use crate::geometry::{Camera, Ray, SpotLight};
 use crate::math::Vec3;
 use crate::optics::{
-    ambient_irradiance_and_gradient, direct_irradiance, inscattered_radiance, AmbientQuadrature,
-    LineQuadrature,
+    ambient_irradiance_and_gradient, inscattered_radiance, AmbientQuadrature, LineQuadrature,
+    Medium,
 };
 use crate::plan::model::{ScanModel, View};
 use crate::render::LightMap;
@@ -58,23 +58,36 @@ pub struct PredictorSettings {
 
 impl Default for PredictorSettings {
     fn default() -> Self {
+        // Chosen for speed at the accuracy of the 9 x 7 ambient grid (its
+        // interpolation is about 1% of the gain on hills against a 17 x 13
+        // grid). Against the earlier 8 x 6 ambient directions, 3 occlusion
+        // probes, 6 (ambient) and 5 (backscatter) shadow probes per line, a
+        // 21 x 16 backscatter grid and a 256-texel map, these change the
+        // 288 or 40 candidates' gains by at most 0.08% (tank), 0.28%
+        // (hills) and 1.1% (cube, where the 8 x 6 directions themselves are
+        // 2.8% from 16 x 12), with the same choice. Fewer polar nodes (4)
+        // would cost 5% on the cube.
         PredictorSettings {
             ambient_grid: (9, 7),
-            backscatter_grid: (21, 16),
+            backscatter_grid: (41, 31),
             ambient: AmbientQuadrature {
-                n_phi: 8,
+                n_phi: 6,
                 n_delta: 6,
-                line: LineQuadrature::AMBIENT,
-                occlusion_probes: 3,
+                line: LineQuadrature {
+                    nodes: 4,
+                    shadow_probes: 3,
+                    bisection_steps: 6,
+                },
+                occlusion_probes: 2,
                 occlusion_bisection: 6,
                 refine_at_silhouettes: false,
             },
             backscatter: LineQuadrature {
                 nodes: 6,
-                shadow_probes: 5,
+                shadow_probes: 3,
                 bisection_steps: 6,
             },
-            light_map_size: 256,
+            light_map_size: 128,
         }
     }
 }
@@ -93,8 +106,11 @@ const BARY: [[f64; 3]; SAMPLES] = [
 struct Sample {
     point: Vec3,
     range_m: f64,
-    u: f64,
-    v: f64,
+    /// `exp(-beta range) / pi`: the camera side's factor of E.
+    attenuation: f64,
+    /// The four ambient-grid nodes around the sample's pixel and their
+    /// bilinear weights.
+    ambient_nodes: [(u32, f64); 4],
 }
 
 /// One face as the camera sees it.
@@ -104,6 +120,13 @@ pub struct FaceView {
     pub face: u32,
     /// Projected area, pixels (whole triangle).
     pub area_px: f64,
+    /// Unit camera ray to the first seen sample.
+    first_dir: Vec3,
+    /// The backscatter-grid nodes around the first seen sample with their
+    /// bilinear weights, if all four see the surface at about the sample's
+    /// range (B is smooth there and is interpolated); `None`: B is
+    /// integrated along the face's own ray.
+    backscatter_nodes: Option<[(u32, f64); 4]>,
     samples: Vec<Sample>,
 }
 
@@ -186,6 +209,8 @@ impl Grid {
 }
 
 /// The camera side of a view: what each face looks like from the camera.
+/// Everything here depends on the camera pose only, so one greedy decision
+/// computes it once for all its candidate lights.
 #[derive(Debug, Clone)]
 pub struct CameraGeometry {
     /// Camera centre, world metres.
@@ -194,6 +219,10 @@ pub struct CameraGeometry {
     pub faces: Vec<FaceView>,
     ambient_grid: Grid,
     backscatter_grid: Grid,
+    /// Backscatter-grid nodes some face interpolates from.
+    backscatter_used: Vec<bool>,
+    /// Index of each face's first sample in the flat list of all samples.
+    sample_offset: Vec<u32>,
 }
 
 impl CameraGeometry {
@@ -204,6 +233,9 @@ impl CameraGeometry {
         let origin = camera.position();
         let k = &camera.intrinsics;
         let (w, h) = (k.width as f64, k.height as f64);
+        let beta = model.medium.beta_per_m;
+        let ambient_grid = Grid::cast(model, camera, settings.ambient_grid);
+        let backscatter_grid = Grid::cast(model, camera, settings.backscatter_grid);
         let faces: Vec<FaceView> = (0..mesh.face_count())
             .into_par_iter()
             .with_min_len(256)
@@ -240,25 +272,55 @@ impl CameraGeometry {
                     if bvh.occluded(&Ray::new(origin, d / r), r * (1.0 - 1e-6) - 1e-7) {
                         continue;
                     }
-                    samples.push(Sample {
-                        point: p,
-                        range_m: r,
-                        u,
-                        v,
-                    });
+                    samples.push((
+                        Sample {
+                            point: p,
+                            range_m: r,
+                            attenuation: (-beta * r).exp() / PI,
+                            ambient_nodes: ambient_grid
+                                .around(u, v)
+                                .map(|(i, wgt)| (i as u32, wgt)),
+                        },
+                        (u, v),
+                    ));
                 }
-                (!samples.is_empty()).then_some(FaceView {
+                let (first, (u0, v0)) = *samples.first()?;
+                // B interpolated where the four nodes around the face see
+                // the surface at about its range (B is smooth there), else
+                // integrated along the face's ray.
+                let around = backscatter_grid.around(u0, v0);
+                let smooth = around.iter().all(|&(i, _)| {
+                    backscatter_grid.nodes[i]
+                        .is_some_and(|n| (n.range_m - first.range_m).abs() < 0.03 * first.range_m)
+                });
+                Some(FaceView {
                     face: f as u32,
                     area_px,
-                    samples,
+                    first_dir: (first.point - origin) * (1.0 / first.range_m),
+                    backscatter_nodes: smooth.then(|| around.map(|(i, wgt)| (i as u32, wgt))),
+                    samples: samples.into_iter().map(|s| s.0).collect(),
                 })
             })
             .collect();
+        let mut backscatter_used = vec![false; backscatter_grid.nodes.len()];
+        for fv in &faces {
+            for &(i, _) in fv.backscatter_nodes.iter().flatten() {
+                backscatter_used[i as usize] = true;
+            }
+        }
+        let mut sample_offset = Vec::with_capacity(faces.len());
+        let mut total = 0u32;
+        for fv in &faces {
+            sample_offset.push(total);
+            total += fv.samples.len() as u32;
+        }
         CameraGeometry {
             origin,
             faces,
-            ambient_grid: Grid::cast(model, camera, settings.ambient_grid),
-            backscatter_grid: Grid::cast(model, camera, settings.backscatter_grid),
+            ambient_grid,
+            backscatter_grid,
+            backscatter_used,
+            sample_offset,
         }
     }
 }
@@ -296,7 +358,8 @@ pub fn predict_faces(
     light: &SpotLight,
     settings: &PredictorSettings,
 ) -> Vec<FacePrediction> {
-    let map = LightMap::build(light, &model.surface.mesh, settings.light_map_size);
+    let map = LightMap::build(light, &model.surface.mesh, settings.light_map_size)
+        .with_neighbourhood_bounds();
     predict_faces_with_map(model, geom, light, settings, &map)
 }
 
@@ -316,7 +379,7 @@ pub fn shared_light_map(
     let envelope = SpotLight::new(position, -Vec3::Z, h, 1.0);
     let ratio = h.tan() / light_half_angle_rad.tan().max(1e-6);
     let size = ((settings.light_map_size as f64 * ratio.max(1.0)).ceil() as usize).min(4096);
-    LightMap::build(&envelope, &model.surface.mesh, size)
+    LightMap::build(&envelope, &model.surface.mesh, size).with_neighbourhood_bounds()
 }
 
 /// [`predict_faces`] with a prebuilt light map (see [`shared_light_map`]).
@@ -326,6 +389,70 @@ pub fn predict_faces_with_map(
     light: &SpotLight,
     settings: &PredictorSettings,
     map: &LightMap,
+) -> Vec<FacePrediction> {
+    predict_faces_impl(model, geom, light, settings, map, None)
+}
+
+/// [`predict_faces_with_map`] for several lights at one position sharing
+/// `map` (the paper's orientations): the shadow test and the direct term
+/// without its cone depend only on the light's position, so they are
+/// computed once per sample for all of `lights` (for samples inside any of
+/// their cones). The result is that of [`predict_faces_with_map`] for each
+/// light.
+pub fn predict_faces_sharing(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    lights: &[SpotLight],
+    settings: &PredictorSettings,
+    map: &LightMap,
+) -> Vec<Vec<FacePrediction>> {
+    let Some(first) = lights.first() else {
+        return Vec::new();
+    };
+    if lights.iter().any(|l| l.position != first.position) {
+        return lights
+            .par_iter()
+            .map(|l| predict_faces_with_map(model, geom, l, settings, map))
+            .collect();
+    }
+    let mesh = &model.surface.mesh;
+    let cones: Vec<Cone> = lights.iter().map(Cone::of).collect();
+    let cones = &cones;
+    let direct: Vec<f64> = geom
+        .faces
+        .par_iter()
+        .with_min_len(256)
+        .flat_map_iter(|fv| {
+            let normal = mesh.normals()[fv.face as usize];
+            fv.samples.iter().map(move |s| {
+                let inside = lights
+                    .iter()
+                    .zip(cones)
+                    .any(|(l, c)| c.contains(l, s.point));
+                if inside && map.surface_lit(model.bvh, s.point, normal) {
+                    Cone::unconed(first, &model.medium, s.point, normal)
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect();
+    lights
+        .par_iter()
+        .map(|l| predict_faces_impl(model, geom, l, settings, map, Some(&direct)))
+        .collect()
+}
+
+/// The predictor for one light; `direct`: per sample (flat, see
+/// `CameraGeometry::sample_offset`) the lit direct term without its cone
+/// from [`predict_faces_sharing`], else computed here.
+fn predict_faces_impl(
+    model: &ScanModel,
+    geom: &CameraGeometry,
+    light: &SpotLight,
+    settings: &PredictorSettings,
+    map: &LightMap,
+    direct: Option<&[f64]>,
 ) -> Vec<FacePrediction> {
     let mesh = &model.surface.mesh;
     let medium = &model.medium;
@@ -350,10 +477,10 @@ pub fn predict_faces_with_map(
         })
         .collect();
     let any: Vec<&(f64, Vec3, Vec3)> = nodes.iter().flatten().collect();
-    let ambient_at = |u: f64, v: f64, normal: Vec3| -> f64 {
+    let ambient_at = |around: &[(u32, f64); 4], normal: Vec3| -> f64 {
         let (mut s, mut ws) = (0.0, 0.0);
-        for (i, wgt) in ag.around(u, v) {
-            if let Some((a, g, n)) = nodes[i] {
+        for &(i, wgt) in around {
+            if let Some((a, g, n)) = nodes[i as usize] {
                 s += wgt * (a + (normal - n).dot(g)).max(0.0);
                 ws += wgt;
             }
@@ -369,73 +496,69 @@ pub fn predict_faces_with_map(
             0.0
         }
     };
-    // B at the backscatter grid's nodes, along their own rays.
+    // B at the backscatter grid's nodes that some face interpolates from,
+    // along their own rays.
     let bg = &geom.backscatter_grid;
-    let b_nodes: Vec<Option<(f64, f64)>> = bg
+    let b_nodes: Vec<f64> = bg
         .nodes
         .iter()
-        .map(|n| {
-            n.map(|n| {
-                let b = inscattered_radiance(
-                    light,
-                    medium,
-                    map,
-                    geom.origin,
-                    n.dir,
-                    n.range_m,
-                    settings.backscatter,
-                );
-                (b, n.range_m)
-            })
+        .zip(&geom.backscatter_used)
+        .map(|(n, &used)| match n {
+            Some(n) if used => inscattered_radiance(
+                light,
+                medium,
+                map,
+                geom.origin,
+                n.dir,
+                n.range_m,
+                settings.backscatter,
+            ),
+            _ => 0.0,
         })
         .collect();
-    let beta = medium.beta_per_m;
     let rn = model.sensor.read_noise_e;
     let full = model.sensor.full_well_e;
     let rho_bar = model.rho_bar;
     let areas = mesh.areas_m2();
     let r_min = model.quality.r_min_px_per_m2;
     let eta = model.quality.eta;
+    let cone = Cone::of(light);
     geom.faces
         .par_iter()
+        .enumerate()
         .with_min_len(64)
-        .filter_map(|fv| {
+        .filter_map(|(fi, fv)| {
             let f = fv.face as usize;
             let normal = mesh.normals()[f];
             let first = fv.samples[0];
-            let dir = (first.point - geom.origin) * (1.0 / first.range_m);
-            // B interpolated where the four nodes around the face see the
-            // surface at about its range (B is smooth there), else exact.
-            let mut b = 0.0;
-            let mut smooth = true;
-            for (i, wgt) in bg.around(first.u, first.v) {
-                match b_nodes[i] {
-                    Some((bn, r)) if (r - first.range_m).abs() < 0.03 * first.range_m => {
-                        b += wgt * bn
-                    }
-                    _ => {
-                        smooth = false;
-                        break;
-                    }
-                }
-            }
-            if !smooth {
-                b = inscattered_radiance(
+            let b = match &fv.backscatter_nodes {
+                Some(around) => around
+                    .iter()
+                    .map(|&(i, wgt)| wgt * b_nodes[i as usize])
+                    .sum(),
+                None => inscattered_radiance(
                     light,
                     medium,
                     map,
                     geom.origin,
-                    dir,
+                    fv.first_dir,
                     first.range_m,
                     settings.backscatter,
-                );
-            }
+                ),
+            };
             let (mut sum_var, mut good) = (0.0, 0usize);
-            for s in &fv.samples {
-                let lit = light.in_cone(s.point) && map.surface_lit(model.bvh, s.point, normal);
-                let d = direct_irradiance(light, medium, s.point, normal, lit);
-                let a = ambient_at(s.u, s.v, normal);
-                let e = (d + a) * (-beta * s.range_m).exp() / PI;
+            for (j, s) in fv.samples.iter().enumerate() {
+                let d = if !cone.contains(light, s.point) {
+                    0.0
+                } else if let Some(direct) = direct {
+                    direct[geom.sample_offset[fi] as usize + j]
+                } else if map.surface_lit(model.bvh, s.point, normal) {
+                    Cone::unconed(light, medium, s.point, normal)
+                } else {
+                    0.0
+                };
+                let a = ambient_at(&s.ambient_nodes, normal);
+                let e = (d + a) * s.attenuation;
                 if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
                     continue;
                 }
@@ -459,6 +582,44 @@ pub fn predict_faces_with_map(
         .collect()
 }
 
+/// The light's cone with its cosine computed once per light.
+#[derive(Debug, Clone, Copy)]
+struct Cone {
+    cos2_half_angle: f64,
+}
+
+impl Cone {
+    fn of(light: &SpotLight) -> Self {
+        Cone {
+            cos2_half_angle: light.cos_half_angle().powi(2),
+        }
+    }
+
+    /// Whether `s` lies inside the light's cone (as
+    /// [`SpotLight::in_cone`], with the cosine computed once).
+    #[inline]
+    fn contains(&self, light: &SpotLight, s: Vec3) -> bool {
+        let v = s - light.position;
+        let along = v.dot(light.direction);
+        along > 0.0 && along * along >= self.cos2_half_angle * v.norm2()
+    }
+
+    /// The direct irradiance of [`crate::optics::direct_irradiance`] at a
+    /// lit point `s` with normal `n` inside the cone, without the cone
+    /// test (the same formula).
+    #[inline]
+    fn unconed(light: &SpotLight, medium: &Medium, s: Vec3, n: Vec3) -> f64 {
+        let v = light.position - s;
+        let d2 = v.norm2();
+        let d = d2.sqrt();
+        let cos = n.dot(v) / d;
+        if cos <= 0.0 {
+            return 0.0;
+        }
+        light.c0 * cos * (-medium.beta_per_m * d).exp() / d2
+    }
+}
+
 /// Predicted qualities of one view from scratch (camera side included).
 pub fn predict_view(
     model: &ScanModel,
@@ -477,4 +638,107 @@ pub fn densify(sparse: &[(u32, f64)], faces: usize) -> Vec<f64> {
         q[f as usize] += v;
     }
     q
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optics::direct_irradiance;
+
+    #[test]
+    fn lights_sharing_a_position_predict_as_each_alone() {
+        use crate::estimate::QualityParams;
+        use crate::geometry::{Bvh, Intrinsics, Surface};
+        use crate::optics::Sensor;
+        // a floor with a steep bump that shadows part of the view
+        let mesh = crate::scenes::heightfield(
+            -0.3,
+            -0.3,
+            0.6,
+            0.6,
+            60,
+            60,
+            |x, y| 0.15 * (-(x * x + y * y) / (2.0 * 0.02f64.powi(2))).exp(),
+            "bump",
+        );
+        let surface = Surface::new(mesh, crate::geometry::Albedo::Uniform(0.5));
+        let bvh = Bvh::new(&surface.mesh);
+        let k = Intrinsics::from_hfov(80, 60, 60f64.to_radians());
+        let model = ScanModel::new(
+            &surface,
+            &bvh,
+            Medium::new(5.0, 0.6),
+            Sensor::default(),
+            k,
+            0.5,
+            QualityParams::new(1e4),
+        );
+        let c = Vec3::new(0.0, 0.0, 0.3);
+        let s = PredictorSettings::default();
+        let cam = View {
+            camera_position_m: c,
+            camera_forward: -Vec3::Z,
+            light: SpotLight::new(c, -Vec3::Z, 0.5, 1.0),
+        }
+        .camera(k);
+        let geom = CameraGeometry::compute(&model, &cam, &s);
+        let p = c + Vec3::new(0.12, 0.0, 0.0);
+        let lights: Vec<SpotLight> = crate::plan::candidates::paper_orientations()
+            .into_iter()
+            .map(|d| SpotLight::new(p, d, 30f64.to_radians(), 20_000.0))
+            .collect();
+        let map = shared_light_map(&model, p, 55f64.to_radians(), 30f64.to_radians(), &s);
+        let shared = predict_faces_sharing(&model, &geom, &lights, &s, &map);
+        assert_eq!(shared.len(), lights.len());
+        for (l, faces) in lights.iter().zip(&shared) {
+            let alone = predict_faces_with_map(&model, &geom, l, &s, &map);
+            assert!(alone.len() > 500, "{} faces", alone.len());
+            assert_eq!(faces, &alone);
+        }
+        // the bump shadows samples that face the nadir light inside its cone
+        let nadir = lights[0];
+        let dark = geom
+            .faces
+            .iter()
+            .flat_map(|f| f.samples.iter().map(move |x| (f.face, x.point)))
+            .filter(|&(f, x)| {
+                let n = model.surface.mesh.normals()[f as usize];
+                nadir.in_cone(x) && n.dot(p - x) > 0.0 && !map.surface_lit(&bvh, x, n)
+            })
+            .count();
+        assert!(dark > 10, "{dark} shadowed samples");
+    }
+
+    #[test]
+    fn cone_direct_term_is_the_optics_direct_irradiance() {
+        let medium = Medium::new(5.0, 0.6);
+        let light = SpotLight::new(
+            Vec3::new(0.05, -0.02, 0.3),
+            Vec3::new(0.2, 0.1, -1.0),
+            25f64.to_radians(),
+            4000.0,
+        );
+        let cone = Cone::of(&light);
+        let (mut inside, mut outside) = (0, 0);
+        for i in 0..41 {
+            for j in 0..41 {
+                let s = Vec3::new(
+                    -0.2 + 0.01 * i as f64,
+                    -0.2 + 0.01 * j as f64,
+                    0.002 * j as f64,
+                );
+                let n = Vec3::new(0.1 * (i as f64 - 20.0) / 20.0, 0.3, 1.0).normalized();
+                let exact = direct_irradiance(&light, &medium, s, n, true);
+                assert_eq!(cone.contains(&light, s), light.in_cone(s));
+                if light.in_cone(s) {
+                    assert_eq!(Cone::unconed(&light, &medium, s, n), exact, "at {s:?}");
+                    inside += 1;
+                } else {
+                    assert_eq!(exact, 0.0);
+                    outside += 1;
+                }
+            }
+        }
+        assert!(inside > 100 && outside > 100, "{inside} {outside}");
+    }
 }

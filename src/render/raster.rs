@@ -64,47 +64,111 @@ pub fn project_mesh(
 ) -> Vec<Projected> {
     (0..mesh.face_count())
         .into_par_iter()
-        .flat_map_iter(|f| {
-            let [a, b, c] = mesh.triangle(f).map(|v| frame.to_local(v));
-            let n = (b - a).cross(c - a);
-            let d = n.dot(a);
-            let (parts, count) = clip_near([a, b, c]);
-            parts.into_iter().take(count).filter_map(move |poly| {
-                let p = poly.map(|q| (q.x / q.z, q.y / q.z));
-                let area2 =
-                    (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
-                if !area2.is_finite() || area2 == 0.0 {
-                    return None;
-                }
-                let xs = [p[0].0, p[1].0, p[2].0];
-                let ys = [p[0].1, p[1].1, p[2].1];
-                let bounds = (
-                    xs.iter().cloned().fold(f64::INFINITY, f64::min),
-                    xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-                    ys.iter().cloned().fold(f64::INFINITY, f64::min),
-                    ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-                );
-                if let Some((x0, x1, y0, y1)) = keep {
-                    if bounds.1 < x0 || bounds.0 > x1 || bounds.3 < y0 || bounds.2 > y1 {
-                        return None;
-                    }
-                }
-                // (b - a) x (q - a) for edge a -> b, as a x + b y + c
-                let sign = area2.signum();
-                let edge = |a: (f64, f64), b: (f64, f64)| {
-                    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-                    (-dy * sign, dx * sign, (dy * a.0 - dx * a.1) * sign)
-                };
-                Some(Projected {
-                    edges: [edge(p[1], p[2]), edge(p[2], p[0]), edge(p[0], p[1])],
-                    n,
-                    d,
-                    face: f as u32,
-                    bounds,
-                })
+        .flat_map_iter(|f| project_triangle(f, mesh.triangle(f).map(|v| frame.to_local(v))))
+        .filter(|t| {
+            keep.is_none_or(|(x0, x1, y0, y1)| {
+                let (a0, a1, b0, b1) = t.bounds;
+                !(a1 < x0 || a0 > x1 || b1 < y0 || b0 > y1)
             })
         })
         .collect()
+}
+
+/// The projected (clipped) parts of face `f` with local corners `[a, b, c]`.
+fn project_triangle(f: usize, [a, b, c]: [Vec3; 3]) -> impl Iterator<Item = Projected> {
+    let n = (b - a).cross(c - a);
+    let d = n.dot(a);
+    let (parts, count) = clip_near([a, b, c]);
+    parts
+        .into_iter()
+        .take(count)
+        .filter_map(move |poly| project_part(f, n, d, poly))
+}
+
+/// One clipped part `poly` (in front of the near plane) of face `f`, whose
+/// unclipped plane is `n . q = d`.
+#[inline]
+fn project_part(f: usize, n: Vec3, d: f64, poly: [Vec3; 3]) -> Option<Projected> {
+    let p = poly.map(|q| (q.x / q.z, q.y / q.z));
+    let area2 = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
+    if !area2.is_finite() || area2 == 0.0 {
+        return None;
+    }
+    let xs = [p[0].0, p[1].0, p[2].0];
+    let ys = [p[0].1, p[1].1, p[2].1];
+    let bounds = (
+        xs.iter().cloned().fold(f64::INFINITY, f64::min),
+        xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        ys.iter().cloned().fold(f64::INFINITY, f64::min),
+        ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+    );
+    // (b - a) x (q - a) for edge a -> b, as a x + b y + c
+    let sign = area2.signum();
+    let edge = |a: (f64, f64), b: (f64, f64)| {
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        (-dy * sign, dx * sign, (dy * a.0 - dx * a.1) * sign)
+    };
+    Some(Projected {
+        edges: [edge(p[1], p[2]), edge(p[2], p[0]), edge(p[0], p[1])],
+        n,
+        d,
+        face: f as u32,
+        bounds,
+    })
+}
+
+/// [`project_mesh`] restricted to the faces that can meet a ray through
+/// `(x, y, 1)` with `|x|, |y| <= half_extent`: a face whose three corners
+/// lie beyond one side plane of that frustum (or behind the near plane)
+/// is left out before it is clipped and projected. The planes are convex,
+/// so a left-out face has no point inside the frustum; rasterising samples
+/// inside it gives the same result as with [`project_mesh`].
+pub fn project_mesh_in_frustum(mesh: &Mesh, frame: &Pose, half_extent: f64) -> Vec<Projected> {
+    let he = half_extent;
+    // each vertex once: local coordinates and the frustum planes it lies
+    // beyond (bits: near, +x, -x, +y, -y)
+    let local: Vec<(Vec3, u8)> = mesh
+        .vertices()
+        .par_iter()
+        .with_min_len(4096)
+        .map(|&v| {
+            let q = frame.to_local(v);
+            let code = (q.z < NEAR_M) as u8
+                | ((q.x - he * q.z > 0.0) as u8) << 1
+                | ((-q.x - he * q.z > 0.0) as u8) << 2
+                | ((q.y - he * q.z > 0.0) as u8) << 3
+                | ((-q.y - he * q.z > 0.0) as u8) << 4;
+            (q, code)
+        })
+        .collect();
+    // chunks of faces into plain vectors: fewer moves of the 144-byte
+    // triangles than a flattening parallel collect
+    const CHUNK: usize = 4096;
+    let faces = mesh.faces();
+    let parts: Vec<Vec<Projected>> = faces
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut out = Vec::new();
+            for (k, face) in chunk.iter().enumerate() {
+                let f = c * CHUNK + k;
+                let [a, b, d] = face.map(|i| local[i as usize]);
+                if a.1 & b.1 & d.1 != 0 {
+                    continue;
+                }
+                if (a.1 | b.1 | d.1) & 1 == 0 {
+                    // wholly in front of the near plane: no clipping
+                    let (p, q, r) = (a.0, b.0, d.0);
+                    let n = (q - p).cross(r - p);
+                    out.extend(project_part(f, n, n.dot(p), [p, q, r]));
+                } else {
+                    out.extend(project_triangle(f, [a.0, b.0, d.0]));
+                }
+            }
+            out
+        })
+        .collect();
+    parts.concat()
 }
 
 /// A sample grid whose coordinates are affine in the indices:
@@ -268,6 +332,59 @@ pub fn clip_near(t: [Vec3; 3]) -> ([[Vec3; 3]; 2], usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frustum_culled_projection_rasterises_like_the_full_one() {
+        // a bumpy floor seen from a frame tilted so that some faces lie
+        // behind it, some cross its near plane and many are outside the
+        // frustum
+        let mesh = crate::scenes::heightfield(
+            -0.5,
+            -0.4,
+            1.0,
+            0.8,
+            40,
+            32,
+            |x, y| 0.05 * (9.0 * x).sin() * (7.0 * y).cos(),
+            "bumps",
+        );
+        for (pos, aim, he) in [
+            (Vec3::new(0.05, 0.0, 0.3), Vec3::new(0.1, 0.0, -1.0), 0.4),
+            (Vec3::new(-0.2, 0.1, 0.04), Vec3::new(1.0, 0.2, -0.3), 0.7),
+        ] {
+            let frame = Pose::looking(pos, aim, Vec3::Z);
+            let size = 96;
+            let texel = 2.0 * he / size as f64;
+            let run = |tris: &[Projected]| {
+                rasterize(
+                    tris,
+                    size,
+                    size,
+                    |i, j| {
+                        Some((
+                            -he + (i as f64 + 0.5) * texel,
+                            -he + (j as f64 + 0.5) * texel,
+                        ))
+                    },
+                    |_| Some((0, size - 1, 0, size - 1)),
+                    (f64::INFINITY, u32::MAX),
+                    |z, f, _| (z, f),
+                    |d| d.0,
+                )
+            };
+            let all = project_mesh(&mesh, &frame);
+            let culled = project_mesh_in_frustum(&mesh, &frame, he);
+            assert!(
+                culled.len() < all.len() / 2,
+                "{} of {}",
+                culled.len(),
+                all.len()
+            );
+            let (a, b) = (run(&all), run(&culled));
+            assert!(a.iter().filter(|t| t.1 != u32::MAX).count() > size * size / 2);
+            assert_eq!(a, b);
+        }
+    }
 
     #[test]
     fn clipping_keeps_the_part_in_front() {
