@@ -366,13 +366,14 @@ mod tests {
                             -he + (j as f64 + 0.5) * texel,
                         ))
                     },
+                    None,
                     |_| Some((0, size - 1, 0, size - 1)),
                     (f64::INFINITY, u32::MAX),
                     |z, f, _| (z, f),
                     |d| d.0,
                 )
             };
-            let all = project_mesh(&mesh, &frame);
+            let all = project_mesh(&mesh, &frame, None);
             let culled = project_mesh_in_frustum(&mesh, &frame, he);
             assert!(
                 culled.len() < all.len() / 2,
