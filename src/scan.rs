@@ -31,7 +31,7 @@ use crate::geometry::{Albedo, Bvh, SpotLight, Surface};
 use crate::hw::{HwError, Plotter};
 use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
-use crate::plan::candidates::{ring_positions, LightTemplate, TravelEnvelope};
+use crate::plan::candidates::{rings, LightTemplate, TravelEnvelope};
 use crate::plan::frames::render_view;
 use crate::plan::model::r_min_from_nadir;
 use crate::plan::{choose_light, CameraGeometry, PredictorSettings, ScanModel, View};
@@ -389,12 +389,14 @@ fn scan_with(
                     } else {
                         // rings around the light's position right beside the camera
                         let centre = geometry.light_at(beside([0.0, 0.0])).position;
-                        let lights: Vec<SpotLight> =
-                            ring_positions(centre, &radii_m, plan.candidate_azimuths)
-                                .into_iter()
-                                .filter(|p| light_env.contains(*p))
-                                .map(|p| template.at(p, geometry.light_direction))
-                                .collect();
+                        let lights: Vec<SpotLight> = rings(
+                            centre,
+                            &radii_m,
+                            plan.candidate_azimuths,
+                            geometry.light_direction,
+                            template,
+                            &light_env,
+                        );
                         if lights.is_empty() {
                             return Err(ScanError::Compute(format!(
                                 "no candidate light inside the envelope at view {t}"

@@ -109,6 +109,23 @@ pub fn paper_288(
     out
 }
 
+/// Lights on rings around `center_m` (`azimuths` per radius), all aimed
+/// along `direction`, minus those outside `env`.
+pub fn rings(
+    center_m: Vec3,
+    radii_m: &[f64],
+    azimuths: usize,
+    direction: Vec3,
+    template: LightTemplate,
+    env: &TravelEnvelope,
+) -> Vec<SpotLight> {
+    ring_positions(center_m, radii_m, azimuths)
+        .into_iter()
+        .filter(|p| env.contains(*p))
+        .map(|p| template.at(p, direction))
+        .collect()
+}
+
 /// The rig's 40 states: 5 radii x 8 azimuths around the camera, facing
 /// straight down (horizontal moves only), minus those outside `env`.
 pub fn rig_40(
@@ -117,11 +134,7 @@ pub fn rig_40(
     template: LightTemplate,
     env: &TravelEnvelope,
 ) -> Vec<SpotLight> {
-    ring_positions(camera_m, &radii_m, 8)
-        .into_iter()
-        .filter(|p| env.contains(*p))
-        .map(|p| template.at(p, -Vec3::Z))
-        .collect()
+    rings(camera_m, &radii_m, 8, -Vec3::Z, template, env)
 }
 
 #[cfg(test)]

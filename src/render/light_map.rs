@@ -61,7 +61,8 @@ impl LightMap {
         let texel = 2.0 * half_extent / size as f64;
         // only faces that can meet a texel's ray; each keeps the index of
         // its plane in `planes` in place of its face index
-        let mut tris = raster::project_mesh_in_frustum(mesh, &frame, half_extent);
+        let he = half_extent;
+        let mut tris = raster::project_mesh_in_frustum(mesh, &frame, (-he, he, -he, he));
         let planes: Vec<(Vec3, f64)> = tris
             .iter_mut()
             .enumerate()
@@ -96,9 +97,6 @@ impl LightMap {
             }),
             |t| {
                 let (x0, x1, y0, y1) = t.bounds;
-                if x1 < -half_extent || x0 > half_extent || y1 < -half_extent || y0 > half_extent {
-                    return None;
-                }
                 // Only texels within the cone (and a margin) are ever read:
                 // skip triangles whose bounds lie outside the disc of radius
                 // `half_extent` (the cone's tangent plus 2%).

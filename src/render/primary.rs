@@ -134,7 +134,7 @@ impl PrimaryVisibility {
             }
             Some((lo(u0), iu1 as usize, lo(v0), iv1 as usize))
         };
-        let tris = raster::project_mesh(bvh.mesh(), &camera.pose, Some(ext));
+        let tris = raster::project_mesh_in_frustum(bvh.mesh(), &camera.pose, ext);
         let nearest = raster::rasterize(
             &tris,
             w,

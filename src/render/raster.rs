@@ -54,23 +54,11 @@ impl Projected {
     }
 }
 
-/// Project every face of `mesh` into `frame`, clipping at the near plane;
-/// with `keep` = `(x_min, x_max, y_min, y_max)` on the projection plane,
-/// only the triangles whose bounds overlap it.
-pub fn project_mesh(
-    mesh: &Mesh,
-    frame: &Pose,
-    keep: Option<(f64, f64, f64, f64)>,
-) -> Vec<Projected> {
+/// Project every face of `mesh` into `frame`, clipping at the near plane.
+pub fn project_mesh(mesh: &Mesh, frame: &Pose) -> Vec<Projected> {
     (0..mesh.face_count())
         .into_par_iter()
         .flat_map_iter(|f| project_triangle(f, mesh.triangle(f).map(|v| frame.to_local(v))))
-        .filter(|t| {
-            keep.is_none_or(|(x0, x1, y0, y1)| {
-                let (a0, a1, b0, b1) = t.bounds;
-                !(a1 < x0 || a0 > x1 || b1 < y0 || b0 > y1)
-            })
-        })
         .collect()
 }
 
@@ -117,14 +105,19 @@ fn project_part(f: usize, n: Vec3, d: f64, poly: [Vec3; 3]) -> Option<Projected>
     })
 }
 
-/// [`project_mesh`] restricted to the faces that can meet a ray through
-/// `(x, y, 1)` with `|x|, |y| <= half_extent`: a face whose three corners
-/// lie beyond one side plane of that frustum (or behind the near plane)
-/// is left out before it is clipped and projected. The planes are convex,
-/// so a left-out face has no point inside the frustum; rasterising samples
-/// inside it gives the same result as with [`project_mesh`].
-pub fn project_mesh_in_frustum(mesh: &Mesh, frame: &Pose, half_extent: f64) -> Vec<Projected> {
-    let he = half_extent;
+/// [`project_mesh`] restricted to the triangles that can meet a ray
+/// through `(x, y, 1)` with `(x, y)` in `window = (x_min, x_max, y_min,
+/// y_max)` on the projection plane: a face whose three corners lie beyond
+/// one side plane of that frustum (or behind the near plane) is left out
+/// before it is clipped and projected, and a projected part whose bounds
+/// miss the window after. Rasterising samples inside the window gives the
+/// same result as with [`project_mesh`].
+pub fn project_mesh_in_frustum(
+    mesh: &Mesh,
+    frame: &Pose,
+    window: (f64, f64, f64, f64),
+) -> Vec<Projected> {
+    let (x0, x1, y0, y1) = window;
     // each vertex once: local coordinates and the frustum planes it lies
     // beyond (bits: near, +x, -x, +y, -y)
     let local: Vec<(Vec3, u8)> = mesh
@@ -134,13 +127,17 @@ pub fn project_mesh_in_frustum(mesh: &Mesh, frame: &Pose, half_extent: f64) -> V
         .map(|&v| {
             let q = frame.to_local(v);
             let code = (q.z < NEAR_M) as u8
-                | ((q.x - he * q.z > 0.0) as u8) << 1
-                | ((-q.x - he * q.z > 0.0) as u8) << 2
-                | ((q.y - he * q.z > 0.0) as u8) << 3
-                | ((-q.y - he * q.z > 0.0) as u8) << 4;
+                | ((q.x - x1 * q.z > 0.0) as u8) << 1
+                | ((x0 * q.z - q.x > 0.0) as u8) << 2
+                | ((q.y - y1 * q.z > 0.0) as u8) << 3
+                | ((y0 * q.z - q.y > 0.0) as u8) << 4;
             (q, code)
         })
         .collect();
+    let overlaps = |t: &Projected| {
+        let (a0, a1, b0, b1) = t.bounds;
+        !(a1 < x0 || a0 > x1 || b1 < y0 || b0 > y1)
+    };
     // chunks of faces into plain vectors: fewer moves of the 144-byte
     // triangles than a flattening parallel collect
     const CHUNK: usize = 4096;
@@ -160,9 +157,9 @@ pub fn project_mesh_in_frustum(mesh: &Mesh, frame: &Pose, half_extent: f64) -> V
                     // wholly in front of the near plane: no clipping
                     let (p, q, r) = (a.0, b.0, d.0);
                     let n = (q - p).cross(r - p);
-                    out.extend(project_part(f, n, n.dot(p), [p, q, r]));
+                    out.extend(project_part(f, n, n.dot(p), [p, q, r]).filter(overlaps));
                 } else {
-                    out.extend(project_triangle(f, [a.0, b.0, d.0]));
+                    out.extend(project_triangle(f, [a.0, b.0, d.0]).filter(overlaps));
                 }
             }
             out
@@ -373,8 +370,8 @@ mod tests {
                     |d| d.0,
                 )
             };
-            let all = project_mesh(&mesh, &frame, None);
-            let culled = project_mesh_in_frustum(&mesh, &frame, he);
+            let all = project_mesh(&mesh, &frame);
+            let culled = project_mesh_in_frustum(&mesh, &frame, (-he, he, -he, he));
             assert!(
                 culled.len() < all.len() / 2,
                 "{} of {}",
