@@ -257,6 +257,38 @@ impl Mat3 {
     }
 }
 
+/// `x.floor()` without a call into libm: the default x86-64 target has no
+/// SSE4.1 rounding instruction, and the rasterisers' inner loops round
+/// often. Equal to `f64::floor` for every input (up to the sign of a zero
+/// result).
+#[inline(always)]
+pub fn floor_f64(x: f64) -> f64 {
+    // beyond 2^52 every f64 is an integer (also passes inf and NaN through)
+    if x.is_nan() || x.abs() >= 4_503_599_627_370_496.0 {
+        return x;
+    }
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// `x.ceil()` without a call into libm (see [`floor_f64`]).
+#[inline(always)]
+pub fn ceil_f64(x: f64) -> f64 {
+    if x.is_nan() || x.abs() >= 4_503_599_627_370_496.0 {
+        return x;
+    }
+    let t = x as i64 as f64;
+    if t < x {
+        t + 1.0
+    } else {
+        t
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -285,5 +317,43 @@ mod tests {
         for k in 0..3 {
             assert!((i.rows[k] - Mat3::IDENTITY.rows[k]).norm() < 1e-12);
         }
+    }
+
+    #[test]
+    fn fast_floor_and_ceil_equal_the_library_ones() {
+        let mut values = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.0 - 1e-16,
+            -1.0 + 1e-16,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            9.3e18,
+            -9.3e18,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..10_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            values.push((u - 0.5) * 2e3);
+            values.push((u - 0.5) * 1e16);
+        }
+        for v in values {
+            assert_eq!(floor_f64(v), v.floor(), "floor({v})");
+            assert_eq!(ceil_f64(v), v.ceil(), "ceil({v})");
+        }
+        assert!(floor_f64(f64::NAN).is_nan() && ceil_f64(f64::NAN).is_nan());
     }
 }

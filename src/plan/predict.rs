@@ -33,7 +33,7 @@ use rayon::prelude::*;
 use crate::estimate::descatter::pixel_variance;
 use crate::estimate::patch_variance;
 use crate::geometry::{Camera, Ray, SpotLight};
-use crate::math::Vec3;
+use crate::math::{floor_f64, Vec3};
 use crate::optics::{
     ambient_irradiance_and_gradient, inscattered_radiance, AmbientQuadrature, LineQuadrature,
     Medium,
@@ -195,8 +195,8 @@ impl Grid {
     fn around(&self, u: f64, v: f64) -> [(usize, f64); 4] {
         let fu = (u / self.du).clamp(0.0, (self.w - 1) as f64);
         let fv = (v / self.dv).clamp(0.0, (self.h - 1) as f64);
-        let i0 = (fu.floor() as usize).min(self.w - 2);
-        let j0 = (fv.floor() as usize).min(self.h - 2);
+        let i0 = (floor_f64(fu) as usize).min(self.w - 2);
+        let j0 = (floor_f64(fv) as usize).min(self.h - 2);
         let (tu, tv) = (fu - i0 as f64, fv - j0 as f64);
         let at = |di: usize, dj: usize| (j0 + dj) * self.w + i0 + di;
         [

@@ -11,7 +11,7 @@
 //! computed on the triangle's plane.
 
 use crate::geometry::{Bvh, Mesh, Pose, Ray, SpotLight};
-use crate::math::Vec3;
+use crate::math::{ceil_f64, floor_f64, Vec3};
 use crate::optics::LightVisibility;
 use rayon::prelude::*;
 
@@ -52,78 +52,139 @@ pub struct LightMap {
 /// Side of a block of the coarse minimum map, texels.
 const BLOCK: usize = 16;
 
+/// Largest map side built by the serial one-pass rasteriser (faces are then
+/// about a texel or less, and the parallel path's binning costs more than
+/// it saves).
+const SERIAL_MAX_SIZE: usize = 256;
+
 impl LightMap {
     /// Rasterise `mesh` into a `size` x `size` map covering the cone.
     pub fn build(light: &SpotLight, mesh: &Mesh, size: usize) -> Self {
+        Self::build_with(light, mesh, size, size <= SERIAL_MAX_SIZE)
+    }
+
+    /// [`LightMap::build`] by the serial one-pass rasteriser or by the
+    /// parallel binned one (the same map).
+    fn build_with(light: &SpotLight, mesh: &Mesh, size: usize, serial: bool) -> Self {
         let size = size.max(8);
         let frame = Pose::looking(light.position, light.direction, Vec3::Z);
         let half_extent = light.half_angle_rad.tan() * 1.02 + 1e-9;
         let texel = 2.0 * half_extent / size as f64;
-        // only faces that can meet a texel's ray; each keeps the index of
-        // its plane in `planes` in place of its face index
         let he = half_extent;
-        let mut tris = raster::project_mesh_in_frustum(mesh, &frame, (-he, he, -he, he));
-        let planes: Vec<(Vec3, f64)> = tris
-            .iter_mut()
-            .enumerate()
-            .map(|(k, t)| {
-                let f = t.face as usize;
-                t.face = k as u32;
-                let n = mesh.normals()[f];
-                let d = n.dot(mesh.triangle(f)[0]);
-                if n.dot(light.position) - d >= 0.0 {
-                    (n, d)
-                } else {
-                    (-n, -d)
-                }
-            })
-            .collect();
+        let window = (-he, he, -he, he);
+        let grid = raster::AffineGrid {
+            x0: -half_extent + 0.5 * texel,
+            dx: texel,
+            y0: -half_extent + 0.5 * texel,
+            dy: texel,
+        };
+        let coord = |i: usize, j: usize| {
+            Some((
+                -half_extent + (i as f64 + 0.5) * texel,
+                -half_extent + (j as f64 + 0.5) * texel,
+            ))
+        };
         let to_texel = |x: f64| ((x + half_extent) / texel - 0.5).clamp(0.0, size as f64 - 1.0);
-        let mut texels = raster::rasterize(
-            &tris,
-            size,
-            size,
-            |i, j| {
-                Some((
-                    -half_extent + (i as f64 + 0.5) * texel,
-                    -half_extent + (j as f64 + 0.5) * texel,
-                ))
-            },
-            Some(raster::AffineGrid {
-                x0: -half_extent + 0.5 * texel,
-                dx: texel,
-                y0: -half_extent + 0.5 * texel,
-                dy: texel,
-            }),
-            |t| {
-                let (x0, x1, y0, y1) = t.bounds;
-                // Only texels within the cone (and a margin) are ever read:
-                // skip triangles whose bounds lie outside the disc of radius
-                // `half_extent` (the cone's tangent plus 2%).
-                let nearest_to_axis = |lo: f64, hi: f64| {
-                    if lo > 0.0 {
-                        lo
-                    } else if hi < 0.0 {
-                        hi
-                    } else {
-                        0.0
-                    }
-                };
-                let (cx, cy) = (nearest_to_axis(x0, x1), nearest_to_axis(y0, y1));
-                if cx * cx + cy * cy > half_extent * half_extent {
-                    return None;
+        // The texels a projected triangle may cover (clamped to the map), or
+        // none: only texels within the cone (and a margin) are ever read, so
+        // triangles whose bounds lie outside the disc of radius
+        // `half_extent` (the cone's tangent plus 2%) are skipped.
+        let span = |t: &raster::Projected| {
+            let (x0, x1, y0, y1) = t.bounds;
+            let nearest_to_axis = |lo: f64, hi: f64| {
+                if lo > 0.0 {
+                    lo
+                } else if hi < 0.0 {
+                    hi
+                } else {
+                    0.0
                 }
-                Some((
-                    to_texel(x0).ceil() as usize,
-                    to_texel(x1).floor() as usize,
-                    to_texel(y0).ceil() as usize,
-                    to_texel(y1).floor() as usize,
-                ))
-            },
-            (f32::INFINITY, u32::MAX),
-            |z, f, _| (z as f32, f),
-            |d| d.0 as f64,
-        );
+            };
+            let (cx, cy) = (nearest_to_axis(x0, x1), nearest_to_axis(y0, y1));
+            if cx * cx + cy * cy > half_extent * half_extent {
+                return None;
+            }
+            Some((
+                ceil_f64(to_texel(x0)) as usize,
+                floor_f64(to_texel(x1)) as usize,
+                ceil_f64(to_texel(y0)) as usize,
+                floor_f64(to_texel(y1)) as usize,
+            ))
+        };
+        // Face f's plane oriented so that the light is on its positive side.
+        let plane_of = |f: usize| {
+            let n = mesh.normals()[f];
+            let d = n.dot(mesh.triangle(f)[0]);
+            if n.dot(light.position) - d >= 0.0 {
+                (n, d)
+            } else {
+                (-n, -d)
+            }
+        };
+        let (mut texels, planes) = if serial {
+            // Small maps (the view predictor builds one per candidate light,
+            // many in parallel): one pass over the faces that projects each
+            // and writes its few texels at once, in face order, so the
+            // result equals the parallel path's.
+            let local = raster::frustum_vertices(mesh, &frame, window);
+            let mut texels = vec![(f32::INFINITY, u32::MAX); size * size];
+            let mut planes: Vec<(Vec3, f64)> = Vec::new();
+            for (f, face) in mesh.faces().iter().enumerate() {
+                raster::project_face_in_frustum(f, face, &local, window, |t| {
+                    let Some((i0, i1, j0, j1)) = span(&t) else {
+                        return;
+                    };
+                    let (i1, j1) = (i1.min(size - 1), j1.min(size - 1));
+                    if i0 > i1 || j0 > j1 {
+                        return;
+                    }
+                    // the part's plane, once it is seen by a texel
+                    let mut index = None;
+                    raster::for_each_hit(
+                        &t,
+                        (i0, i1, j0, j1),
+                        Some(&grid),
+                        &coord,
+                        |i, j, z, _| {
+                            let cell = &mut texels[j * size + i];
+                            if z < cell.0 as f64 {
+                                let k = *index.get_or_insert_with(|| {
+                                    planes.push(plane_of(f));
+                                    planes.len() as u32 - 1
+                                });
+                                *cell = (z as f32, k);
+                            }
+                        },
+                    );
+                });
+            }
+            (texels, planes)
+        } else {
+            // only faces that can meet a texel's ray; each keeps the index
+            // of its plane in `planes` in place of its face index
+            let mut tris = raster::project_mesh_in_frustum(mesh, &frame, window);
+            let planes: Vec<(Vec3, f64)> = tris
+                .iter_mut()
+                .enumerate()
+                .map(|(k, t)| {
+                    let f = t.face as usize;
+                    t.face = k as u32;
+                    plane_of(f)
+                })
+                .collect();
+            let texels = raster::rasterize(
+                &tris,
+                size,
+                size,
+                coord,
+                Some(grid),
+                span,
+                (f32::INFINITY, u32::MAX),
+                |z, f, _| (z as f32, f),
+                |d| d.0 as f64,
+            );
+            (texels, planes)
+        };
         // depth along the light's axis to distance along each texel's ray
         texels
             .par_chunks_mut(size)
@@ -368,6 +429,39 @@ impl LightVisibility for ExactVisibility<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn serial_and_parallel_builds_give_the_same_map() {
+        let tank = crate::scenes::builtin("tank").unwrap();
+        let mesh = &tank.surface.mesh;
+        for (pos, aim, size) in [
+            (Vec3::new(0.06, 0.0, 0.20), -Vec3::Z, 128),
+            (Vec3::new(-0.1, 0.05, 0.12), Vec3::new(0.4, -0.2, -1.0), 200),
+            // grazing: faces cross the near plane and are clipped
+            (Vec3::new(-0.3, 0.0, 0.03), Vec3::new(1.0, 0.0, -0.1), 96),
+        ] {
+            let light = SpotLight::new(pos, aim, 35f64.to_radians(), 1.0);
+            let a = LightMap::build_with(&light, mesh, size, true);
+            let b = LightMap::build_with(&light, mesh, size, false);
+            let plane = |m: &LightMap, k: usize| match m.texels[k].1 {
+                u32::MAX => None,
+                f => Some(m.planes[f as usize]),
+            };
+            let seen = (0..size * size)
+                .filter(|&k| a.texels[k].1 != u32::MAX)
+                .count();
+            assert!(seen > size * size / 3, "texels that see a face: {seen}");
+            for k in 0..size * size {
+                assert_eq!(
+                    a.texels[k].0.to_bits(),
+                    b.texels[k].0.to_bits(),
+                    "texel {k}"
+                );
+                assert_eq!(plane(&a, k), plane(&b, k), "texel {k}");
+            }
+            assert_eq!(a.block_min_m, b.block_min_m);
+        }
+    }
 
     fn scene() -> Mesh {
         // floor 1 m x 1 m at z = 0 and a floating square occluder at z = 0.1

@@ -64,7 +64,7 @@ impl Default for RenderSettings {
         RenderSettings {
             light_map_size: 1024,
             ambient_grid: AdaptiveParams {
-                step: 16,
+                step: 32,
                 rel_tol: 3e-3,
                 abs_tol: 0.0,
             },

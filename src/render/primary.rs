@@ -5,7 +5,7 @@
 use rayon::prelude::*;
 
 use crate::geometry::{Bvh, Camera, Ray};
-use crate::math::Vec3;
+use crate::math::{ceil_f64, floor_f64, Vec3};
 use crate::render::raster;
 
 /// What one pixel's primary ray hits.
@@ -126,8 +126,8 @@ impl PrimaryVisibility {
                 }
             }
             let m = if distorted { 1.5 } else { 1e-9 };
-            let lo = |v: f64| (v - m).ceil().max(0.0) as usize;
-            let hi = |v: f64| (v + m).floor();
+            let lo = |v: f64| ceil_f64(v - m).max(0.0) as usize;
+            let hi = |v: f64| floor_f64(v + m);
             let (iu1, iv1) = (hi(u1), hi(v1));
             if iu1 < 0.0 || iv1 < 0.0 {
                 return None;

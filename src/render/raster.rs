@@ -10,7 +10,7 @@
 use rayon::prelude::*;
 
 use crate::geometry::{Mesh, Pose};
-use crate::math::Vec3;
+use crate::math::{ceil_f64, floor_f64, Vec3};
 
 /// Near plane of the local frame, metres: geometry closer than this to the
 /// frame's xy plane is clipped.
@@ -117,11 +117,33 @@ pub fn project_mesh_in_frustum(
     frame: &Pose,
     window: (f64, f64, f64, f64),
 ) -> Vec<Projected> {
-    let (x0, x1, y0, y1) = window;
-    // each vertex once: local coordinates and the frustum planes it lies
-    // beyond (bits: near, +x, -x, +y, -y)
-    let local: Vec<(Vec3, u8)> = mesh
-        .vertices()
+    let local = frustum_vertices(mesh, frame, window);
+    // chunks of faces into plain vectors: fewer moves of the 144-byte
+    // triangles than a flattening parallel collect
+    const CHUNK: usize = 4096;
+    let faces = mesh.faces();
+    let parts: Vec<Vec<Projected>> = faces
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut out = Vec::new();
+            for (k, face) in chunk.iter().enumerate() {
+                project_face_in_frustum(c * CHUNK + k, face, &local, window, |t| out.push(t));
+            }
+            out
+        })
+        .collect();
+    parts.concat()
+}
+
+/// Each vertex of `mesh` in `frame`'s local coordinates, with the frustum
+/// planes of `window` it lies beyond (bits: near, +x, -x, +y, -y).
+pub(crate) fn frustum_vertices(
+    mesh: &Mesh,
+    frame: &Pose,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+) -> Vec<(Vec3, u8)> {
+    mesh.vertices()
         .par_iter()
         .with_min_len(4096)
         .map(|&v| {
@@ -133,39 +155,41 @@ pub fn project_mesh_in_frustum(
                 | ((y0 * q.z - q.y > 0.0) as u8) << 4;
             (q, code)
         })
-        .collect();
+        .collect()
+}
+
+/// The projected parts of face `f` (corner indices `face`, local corners
+/// and codes in `local` from [`frustum_vertices`]) that can meet a ray of
+/// `window`, passed to `emit`: none if its corners all lie beyond one
+/// plane of the frustum, and only parts whose bounds overlap the window.
+#[inline]
+pub(crate) fn project_face_in_frustum(
+    f: usize,
+    face: &[u32; 3],
+    local: &[(Vec3, u8)],
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+    mut emit: impl FnMut(Projected),
+) {
+    let [a, b, d] = face.map(|i| local[i as usize]);
+    if a.1 & b.1 & d.1 != 0 {
+        return;
+    }
     let overlaps = |t: &Projected| {
         let (a0, a1, b0, b1) = t.bounds;
         !(a1 < x0 || a0 > x1 || b1 < y0 || b0 > y1)
     };
-    // chunks of faces into plain vectors: fewer moves of the 144-byte
-    // triangles than a flattening parallel collect
-    const CHUNK: usize = 4096;
-    let faces = mesh.faces();
-    let parts: Vec<Vec<Projected>> = faces
-        .par_chunks(CHUNK)
-        .enumerate()
-        .map(|(c, chunk)| {
-            let mut out = Vec::new();
-            for (k, face) in chunk.iter().enumerate() {
-                let f = c * CHUNK + k;
-                let [a, b, d] = face.map(|i| local[i as usize]);
-                if a.1 & b.1 & d.1 != 0 {
-                    continue;
-                }
-                if (a.1 | b.1 | d.1) & 1 == 0 {
-                    // wholly in front of the near plane: no clipping
-                    let (p, q, r) = (a.0, b.0, d.0);
-                    let n = (q - p).cross(r - p);
-                    out.extend(project_part(f, n, n.dot(p), [p, q, r]).filter(overlaps));
-                } else {
-                    out.extend(project_triangle(f, [a.0, b.0, d.0]).filter(overlaps));
-                }
-            }
-            out
-        })
-        .collect();
-    parts.concat()
+    if (a.1 | b.1 | d.1) & 1 == 0 {
+        // wholly in front of the near plane: no clipping
+        let (p, q, r) = (a.0, b.0, d.0);
+        let n = (q - p).cross(r - p);
+        if let Some(t) = project_part(f, n, n.dot(p), [p, q, r]).filter(overlaps) {
+            emit(t);
+        }
+    } else {
+        project_triangle(f, [a.0, b.0, d.0])
+            .filter(overlaps)
+            .for_each(emit);
+    }
 }
 
 /// A sample grid whose coordinates are affine in the indices:
@@ -206,7 +230,7 @@ impl AffineGrid {
             return None;
         }
         let to_i = |x: f64| (x - self.x0) / self.dx;
-        let (ul, uh) = (to_i(lo).floor(), to_i(hi).ceil());
+        let (ul, uh) = (floor_f64(to_i(lo)), ceil_f64(to_i(hi)));
         let a = if ul > i0 as f64 { ul as usize } else { i0 };
         if uh < a as f64 {
             return None;
@@ -270,27 +294,46 @@ where
             for &k in &bins[b] {
                 let t = &tris[k as usize];
                 let (i0, i1, j0, j1) = spans[k as usize].expect("binned triangles have spans");
-                for j in j0.max(j_base)..=j1.min(j_base + band - 1) {
-                    let row = &mut chunk[(j - j_base) * w..(j - j_base + 1) * w];
-                    let (i0, i1) = match &affine {
-                        Some(g) => match g.row_span(t, j, i0, i1) {
-                            Some(r) => r,
-                            None => continue,
-                        },
-                        None => (i0, i1),
-                    };
-                    for (i, cell) in row.iter_mut().enumerate().take(i1 + 1).skip(i0) {
-                        let Some((x, y)) = coord(i, j) else { continue };
-                        if let Some((z, front)) = t.hit(x, y) {
-                            if z < depth(cell) {
-                                *cell = make(z, t.face, front);
-                            }
-                        }
+                let rows = (i0, i1, j0.max(j_base), j1.min(j_base + band - 1));
+                for_each_hit(t, rows, affine.as_ref(), &coord, |i, j, z, front| {
+                    let cell = &mut chunk[(j - j_base) * w + i];
+                    if z < depth(cell) {
+                        *cell = make(z, t.face, front);
                     }
-                }
+                });
             }
         });
     out
+}
+
+/// Every sample `(i, j)` of the inclusive rectangle `(i0, i1, j0, j1)`
+/// whose ray meets triangle `t`, with the hit's depth and side, in row
+/// order. `affine` narrows each row first (same result).
+#[inline]
+pub(crate) fn for_each_hit<C>(
+    t: &Projected,
+    (i0, i1, j0, j1): (usize, usize, usize, usize),
+    affine: Option<&AffineGrid>,
+    coord: &C,
+    mut visit: impl FnMut(usize, usize, f64, bool),
+) where
+    C: Fn(usize, usize) -> Option<(f64, f64)>,
+{
+    for j in j0..=j1 {
+        let (i0, i1) = match affine {
+            Some(g) => match g.row_span(t, j, i0, i1) {
+                Some(r) => r,
+                None => continue,
+            },
+            None => (i0, i1),
+        };
+        for i in i0..=i1 {
+            let Some((x, y)) = coord(i, j) else { continue };
+            if let Some((z, front)) = t.hit(x, y) {
+                visit(i, j, z, front);
+            }
+        }
+    }
 }
 
 /// Clip a local-frame triangle to z >= NEAR_M: up to two triangles, the
