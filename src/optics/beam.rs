@@ -18,6 +18,32 @@ pub trait LightVisibility: Sync {
     fn has_occluders(&self) -> bool {
         true
     }
+    /// The ray `origin + dir r` prepared for [`LightVisibility::visible_on`]
+    /// (an implementation may keep it in its own frame).
+    fn ray(&self, origin: Vec3, dir: Vec3) -> VisRay {
+        VisRay {
+            origin,
+            dir,
+            local_origin: origin,
+            local_dir: dir,
+        }
+    }
+    /// [`LightVisibility::visible`] at the point `r` metres along `ray`
+    /// (from [`LightVisibility::ray`] of the same object).
+    fn visible_on(&self, ray: &VisRay, r: f64) -> bool {
+        self.visible(ray.origin + ray.dir * r)
+    }
+}
+
+/// A ray along which visibility is queried many times: world origin and
+/// direction, and the same in a frame of the [`LightVisibility`] that made
+/// it (for the light's distance map, the light's frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VisRay {
+    pub origin: Vec3,
+    pub dir: Vec3,
+    pub local_origin: Vec3,
+    pub local_dir: Vec3,
 }
 
 impl<T: LightVisibility + ?Sized> LightVisibility for &T {
@@ -26,6 +52,12 @@ impl<T: LightVisibility + ?Sized> LightVisibility for &T {
     }
     fn has_occluders(&self) -> bool {
         (**self).has_occluders()
+    }
+    fn ray(&self, origin: Vec3, dir: Vec3) -> VisRay {
+        (**self).ray(origin, dir)
+    }
+    fn visible_on(&self, ray: &VisRay, r: f64) -> bool {
+        (**self).visible_on(ray, r)
     }
 }
 
@@ -241,7 +273,8 @@ pub(crate) fn inscattered_radiance_on(
     if q.shadow_probes == 0 || !vis.has_occluders() {
         total += rule.integrate(th0, th1, integrand);
     } else {
-        let at = |r: f64| origin + dir * r;
+        let ray = vis.ray(origin, dir);
+        let visible = |r: f64| vis.visible_on(&ray, r);
         let n = q.shadow_probes.max(2);
         let step = (th1 - th0) / n as f64;
         // Probes at equal steps of theta, their tangents by the addition
@@ -253,7 +286,7 @@ pub(crate) fn inscattered_radiance_on(
         let r_of = |t: f64| (r_star + b * t).clamp(r0, r1);
         let mut seg_start = th0;
         let mut prev_r = r_of(tan_k);
-        let mut prev_lit = vis.visible(at(prev_r));
+        let mut prev_lit = visible(prev_r);
         for _ in 1..n {
             // (a non-positive denominator can only come from rounding at
             // the far end, theta -> pi/2: the probe goes to r1)
@@ -264,12 +297,12 @@ pub(crate) fn inscattered_radiance_on(
                 f64::INFINITY
             };
             let r = r_of(tan_k).max(prev_r);
-            let lit = vis.visible(at(r));
+            let lit = visible(r);
             if lit != prev_lit {
                 let (mut lo, mut hi) = (prev_r, r);
                 for _ in 0..q.bisection_steps {
                     let mid = 0.5 * (lo + hi);
-                    if vis.visible(at(mid)) == prev_lit {
+                    if visible(mid) == prev_lit {
                         lo = mid;
                     } else {
                         hi = mid;

@@ -9,7 +9,9 @@ pub mod quadrature;
 pub mod sensor;
 pub mod surface_light;
 
-pub use beam::{cone_interval, inscattered_radiance, LightVisibility, LineQuadrature, Unoccluded};
+pub use beam::{
+    cone_interval, inscattered_radiance, LightVisibility, LineQuadrature, Unoccluded, VisRay,
+};
 pub use medium::{hg_phase, Medium};
 pub use sensor::{Exposure, Sensor};
 pub use surface_light::{

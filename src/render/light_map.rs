@@ -12,7 +12,7 @@
 
 use crate::geometry::{Bvh, Mesh, Pose, Ray, SpotLight};
 use crate::math::{ceil_f64, floor_f64, Vec3};
-use crate::optics::LightVisibility;
+use crate::optics::{LightVisibility, VisRay};
 use rayon::prelude::*;
 
 use crate::render::raster::{self, NEAR_M};
@@ -274,7 +274,12 @@ impl LightMap {
     /// light and inside the map.
     #[inline]
     fn texel_of(&self, p: Vec3) -> Option<(f64, f64)> {
-        let q = self.frame.to_local(p);
+        self.texel_of_local(self.frame.to_local(p))
+    }
+
+    /// [`LightMap::texel_of`] for a point `q` in the light's frame.
+    #[inline]
+    fn texel_of_local(&self, q: Vec3) -> Option<(f64, f64)> {
         if q.z <= NEAR_M {
             return None;
         }
@@ -382,12 +387,38 @@ pub fn exact_surface_lit(bvh: &Bvh, light_pos: Vec3, s: Vec3, n: Vec3) -> bool {
 impl LightVisibility for LightMap {
     #[inline]
     fn visible(&self, p: Vec3) -> bool {
+        self.visible_local(self.frame.to_local(p), || p)
+    }
+
+    fn ray(&self, origin: Vec3, dir: Vec3) -> VisRay {
+        VisRay {
+            origin,
+            dir,
+            local_origin: self.frame.to_local(origin),
+            local_dir: self.frame.rotation.transpose_mul_vec(dir),
+        }
+    }
+
+    #[inline]
+    fn visible_on(&self, ray: &VisRay, r: f64) -> bool {
+        self.visible_local(ray.local_origin + ray.local_dir * r, || {
+            ray.origin + ray.dir * r
+        })
+    }
+}
+
+impl LightMap {
+    /// Visibility of the point `q` of the light's frame, whose world
+    /// position `world()` is only needed near surfaces.
+    #[inline]
+    fn visible_local(&self, q: Vec3, world: impl FnOnce() -> Vec3) -> bool {
         // outside the map: outside the cone, the caller's cone test decides
-        let Some((x, y)) = self.texel_of(p) else {
+        let Some((x, y)) = self.texel_of_local(q) else {
             return true;
         };
-        // squared distances: no square root on this hot path
-        let d2 = (p - self.position).norm2();
+        // squared distance from the light (the frame's origin): no square
+        // root on this hot path
+        let d2 = q.norm2();
         let i = ((x + 0.5) as usize).min(self.size - 1);
         let j = ((y + 0.5) as usize).min(self.size - 1);
         let block_min = self.block_min_m[(j / BLOCK) * self.blocks + i / BLOCK] as f64;
@@ -403,7 +434,7 @@ impl LightVisibility for LightMap {
             u32::MAX => true,
             f => {
                 let (n, off) = self.planes[f as usize];
-                n.dot(p) - off >= -1e-9
+                n.dot(world()) - off >= -1e-9
             }
         }
     }
@@ -429,6 +460,42 @@ impl LightVisibility for ExactVisibility<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn visibility_along_a_ray_equals_visibility_at_its_points() {
+        let mesh = scene();
+        let light = SpotLight::new(Vec3::new(0.05, 0.0, 0.3), -Vec3::Z, 40f64.to_radians(), 1.0);
+        let map = LightMap::build(&light, &mesh, 256);
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut rand = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut shadowed, mut compared) = (0, 0);
+        for _ in 0..2000 {
+            let o = Vec3::new(rand() * 0.4 - 0.2, rand() * 0.4 - 0.2, rand() * 0.25);
+            let d = Vec3::new(rand() - 0.5, rand() - 0.5, rand() - 0.5).normalized();
+            let ray = map.ray(o, d);
+            for k in 0..20 {
+                let r = 0.02 * k as f64;
+                let p = o + d * r;
+                if p.z <= 0.0 {
+                    continue;
+                }
+                let v = map.visible(p);
+                assert_eq!(map.visible_on(&ray, r), v, "o {o:?} d {d:?} r {r}");
+                shadowed += !v as usize;
+                compared += 1;
+            }
+        }
+        // the floating square shadows part of the water below it
+        assert!(
+            shadowed > 100 && compared > 10_000,
+            "{shadowed} of {compared}"
+        );
+    }
 
     #[test]
     fn serial_and_parallel_builds_give_the_same_map() {
