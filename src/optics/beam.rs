@@ -18,6 +18,12 @@ pub trait LightVisibility: Sync {
     fn has_occluders(&self) -> bool {
         true
     }
+    /// A distance from the light within which every point is lit (no
+    /// surface is nearer to the light), metres; 0 if unknown. Lets line
+    /// integrals spend their shadow probes where shadows can be.
+    fn lit_within_m(&self) -> f64 {
+        0.0
+    }
     /// The ray `origin + dir r` prepared for [`LightVisibility::visible_on`]
     /// (an implementation may keep it in its own frame).
     fn ray(&self, origin: Vec3, dir: Vec3) -> VisRay {
@@ -52,6 +58,9 @@ impl<T: LightVisibility + ?Sized> LightVisibility for &T {
     }
     fn has_occluders(&self) -> bool {
         (**self).has_occluders()
+    }
+    fn lit_within_m(&self) -> f64 {
+        (**self).lit_within_m()
     }
     fn ray(&self, origin: Vec3, dir: Vec3) -> VisRay {
         (**self).ray(origin, dir)
@@ -188,6 +197,10 @@ pub struct LineQuadrature {
     pub bisection_steps: usize,
 }
 
+/// Most shadow probes a line integral places on either side of its lit
+/// part ([`LineQuadrature::shadow_probes`] beyond it are not used).
+pub const MAX_SHADOW_PROBES: usize = 64;
+
 impl LineQuadrature {
     /// Accurate settings for the backscatter along camera rays.
     pub const BACKSCATTER: LineQuadrature = LineQuadrature {
@@ -275,29 +288,75 @@ pub(crate) fn inscattered_radiance_on(
     } else {
         let ray = vis.ray(origin, dir);
         let visible = |r: f64| vis.visible_on(&ray, r);
-        let n = q.shadow_probes.max(2);
-        let step = (th1 - th0) / n as f64;
-        // Probes at equal steps of theta, their tangents by the addition
-        // theorem (one tan for all); each probe's position only has to lie
-        // in [r0, r1]. Boundaries between probes are found by bisection in
-        // r and mapped back to theta.
-        let tan_step = step.tan();
-        let mut tan_k = (th0 + 0.5 * step).tan();
+        // Points nearer to the light than `lit_within_m` are lit: in theta
+        // that is |theta| < theta_lit (the point is b / cos(theta) from the
+        // light). The probes go to the rest of the interval, where shadows
+        // can be, in equal theta steps on each side.
+        let radius = vis.lit_within_m();
+        let theta_lit = if radius > b { (b / radius).acos() } else { 0.0 };
+        let (in0, in1) = ((-theta_lit).max(th0), theta_lit.min(th1));
         let r_of = |t: f64| (r_star + b * t).clamp(r0, r1);
-        let mut seg_start = th0;
-        let mut prev_r = r_of(tan_k);
-        let mut prev_lit = visible(prev_r);
-        for _ in 1..n {
-            // (a non-positive denominator can only come from rounding at
-            // the far end, theta -> pi/2: the probe goes to r1)
-            let den = 1.0 - tan_k * tan_step;
-            tan_k = if den > 0.0 {
-                (tan_k + tan_step) / den
-            } else {
-                f64::INFINITY
+        // (theta, r, lit) of each probe, in order along the ray
+        let n = q.shadow_probes.max(2);
+        let mut probes: [(f64, f64, bool); 2 * MAX_SHADOW_PROBES + 2] =
+            [(0.0, 0.0, true); 2 * MAX_SHADOW_PROBES + 2];
+        let mut count = 0;
+        let push_side =
+            |probes: &mut [(f64, f64, bool)], count: &mut usize, a: f64, b_: f64, m: usize| {
+                // m probes at the midpoints of m equal steps of [a, b_]; their
+                // tangents by the addition theorem (one tan per side)
+                let step = (b_ - a) / m as f64;
+                let tan_step = step.tan();
+                let mut tan_k = (a + 0.5 * step).tan();
+                for k in 0..m {
+                    if k > 0 {
+                        // (a non-positive denominator can only come from
+                        // rounding at the far end, theta -> pi/2: the probe goes
+                        // to r1)
+                        let den = 1.0 - tan_k * tan_step;
+                        tan_k = if den > 0.0 {
+                            (tan_k + tan_step) / den
+                        } else {
+                            f64::INFINITY
+                        };
+                    }
+                    let r = r_of(tan_k);
+                    probes[*count] = (a + (k as f64 + 0.5) * step, r, visible(r));
+                    *count += 1;
+                }
             };
-            let r = r_of(tan_k).max(prev_r);
-            let lit = visible(r);
+        if in1 <= in0 {
+            push_side(&mut probes, &mut count, th0, th1, n.min(MAX_SHADOW_PROBES));
+        } else {
+            // probes shared between the sides by their lengths, at least
+            // one on a side of non-zero length
+            let (left, right) = (in0 - th0, th1 - in1);
+            let outside = left + right;
+            let m_left = if left > 0.0 {
+                (((n as f64) * left / outside).round() as usize).clamp(1, MAX_SHADOW_PROBES)
+            } else {
+                0
+            };
+            let m_right = if right > 0.0 {
+                (n.saturating_sub(m_left)).clamp(1, MAX_SHADOW_PROBES)
+            } else {
+                0
+            };
+            if m_left > 0 {
+                push_side(&mut probes, &mut count, th0, in0, m_left);
+            }
+            // the lit part's ends
+            probes[count] = (in0, r_of(in0.tan()), true);
+            probes[count + 1] = (in1, r_of(in1.tan()), true);
+            count += 2;
+            if m_right > 0 {
+                push_side(&mut probes, &mut count, in1, th1, m_right);
+            }
+        }
+        let mut seg_start = th0;
+        let (_, mut prev_r, mut prev_lit) = probes[0];
+        for &(_, r, lit) in &probes[1..count] {
+            let r = r.max(prev_r);
             if lit != prev_lit {
                 let (mut lo, mut hi) = (prev_r, r);
                 for _ in 0..q.bisection_steps {
@@ -332,6 +391,61 @@ mod tests {
 
     fn down_light() -> SpotLight {
         SpotLight::new(Vec3::new(0.0, 0.0, 0.2), -Vec3::Z, 30f64.to_radians(), 1.0)
+    }
+
+    /// Water with x > 0 and z < 5 cm shadowed: every point nearer than
+    /// 15 cm to a light at 20 cm height is lit.
+    struct Slab {
+        hint_m: f64,
+    }
+
+    impl LightVisibility for Slab {
+        fn visible(&self, p: Vec3) -> bool {
+            !(p.x > 0.0 && p.z < 0.05)
+        }
+        fn lit_within_m(&self) -> f64 {
+            self.hint_m
+        }
+    }
+
+    #[test]
+    fn probes_skip_the_water_known_to_be_lit() {
+        let l = down_light();
+        let m = Medium::new(5.0, 0.6);
+        let coarse = LineQuadrature {
+            nodes: 8,
+            shadow_probes: 6,
+            bisection_steps: 30,
+        };
+        let fine = LineQuadrature {
+            nodes: 8,
+            shadow_probes: MAX_SHADOW_PROBES,
+            bisection_steps: 30,
+        };
+        let mut gained = 0;
+        for (o, d) in [
+            // from the floor up through the shadowed slab into the beam
+            (Vec3::new(0.03, 0.0, 0.0), Vec3::new(-0.3, 0.1, 1.0)),
+            (Vec3::new(0.06, 0.02, 0.0), Vec3::new(-0.5, 0.0, 1.0)),
+            // a camera ray down into the slab
+            (Vec3::new(-0.05, 0.0, 0.2), Vec3::new(0.4, 0.05, -1.0)),
+            // through a corner of the slab: lit, dark for 1.7 cm, lit
+            (Vec3::new(-0.01, 0.0, 0.0), Vec3::new(0.3, 0.0, 1.0)),
+        ] {
+            let d = d.normalized();
+            let reference = inscattered_radiance(&l, &m, &Slab { hint_m: 0.0 }, o, d, 0.3, fine);
+            let plain = inscattered_radiance(&l, &m, &Slab { hint_m: 0.0 }, o, d, 0.3, coarse);
+            let hinted = inscattered_radiance(&l, &m, &Slab { hint_m: 0.149 }, o, d, 0.3, coarse);
+            assert!(reference > 0.0);
+            // the hint never costs accuracy, and finds the slab's edges
+            assert!((hinted - reference).abs() <= (plain - reference).abs() + 1e-9 * reference);
+            assert!(
+                (hinted - reference).abs() < 1e-6 * reference,
+                "{hinted} vs {reference}"
+            );
+            gained += ((plain - reference).abs() > 1e-4 * reference) as usize;
+        }
+        assert!(gained > 0, "no ray where six probes alone miss an edge");
     }
 
     #[test]

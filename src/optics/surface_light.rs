@@ -1,7 +1,6 @@
 //! Light arriving at a surface point: the direct irradiance D and the
 //! ambient irradiance A (single-scattered in-beam light).
 
-use std::cell::Cell;
 use std::f64::consts::PI;
 
 use crate::geometry::light::SpotLight;
@@ -69,10 +68,16 @@ pub struct AmbientQuadrature {
     pub occlusion_probes: usize,
     /// Bisection steps that locate each silhouette between probes.
     pub occlusion_bisection: usize,
-    /// Redo the point at twice the direction resolution when a silhouette is
-    /// found and the embedded half-resolution azimuth rule disagrees by
-    /// more than 2% (points in the shadow of, or beside, an occluder).
-    pub refine_at_silhouettes: bool,
+    /// Adaptive refinement of the azimuth rule where occluder silhouettes
+    /// cross the beam (points in the shadow of, or beside, an occluder): an
+    /// azimuth step (an arc, outside the cone) whose silhouettes and
+    /// curvature could make it err by more than this fraction of A (plus
+    /// `azimuth_abs_tol`) is halved, up to [`AZIMUTH_MAX_DEPTH`] times,
+    /// while halving changes it by more than that. 0: off.
+    pub azimuth_rel_tol: f64,
+    /// An absolute tolerance (A's units) added to `azimuth_rel_tol`'s: a
+    /// renderer passes the share of the pixel's other light it allows.
+    pub azimuth_abs_tol: f64,
 }
 
 impl AmbientQuadrature {
@@ -86,9 +91,17 @@ impl AmbientQuadrature {
         // 5.2% to 0.17%); more directions without it do worse.
         occlusion_probes: 6,
         occlusion_bisection: 10,
-        // Off: on the tank relief it costs 1.8x per frame; it halves the
-        // error right beside a large occluder (see the README).
-        refine_at_silhouettes: false,
+        // Off: on the tank relief it costs 1.8x per frame (see the README
+        // and `ACCURATE`).
+        azimuth_rel_tol: 0.0,
+        azimuth_abs_tol: 0.0,
+    };
+    /// The default with the azimuthal refinement at silhouettes: beside a
+    /// large occluder it takes A's error from ~3% to under 0.1% of the
+    /// pixel value (see the README).
+    pub const ACCURATE: AmbientQuadrature = AmbientQuadrature {
+        azimuth_rel_tol: 2e-3,
+        ..AmbientQuadrature::DEFAULT
     };
     /// Fine settings for reference evaluations.
     pub const FINE: AmbientQuadrature = AmbientQuadrature {
@@ -97,7 +110,8 @@ impl AmbientQuadrature {
         line: LineQuadrature::BACKSCATTER,
         occlusion_probes: 32,
         occlusion_bisection: 20,
-        refine_at_silhouettes: false,
+        azimuth_rel_tol: 0.0,
+        azimuth_abs_tol: 0.0,
     };
 }
 
@@ -144,53 +158,13 @@ pub fn ambient_irradiance_and_gradient(
     n: Vec3,
     q: AmbientQuadrature,
 ) -> (f64, Vec3) {
-    let silhouette = Cell::new(false);
-    let azimuth_error = Cell::new(0.0);
-    let first = ambient_pass(
-        light,
-        medium,
-        vis,
-        occluder,
-        s,
-        n,
-        q,
-        &silhouette,
-        &azimuth_error,
-    );
-    if q.refine_at_silhouettes
-        && silhouette.get()
-        && azimuth_error.get() > REFINE_REL_ERROR * first.0.abs()
-    {
-        // An occluder's silhouette crosses the beam as seen from s: the
-        // direction integrand has a jump curve in two dimensions, which
-        // the base resolution resolves poorly; redo at twice the resolution.
-        let fine = AmbientQuadrature {
-            n_phi: 2 * q.n_phi,
-            n_delta: 2 * q.n_delta,
-            refine_at_silhouettes: false,
-            ..q
-        };
-        return ambient_pass(
-            light,
-            medium,
-            vis,
-            occluder,
-            s,
-            n,
-            fine,
-            &Cell::new(false),
-            &Cell::new(0.0),
-        );
-    }
-    first
+    ambient_pass(light, medium, vis, occluder, s, n, q)
 }
 
-/// Estimated relative azimuthal error above which a point with a silhouette
-/// is redone at twice the resolution.
-const REFINE_REL_ERROR: f64 = 2e-2;
+/// Most halvings of an azimuth step by [`AmbientQuadrature::azimuth_rel_tol`].
+pub const AZIMUTH_MAX_DEPTH: usize = 4;
 
-/// One evaluation of A and dA/dn at a fixed resolution; sets `silhouette`
-/// if an occluder silhouette was found among the beam's directions.
+/// A and dA/dn at the resolution of `q`.
 #[allow(clippy::too_many_arguments)]
 fn ambient_pass(
     light: &SpotLight,
@@ -200,8 +174,6 @@ fn ambient_pass(
     s: Vec3,
     n: Vec3,
     q: AmbientQuadrature,
-    silhouette: &Cell<bool>,
-    azimuth_error: &Cell<f64>,
 ) -> (f64, Vec3) {
     if medium.scattering_per_m() <= 0.0 || light.c0 <= 0.0 {
         return (0.0, Vec3::ZERO);
@@ -225,7 +197,10 @@ fn ambient_pass(
     let (w0d, ow0) = (w0.dot(light.direction), o_l.dot(w0));
     // Longest useful ray: far beyond the beam's extent near s.
     let rule = unit_rule(q.n_delta);
-    let per_phi = |phi: f64| -> [f64; 4] {
+    // The polar integral at azimuth phi, and the strength of the occluder
+    // silhouettes found in it (0: none).
+    let per_phi = |phi: f64| -> ([f64; 4], f64) {
+        let mut edge_strength = 0.0f64;
         let mut total = [0.0; 4];
         let (sp, cp) = phi.sin_cos();
         let b = cp * n1 + sp * n2;
@@ -268,13 +243,13 @@ fn ambient_pass(
             let ud = u.dot(light.direction);
             let rr = (wd * wd + ud * ud).sqrt();
             if rr < cos_c {
-                return [0.0; 4];
+                return ([0.0; 4], 0.0);
             }
             let alpha_c = ud.atan2(wd);
             let h = (cos_c / rr).min(1.0).acos();
             let top = (alpha_c + h).min(hi);
             if top <= lo {
-                return [0.0; 4];
+                return ([0.0; 4], 0.0);
             }
             breaks = [lo, (alpha_c - h).clamp(lo, top), top];
         }
@@ -339,14 +314,31 @@ fn ambient_pass(
             };
             let last_probe = probe_at(np);
             let f = |d: f64, free: bool| f(d, free && d <= last_probe);
+            // a piece's integral and its first and last nodes' A integrand
+            let piece = |a: f64, b: f64, free: bool| -> ([f64; 4], f64, f64) {
+                let h = b - a;
+                let (mut s, mut first, mut last) = ([0.0; 4], 0.0, 0.0);
+                for (k, (x, w)) in rule.nodes.iter().zip(&rule.weights).enumerate() {
+                    let v = f(a + h * x, free);
+                    if k == 0 {
+                        first = v[0];
+                    }
+                    last = v[0];
+                    for c in 0..4 {
+                        s[c] += w * h * v[c];
+                    }
+                }
+                (s, first, last)
+            };
             let mut start = a0;
             let mut prev_d = probe_at(0);
             let mut prev_b = blocked(prev_d);
+            // an edge whose unblocked side still awaits its first node
+            let mut pending_edge = false;
             for m in 1..np + 1 {
                 let dk = probe_at(m);
                 let bk = blocked(dk);
                 if bk != prev_b {
-                    silhouette.set(true);
                     let (mut lo_d, mut hi_d) = (prev_d, dk);
                     for _ in 0..q.occlusion_bisection {
                         let mid = 0.5 * (lo_d + hi_d);
@@ -358,16 +350,32 @@ fn ambient_pass(
                     }
                     let edge = 0.5 * (lo_d + hi_d);
                     let free = !prev_b;
-                    add_into(&mut total, rule.integrate_vec(start, edge, |d| f(d, free)));
+                    let (v, first, last) = piece(start, edge, free);
+                    add_into(&mut total, v);
+                    // the integrand next to the edge on its unblocked side
+                    if pending_edge {
+                        edge_strength = edge_strength.max(first.abs());
+                    }
+                    if free {
+                        edge_strength = edge_strength.max(last.abs());
+                    }
+                    pending_edge = !free;
                     start = edge;
                     prev_b = bk;
                 }
                 prev_d = dk;
             }
             let free = !prev_b;
-            add_into(&mut total, rule.integrate_vec(start, b0, |d| f(d, free)));
+            let (v, first, _) = piece(start, b0, free);
+            add_into(&mut total, v);
+            if pending_edge {
+                edge_strength = edge_strength.max(first.abs());
+            }
         }
-        total
+        // The size of the jumps silhouettes put into the polar integrand,
+        // times the polar range: a bound on how much the azimuth's value can
+        // change as the silhouettes move.
+        (total, edge_strength * (hi - lo))
     };
     // Azimuths whose half-plane meets the cone: |u(phi).d| >= kappa, where
     // u(phi).d = rho cos(phi - phi_d). Outside s's own cone section the
@@ -378,22 +386,43 @@ fn ambient_pass(
     let kk = cos_c * cos_c - w0.dot(light.direction).powi(2);
     let finish = |v: [f64; 4]| (v[0], Vec3::new(v[1], v[2], v[3]));
     if s_in_cone || kk <= 0.0 || rho <= 0.0 {
-        let dphi = 2.0 * PI / q.n_phi as f64;
+        // periodic trapezoid rule over the whole circle
+        let n_phi = q.n_phi.max(1);
+        let dphi = 2.0 * PI / n_phi as f64;
+        let nodes: Vec<([f64; 4], f64)> = (0..n_phi)
+            .map(|i| per_phi((i as f64 + 0.5) * dphi))
+            .collect();
         let mut sum = [0.0; 4];
-        let mut even = [0.0; 4];
-        for i in 0..q.n_phi {
-            let v = per_phi((i as f64 + 0.5) * dphi);
-            add_into(&mut sum, v);
-            if i % 2 == 0 {
-                add_into(&mut even, v);
+        for (v, _) in &nodes {
+            add_into(&mut sum, v.map(|x| x * dphi));
+        }
+        if q.azimuth_rel_tol > 0.0 && nodes.iter().any(|v| v.1 > 0.0) {
+            // Refine the steps beside strong silhouettes. Where a kink lies
+            // in a step, the trapezoid's error is about dphi |second
+            // difference| / 8, and at most dphi (silhouette strength) / 8:
+            // a step is refined if both exceed the tolerance, its trapezoid
+            // (v_i + v_i+1) dphi / 2 replaced by the adaptive one (on the
+            // tank relief and beside a box, a per-step tolerance of the
+            // point's whole tolerance measured as accurate as a share of it,
+            // for less work).
+            let tol = q.azimuth_rel_tol * sum[0].abs() + q.azimuth_abs_tol;
+            let at = |k: usize| nodes[k % n_phi].0[0];
+            let second = |i: usize| (at(i + n_phi - 1) - 2.0 * at(i) + at(i + 1)).abs();
+            for i in 0..n_phi {
+                let j = (i + 1) % n_phi;
+                let ((vi, si), (vj, sj)) = (nodes[i], nodes[j]);
+                if dphi * si.max(sj) / 8.0 <= tol || dphi * second(i).max(second(j)) / 8.0 <= tol {
+                    continue;
+                }
+                let a0 = (i as f64 + 0.5) * dphi;
+                let coarse = trapezoid(vi, vj, dphi);
+                let fine = refine_trapezoid(&per_phi, (a0, a0 + dphi), (vi, vj), coarse, tol);
+                for k in 0..4 {
+                    sum[k] += fine[k] - coarse[k];
+                }
             }
         }
-        // the even nodes alone are the half-resolution periodic rule: their
-        // disagreement estimates the azimuthal error
-        if q.n_phi.is_multiple_of(2) {
-            azimuth_error.set(((sum[0] - 2.0 * even[0]) * dphi).abs());
-        }
-        return finish(sum.map(|v| v * dphi));
+        return finish(sum);
     }
     let kappa = kk.sqrt() / rho;
     if kappa >= 1.0 {
@@ -405,16 +434,113 @@ fn ambient_pass(
     let mut total = [0.0; 4];
     for centre in [phi_d, phi_d + PI] {
         let (a0, b0) = (centre - half, centre + half);
-        add_into(
-            &mut total,
-            arc_rule.integrate_vec(0.0, 1.0, |t| {
-                let (st, ct) = (PI * t).sin_cos();
-                let phi = a0 + (b0 - a0) * 0.5 * (1.0 - ct);
-                per_phi(phi).map(|v| v * (b0 - a0) * 0.5 * PI * st)
-            }),
-        );
+        // Gauss–Legendre in t, phi = a0 + (b0 - a0)(1 - cos(pi t)) / 2
+        let g = |t: f64| {
+            let (st, ct) = (PI * t).sin_cos();
+            let phi = a0 + (b0 - a0) * 0.5 * (1.0 - ct);
+            let (v, strength) = per_phi(phi);
+            (v.map(|v| v * (b0 - a0) * 0.5 * PI * st), strength)
+        };
+        let (whole, strength) = gauss_panel(arc_rule, (0.0, 1.0), &g);
+        // as for the periodic rule: silhouettes may change the arc's value
+        // by up to (strength) (arc width); refined if a share of that
+        // exceeds the arc's tolerance
+        let tol = q.azimuth_rel_tol * whole[0].abs() + 0.5 * q.azimuth_abs_tol;
+        let arc = if q.azimuth_rel_tol > 0.0 && strength * (b0 - a0) / 8.0 > tol {
+            refine_gauss(arc_rule, &g, (0.0, 1.0), whole, tol)
+        } else {
+            whole
+        };
+        add_into(&mut total, arc);
     }
     finish(total)
+}
+
+/// Trapezoid `(fa + fb) h / 2`.
+fn trapezoid(fa: [f64; 4], fb: [f64; 4], h: f64) -> [f64; 4] {
+    let mut t = [0.0; 4];
+    for k in 0..4 {
+        t[k] = 0.5 * h * (fa[k] + fb[k]);
+    }
+    t
+}
+
+/// The integral over `(a, b)` of `f` (its first component judged) by the
+/// trapezoid rule halved while a halving changes it by more than `tol`
+/// (split between the halves), at most [`AZIMUTH_MAX_DEPTH`] times;
+/// `coarse` is the trapezoid over `(a, b)` from the end values `(fa, fb)`.
+fn refine_trapezoid(
+    f: &dyn Fn(f64) -> ([f64; 4], f64),
+    (a, b): (f64, f64),
+    (fa, fb): ([f64; 4], [f64; 4]),
+    coarse: [f64; 4],
+    tol: f64,
+) -> [f64; 4] {
+    let mut total = [0.0; 4];
+    let mut stack = vec![(a, b, fa, fb, coarse, tol, AZIMUTH_MAX_DEPTH)];
+    while let Some((a, b, fa, fb, coarse, tol, depth)) = stack.pop() {
+        let m = 0.5 * (a + b);
+        let (fm, _) = f(m);
+        let (left, right) = (trapezoid(fa, fm, m - a), trapezoid(fm, fb, b - m));
+        let mut fine = left;
+        add_into(&mut fine, right);
+        if depth <= 1 || (fine[0] - coarse[0]).abs() <= tol {
+            add_into(&mut total, fine);
+        } else {
+            stack.push((a, m, fa, fm, left, 0.5 * tol, depth - 1));
+            stack.push((m, b, fm, fb, right, 0.5 * tol, depth - 1));
+        }
+    }
+    total
+}
+
+/// `rule` over `(a, b)` of `g`, and the largest silhouette strength a node
+/// reported.
+fn gauss_panel(
+    rule: &crate::optics::quadrature::UnitRule,
+    (a, b): (f64, f64),
+    g: &dyn Fn(f64) -> ([f64; 4], f64),
+) -> ([f64; 4], f64) {
+    let h = b - a;
+    let mut s = [0.0; 4];
+    let mut sil = 0.0f64;
+    for (x, w) in rule.nodes.iter().zip(&rule.weights) {
+        let (v, si) = g(a + h * x);
+        sil = sil.max(si);
+        for k in 0..4 {
+            s[k] += w * h * v[k];
+        }
+    }
+    (s, sil)
+}
+
+/// The integral over `(a, b)` of `g` by `rule` on panels halved while a
+/// halving changes a panel's value by more than `tol` (split between the
+/// halves), at most [`AZIMUTH_MAX_DEPTH`] times; `whole` is the one-panel
+/// value.
+fn refine_gauss(
+    rule: &crate::optics::quadrature::UnitRule,
+    g: &dyn Fn(f64) -> ([f64; 4], f64),
+    (a, b): (f64, f64),
+    whole: [f64; 4],
+    tol: f64,
+) -> [f64; 4] {
+    let mut total = [0.0; 4];
+    let mut stack = vec![(a, b, whole, tol, AZIMUTH_MAX_DEPTH)];
+    while let Some((a, b, whole, tol, depth)) = stack.pop() {
+        let m = 0.5 * (a + b);
+        let (left, _) = gauss_panel(rule, (a, m), g);
+        let (right, _) = gauss_panel(rule, (m, b), g);
+        let mut fine = left;
+        add_into(&mut fine, right);
+        if depth <= 1 || (fine[0] - whole[0]).abs() <= tol {
+            add_into(&mut total, fine);
+        } else {
+            stack.push((a, m, left, 0.5 * tol, depth - 1));
+            stack.push((m, b, right, 0.5 * tol, depth - 1));
+        }
+    }
+    total
 }
 
 #[cfg(test)]
@@ -424,6 +550,38 @@ mod tests {
 
     fn light() -> SpotLight {
         SpotLight::new(Vec3::new(0.05, 0.0, 0.2), -Vec3::Z, 30f64.to_radians(), 1.0)
+    }
+
+    #[test]
+    fn azimuthal_refinement_integrates_a_kink() {
+        // a kink at 0.3 in (0, 1): the integral is (0.3^2 + 0.7^2) / 2
+        let exact = 0.29;
+        let f = |x: f64| ([(x - 0.3).abs(), 1.0, 0.0, 0.0], 1.0);
+        let (fa, fb) = (f(0.0).0, f(1.0).0);
+        let coarse = trapezoid(fa, fb, 1.0);
+        let fine = refine_trapezoid(&f, (0.0, 1.0), (fa, fb), coarse, 1e-6);
+        // 2^AZIMUTH_MAX_DEPTH steps: the kink's step errs by at most
+        // (slope jump) h^2 / 8
+        let h = 0.5f64.powi(AZIMUTH_MAX_DEPTH as i32);
+        assert!((coarse[0] - exact).abs() > 0.2);
+        assert!(
+            (fine[0] - exact).abs() <= 2.0 * h * h / 8.0 + 1e-12,
+            "{}",
+            fine[0]
+        );
+        // the smooth component is integrated exactly
+        assert!((fine[1] - 1.0).abs() < 1e-12);
+        // a loose tolerance stops at the first halving
+        let once = refine_trapezoid(&f, (0.0, 1.0), (fa, fb), coarse, 1.0);
+        assert!((once[0] - 0.5 * (0.5 * (0.3 + 0.2) + 0.5 * (0.2 + 0.7))).abs() < 1e-12);
+
+        let rule = unit_rule(6);
+        let (whole, strength) = gauss_panel(rule, (0.0, 1.0), &f);
+        assert_eq!(strength, 1.0);
+        let refined = refine_gauss(rule, &f, (0.0, 1.0), whole, 1e-7);
+        let (e_whole, e_refined) = ((whole[0] - exact).abs(), (refined[0] - exact).abs());
+        assert!(e_refined < e_whole / 20.0, "{e_refined} vs {e_whole}");
+        assert!((refined[1] - 1.0).abs() < 1e-12);
     }
 
     #[test]
@@ -530,7 +688,8 @@ mod tests {
                 line: LineQuadrature::BACKSCATTER,
                 occlusion_probes: 0,
                 occlusion_bisection: 0,
-                refine_at_silhouettes: false,
+                azimuth_rel_tol: 0.0,
+                azimuth_abs_tol: 0.0,
             };
             let v = ambient_irradiance(&l, &m, &Unoccluded, &NoOccluder, s, Vec3::Z, q);
             let err = (v - fine).abs() / fine;

@@ -80,7 +80,8 @@ impl Default for PredictorSettings {
                 },
                 occlusion_probes: 2,
                 occlusion_bisection: 6,
-                refine_at_silhouettes: false,
+                azimuth_rel_tol: 0.0,
+                azimuth_abs_tol: 0.0,
             },
             backscatter: LineQuadrature {
                 nodes: 6,

@@ -37,6 +37,9 @@ pub struct LightMap {
     /// a look at the fine map. Small enough to stay in cache.
     block_min_m: Vec<f32>,
     blocks: usize,
+    /// The smallest distance in the map, metres: every point nearer to the
+    /// light is lit by [`LightVisibility::visible`]'s own rule.
+    nearest_m: f64,
     /// Optional (see [`LightMap::with_neighbourhood_bounds`]): per texel the
     /// minimum and maximum distance over its 3 x 3 neighbourhood (clamped at
     /// the border), so that [`LightMap::classify_surface`] reads one entry
@@ -226,8 +229,10 @@ impl LightMap {
                 m
             })
             .collect();
+        let nearest_m = raw.iter().copied().fold(f32::INFINITY, f32::min) as f64;
         LightMap {
             frame,
+            nearest_m,
             position: light.position,
             half_extent,
             texels_per_unit: 0.5 * size as f64 / half_extent,
@@ -390,6 +395,10 @@ impl LightVisibility for LightMap {
         self.visible_local(self.frame.to_local(p), || p)
     }
 
+    fn lit_within_m(&self) -> f64 {
+        self.nearest_m
+    }
+
     fn ray(&self, origin: Vec3, dir: Vec3) -> VisRay {
         VisRay {
             origin,
@@ -442,11 +451,47 @@ impl LightMap {
 
 /// Exact volumetric shadow by a ray per query: the reference for tests.
 pub struct ExactVisibility<'a> {
-    pub bvh: &'a Bvh,
-    pub light_pos: Vec3,
+    bvh: &'a Bvh,
+    light_pos: Vec3,
+    /// A lower bound of the distance from the light to the mesh, metres.
+    nearest_m: f64,
+}
+
+impl<'a> ExactVisibility<'a> {
+    /// Shadow rays from the light at `light_pos` against `bvh`.
+    pub fn new(bvh: &'a Bvh, light_pos: Vec3) -> Self {
+        // the distance to the nearest face's bounding box bounds the
+        // distance to the nearest face from below
+        let mesh = bvh.mesh();
+        let nearest_m = (0..mesh.face_count())
+            .map(|f| {
+                let [a, b, c] = mesh.triangle(f);
+                let gap = |p: f64, x: f64, y: f64, z: f64| {
+                    let (lo, hi) = (x.min(y).min(z), x.max(y).max(z));
+                    (lo - p).max(p - hi).max(0.0)
+                };
+                let q = light_pos;
+                let d = Vec3::new(
+                    gap(q.x, a.x, b.x, c.x),
+                    gap(q.y, a.y, b.y, c.y),
+                    gap(q.z, a.z, b.z, c.z),
+                );
+                d.norm()
+            })
+            .fold(f64::INFINITY, f64::min);
+        ExactVisibility {
+            bvh,
+            light_pos,
+            nearest_m,
+        }
+    }
 }
 
 impl LightVisibility for ExactVisibility<'_> {
+    fn lit_within_m(&self) -> f64 {
+        self.nearest_m
+    }
+
     fn visible(&self, p: Vec3) -> bool {
         let v = p - self.light_pos;
         let d = v.norm();

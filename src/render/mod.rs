@@ -212,13 +212,13 @@ pub fn render_with_primary(
     // The brute-force path needs no distance map: every shadow test is a ray.
     let map = (!settings.brute_force)
         .then(|| LightMap::build(light, bvh.mesh(), settings.light_map_size));
-    let exact_vis = ExactVisibility {
-        bvh,
-        light_pos: light.position,
-    };
+    let exact_vis;
     let vis: &dyn LightVisibility = match &map {
         Some(m) => m,
-        None => &exact_vis,
+        None => {
+            exact_vis = ExactVisibility::new(bvh, light.position);
+            &exact_vis
+        }
     };
 
     // Direct light and shadows, exactly per pixel.
@@ -239,38 +239,6 @@ pub fn render_with_primary(
         .map(|(&l, &d)| l && d > 0.0)
         .collect();
 
-    // A through its vector irradiance V = dA/dn = int w L(s, w) dw over the
-    // hemisphere: A = n . V exactly for the normal V was computed with. A is
-    // flat-shaded and jumps with the face normal at every face edge; V is
-    // smooth in position across them (the normal enters V only through the
-    // horizon, where the integrand is already small). Cells interpolate V,
-    // and each pixel takes n . V for its own face normal. (Interpolating A
-    // with a first-order normal correction instead leaves the covariance
-    // of the corners' normals and V as an error, ~0.3% on faceted slopes,
-    // which failed the refinement checks.)
-    let ambient_at = |i: usize, j: usize| -> [f64; 3] {
-        match primary.hit(i, j) {
-            Some(hp) => {
-                let (_, v) = ambient_irradiance_and_gradient(
-                    light,
-                    medium,
-                    vis,
-                    bvh,
-                    hp.point,
-                    hp.normal,
-                    settings.ambient,
-                );
-                [v.x, v.y, v.z]
-            }
-            None => [0.0; 3],
-        }
-    };
-    let ambient_finish = |(i, j): (usize, usize), v: [f64; 3]| -> f64 {
-        match primary.hit(i, j) {
-            Some(hp) => hp.normal.dot(Vec3::new(v[0], v[1], v[2])).max(0.0),
-            None => 0.0,
-        }
-    };
     let backscatter_at = |i: usize, j: usize| -> f64 {
         let k = j * w + i;
         let Some(dir) = primary.dirs[k] else {
@@ -344,6 +312,39 @@ pub fn render_with_primary(
             tol_i * (direct[k] + backscatter[k] / t)
         } else {
             f64::INFINITY
+        }
+    };
+    // A through its vector irradiance V = dA/dn = int w L(s, w) dw over the
+    // hemisphere: A = n . V exactly for the normal V was computed with. A is
+    // flat-shaded and jumps with the face normal at every face edge; V is
+    // smooth in position across them (the normal enters V only through the
+    // horizon, where the integrand is already small). Cells interpolate V,
+    // and each pixel takes n . V for its own face normal. (Interpolating A
+    // with a first-order normal correction instead leaves the covariance
+    // of the corners' normals and V as an error, ~0.3% on faceted slopes,
+    // which failed the refinement checks.)
+    let ambient_at = |i: usize, j: usize| -> [f64; 3] {
+        match primary.hit(i, j) {
+            Some(hp) => {
+                // the quadrature's azimuthal refinement may also use the
+                // share of the pixel's other light that A's refinement
+                // allows (see `a_slack`)
+                let q = AmbientQuadrature {
+                    azimuth_abs_tol: a_slack((i, j)).min(f64::MAX),
+                    ..settings.ambient
+                };
+                let (_, v) = ambient_irradiance_and_gradient(
+                    light, medium, vis, bvh, hp.point, hp.normal, q,
+                );
+                [v.x, v.y, v.z]
+            }
+            None => [0.0; 3],
+        }
+    };
+    let ambient_finish = |(i, j): (usize, usize), v: [f64; 3]| -> f64 {
+        match primary.hit(i, j) {
+            Some(hp) => hp.normal.dot(Vec3::new(v[0], v[1], v[2])).max(0.0),
+            None => 0.0,
         }
     };
     let (ambient, ambient_evaluations) = if settings.brute_force {
