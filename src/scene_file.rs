@@ -12,7 +12,7 @@ use crate::geometry::{
     load_intrinsics, load_mesh, Albedo, Camera, Distortion, Intrinsics, Pose, SpotLight, Surface,
 };
 use crate::math::Vec3;
-use crate::optics::{Medium, Sensor};
+use crate::optics::{AmbientQuadrature, Medium, Sensor};
 use crate::render::{AdaptiveParams, RenderSettings};
 use crate::scenes;
 
@@ -129,6 +129,9 @@ struct RawRender {
     backscatter_step_px: Option<usize>,
     rel_tol: Option<f64>,
     brute_force: Option<bool>,
+    /// Adaptive azimuth refinement of A at occluder silhouettes
+    /// (`AmbientQuadrature::ACCURATE`): for scenes with large occluders.
+    silhouette_refinement: Option<bool>,
 }
 
 /// A validated scene.
@@ -359,6 +362,9 @@ impl SceneSpec {
         } else {
             RenderSettings::default()
         };
+        if r.silhouette_refinement.unwrap_or(false) && !settings.brute_force {
+            settings.ambient = AmbientQuadrature::ACCURATE;
+        }
         let step = |v: Option<usize>,
                     name: &str,
                     d: AdaptiveParams|
@@ -447,6 +453,16 @@ albedo = 0.7
         assert_eq!(s.sensor, Sensor::default());
         assert_eq!(s.surface.mesh.face_count(), 160);
         assert!(matches!(s.surface.albedo, Albedo::Uniform(v) if v == 0.7));
+    }
+
+    #[test]
+    fn silhouette_refinement_selects_the_accurate_ambient_quadrature() {
+        let s = SceneSpec::parse(GOOD, Path::new("scene.toml")).unwrap();
+        assert_eq!(s.settings.ambient, AmbientQuadrature::DEFAULT);
+        let on = format!("{GOOD}\n[render]\nsilhouette_refinement = true\n");
+        let s = SceneSpec::parse(&on, Path::new("scene.toml")).unwrap();
+        assert_eq!(s.settings.ambient, AmbientQuadrature::ACCURATE);
+        assert!(s.settings.ambient.azimuth_rel_tol > 0.0);
     }
 
     #[test]
