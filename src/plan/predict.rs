@@ -54,6 +54,13 @@ pub struct PredictorSettings {
     pub backscatter: LineQuadrature,
     /// Side of the light's distance map, texels.
     pub light_map_size: usize,
+    /// Evaluate a face's light-side terms (direct and ambient irradiance,
+    /// pixel variance) once, at its first seen sample, when all its samples
+    /// lie on one side of the cone's edge and the light map classifies the
+    /// first one without doubt (no shadow edge near it); else per sample.
+    /// A face is a few pixels, so its samples' terms differ little there.
+    /// Default true.
+    pub shared_face_terms: bool,
 }
 
 impl Default for PredictorSettings {
@@ -89,6 +96,7 @@ impl Default for PredictorSettings {
                 bisection_steps: 6,
             },
             light_map_size: 128,
+            shared_face_terms: true,
         }
     }
 }
@@ -548,7 +556,35 @@ fn predict_faces_impl(
                 ),
             };
             let (mut sum_var, mut good) = (0.0, 0usize);
-            for (j, s) in fv.samples.iter().enumerate() {
+            if settings.shared_face_terms && fv.samples.len() > 1 {
+                let inside = cone.contains(light, first.point);
+                let uniform = fv.samples[1..]
+                    .iter()
+                    .all(|s| cone.contains(light, s.point) == inside);
+                // (the same decision with shared shadow tests: where the
+                // map is sure, theirs is the map's)
+                let lit = if inside {
+                    map.classify_surface(first.point, normal)
+                } else {
+                    Some(false)
+                };
+                if let (true, Some(lit)) = (uniform, lit) {
+                    let d = match (lit, direct) {
+                        (false, _) => 0.0,
+                        (true, Some(direct)) => direct[geom.sample_offset[fi] as usize],
+                        (true, None) => Cone::unconed(light, medium, first.point, normal),
+                    };
+                    let a = ambient_at(&first.ambient_nodes, normal);
+                    let e = (d + a) * first.attenuation;
+                    if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
+                        return None;
+                    }
+                    good = fv.samples.len();
+                    sum_var = good as f64 * pixel_variance(rho_bar, rn, e, b);
+                }
+            }
+            let per_sample = if good > 0 { &[][..] } else { &fv.samples[..] };
+            for (j, s) in per_sample.iter().enumerate() {
                 let d = if !cone.contains(light, s.point) {
                     0.0
                 } else if let Some(direct) = direct {
@@ -645,6 +681,71 @@ pub fn densify(sparse: &[(u32, f64)], faces: usize) -> Vec<f64> {
 mod tests {
     use super::*;
     use crate::optics::direct_irradiance;
+
+    #[test]
+    fn shared_face_terms_agree_with_per_sample_terms() {
+        use crate::estimate::QualityParams;
+        use crate::geometry::{Bvh, Intrinsics, Surface};
+        use crate::optics::Sensor;
+        // a floor with a steep bump whose shadow and the cone's edge cross
+        // the view
+        let mesh = crate::scenes::heightfield(
+            -0.3,
+            -0.3,
+            0.6,
+            0.6,
+            120,
+            120,
+            |x, y| 0.12 * (-(x * x + y * y) / (2.0 * 0.025f64.powi(2))).exp(),
+            "bump",
+        );
+        let surface = Surface::new(mesh, crate::geometry::Albedo::Uniform(0.5));
+        let bvh = Bvh::new(&surface.mesh);
+        let k = Intrinsics::from_hfov(160, 120, 60f64.to_radians());
+        let model = ScanModel::new(
+            &surface,
+            &bvh,
+            Medium::new(5.0, 0.6),
+            Sensor::default(),
+            k,
+            0.5,
+            QualityParams::new(1e4),
+        );
+        let c = Vec3::new(0.0, 0.0, 0.3);
+        let light = SpotLight::new(c + Vec3::new(0.1, 0.0, 0.0), -Vec3::Z, 0.4, 20_000.0);
+        let cam = View {
+            camera_position_m: c,
+            camera_forward: -Vec3::Z,
+            light,
+        }
+        .camera(k);
+        let per_sample = PredictorSettings {
+            shared_face_terms: false,
+            ..PredictorSettings::default()
+        };
+        let shared = PredictorSettings::default();
+        let geom = CameraGeometry::compute(&model, &cam, &shared);
+        let a = predict_faces(&model, &geom, &light, &per_sample);
+        let b = predict_faces(&model, &geom, &light, &shared);
+        let qa: std::collections::HashMap<u32, f64> = a.iter().map(|f| (f.face, f.q)).collect();
+        // the bump shadows part of the view
+        let dark = a.iter().filter(|f| f.mean_pixel_variance > 0.05).count();
+        assert!(dark > 50, "faces in the bump's shadow: {dark}");
+        let mut close = 0;
+        for f in &b {
+            if let Some(q) = qa.get(&f.face) {
+                close += ((f.q - q).abs() < 1e-2 * q) as usize;
+            }
+        }
+        assert!(
+            close * 100 >= a.len() * 97,
+            "{close} of {} faces within 1%",
+            a.len()
+        );
+        let total = |v: &[FacePrediction]| v.iter().map(|f| (1.0 + f.q).ln()).sum::<f64>();
+        let (ta, tb) = (total(&a), total(&b));
+        assert!((ta - tb).abs() < 2e-3 * ta, "{ta} vs {tb}");
+    }
 
     #[test]
     fn lights_sharing_a_position_predict_as_each_alone() {
