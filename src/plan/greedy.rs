@@ -187,10 +187,9 @@ pub fn choose_light_lookahead(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimate::{QualityParams, Q_PRIOR};
+    use crate::estimate::Q_PRIOR;
     use crate::geometry::{Albedo, Bvh, Intrinsics, Surface};
     use crate::math::Vec3;
-    use crate::optics::{Medium, Sensor};
     use crate::plan::model::View;
     use crate::plan::predict::predict_quality;
 
@@ -200,15 +199,7 @@ mod tests {
         let surface = Surface::new(mesh, Albedo::Uniform(0.5));
         let bvh = Bvh::new(&surface.mesh);
         let k = Intrinsics::from_hfov(64, 48, 60f64.to_radians());
-        let model = ScanModel::new(
-            &surface,
-            &bvh,
-            Medium::new(5.0, 0.6),
-            Sensor::default(),
-            k,
-            0.5,
-            QualityParams::new(1e4),
-        );
+        let model = ScanModel::for_tests(&surface, &bvh, k);
         let c = Vec3::new(0.0, 0.0, 0.3);
         let t = crate::plan::LightTemplate {
             half_angle_rad: 30f64.to_radians(),

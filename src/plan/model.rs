@@ -79,6 +79,21 @@ impl<'a> ScanModel<'a> {
         }
     }
 
+    /// The model the unit tests use: beta 5 /m, g 0.6, the default sensor,
+    /// rho_bar 0.5, R_min 1e4 px/m^2.
+    #[cfg(test)]
+    pub(crate) fn for_tests(surface: &'a Surface, bvh: &'a Bvh, intrinsics: Intrinsics) -> Self {
+        ScanModel::new(
+            surface,
+            bvh,
+            Medium::new(5.0, 0.6),
+            Sensor::default(),
+            intrinsics,
+            0.5,
+            QualityParams::new(1e4),
+        )
+    }
+
     /// Number of faces.
     pub fn faces(&self) -> usize {
         self.lambda.len()

@@ -682,35 +682,31 @@ mod tests {
     use super::*;
     use crate::optics::direct_irradiance;
 
-    #[test]
-    fn shared_face_terms_agree_with_per_sample_terms() {
-        use crate::estimate::QualityParams;
-        use crate::geometry::{Bvh, Intrinsics, Surface};
-        use crate::optics::Sensor;
-        // a floor with a steep bump whose shadow and the cone's edge cross
-        // the view
+    /// A 0.6 m square floor of `cells` x `cells` cells with a Gaussian bump
+    /// of height `height_m` and width `sigma_m` at the origin, albedo 0.5.
+    fn bump(cells: usize, height_m: f64, sigma_m: f64) -> crate::geometry::Surface {
         let mesh = crate::scenes::heightfield(
             -0.3,
             -0.3,
             0.6,
             0.6,
-            120,
-            120,
-            |x, y| 0.12 * (-(x * x + y * y) / (2.0 * 0.025f64.powi(2))).exp(),
+            cells,
+            cells,
+            |x, y| height_m * (-(x * x + y * y) / (2.0 * sigma_m * sigma_m)).exp(),
             "bump",
         );
-        let surface = Surface::new(mesh, crate::geometry::Albedo::Uniform(0.5));
+        crate::geometry::Surface::new(mesh, crate::geometry::Albedo::Uniform(0.5))
+    }
+
+    #[test]
+    fn shared_face_terms_agree_with_per_sample_terms() {
+        use crate::geometry::{Bvh, Intrinsics};
+        // a floor with a steep bump whose shadow and the cone's edge cross
+        // the view
+        let surface = bump(120, 0.12, 0.025);
         let bvh = Bvh::new(&surface.mesh);
         let k = Intrinsics::from_hfov(160, 120, 60f64.to_radians());
-        let model = ScanModel::new(
-            &surface,
-            &bvh,
-            Medium::new(5.0, 0.6),
-            Sensor::default(),
-            k,
-            0.5,
-            QualityParams::new(1e4),
-        );
+        let model = ScanModel::for_tests(&surface, &bvh, k);
         let c = Vec3::new(0.0, 0.0, 0.3);
         let light = SpotLight::new(c + Vec3::new(0.1, 0.0, 0.0), -Vec3::Z, 0.4, 20_000.0);
         let cam = View {
@@ -749,32 +745,12 @@ mod tests {
 
     #[test]
     fn lights_sharing_a_position_predict_as_each_alone() {
-        use crate::estimate::QualityParams;
-        use crate::geometry::{Bvh, Intrinsics, Surface};
-        use crate::optics::Sensor;
+        use crate::geometry::{Bvh, Intrinsics};
         // a floor with a steep bump that shadows part of the view
-        let mesh = crate::scenes::heightfield(
-            -0.3,
-            -0.3,
-            0.6,
-            0.6,
-            60,
-            60,
-            |x, y| 0.15 * (-(x * x + y * y) / (2.0 * 0.02f64.powi(2))).exp(),
-            "bump",
-        );
-        let surface = Surface::new(mesh, crate::geometry::Albedo::Uniform(0.5));
+        let surface = bump(60, 0.15, 0.02);
         let bvh = Bvh::new(&surface.mesh);
         let k = Intrinsics::from_hfov(80, 60, 60f64.to_radians());
-        let model = ScanModel::new(
-            &surface,
-            &bvh,
-            Medium::new(5.0, 0.6),
-            Sensor::default(),
-            k,
-            0.5,
-            QualityParams::new(1e4),
-        );
+        let model = ScanModel::for_tests(&surface, &bvh, k);
         let c = Vec3::new(0.0, 0.0, 0.3);
         let s = PredictorSettings::default();
         let cam = View {
