@@ -197,10 +197,6 @@ pub struct LineQuadrature {
     pub bisection_steps: usize,
 }
 
-/// Most shadow probes a line integral places on either side of its lit
-/// part ([`LineQuadrature::shadow_probes`] beyond it are not used).
-pub const MAX_SHADOW_PROBES: usize = 64;
-
 impl LineQuadrature {
     /// Accurate settings for the backscatter along camera rays.
     pub const BACKSCATTER: LineQuadrature = LineQuadrature {
@@ -296,66 +292,19 @@ pub(crate) fn inscattered_radiance_on(
         let theta_lit = if radius > b { (b / radius).acos() } else { 0.0 };
         let (in0, in1) = ((-theta_lit).max(th0), theta_lit.min(th1));
         let r_of = |t: f64| (r_star + b * t).clamp(r0, r1);
-        // (theta, r, lit) of each probe, in order along the ray
-        let n = q.shadow_probes.max(2);
-        let mut probes: [(f64, f64, bool); 2 * MAX_SHADOW_PROBES + 2] =
-            [(0.0, 0.0, true); 2 * MAX_SHADOW_PROBES + 2];
-        let mut count = 0;
-        let push_side =
-            |probes: &mut [(f64, f64, bool)], count: &mut usize, a: f64, b_: f64, m: usize| {
-                // m probes at the midpoints of m equal steps of [a, b_]; their
-                // tangents by the addition theorem (one tan per side)
-                let step = (b_ - a) / m as f64;
-                let tan_step = step.tan();
-                let mut tan_k = (a + 0.5 * step).tan();
-                for k in 0..m {
-                    if k > 0 {
-                        // (a non-positive denominator can only come from
-                        // rounding at the far end, theta -> pi/2: the probe goes
-                        // to r1)
-                        let den = 1.0 - tan_k * tan_step;
-                        tan_k = if den > 0.0 {
-                            (tan_k + tan_step) / den
-                        } else {
-                            f64::INFINITY
-                        };
-                    }
-                    let r = r_of(tan_k);
-                    probes[*count] = (a + (k as f64 + 0.5) * step, r, visible(r));
-                    *count += 1;
-                }
-            };
-        if in1 <= in0 {
-            push_side(&mut probes, &mut count, th0, th1, n.min(MAX_SHADOW_PROBES));
-        } else {
-            // probes shared between the sides by their lengths, at least
-            // one on a side of non-zero length
-            let (left, right) = (in0 - th0, th1 - in1);
-            let outside = left + right;
-            let m_left = if left > 0.0 {
-                (((n as f64) * left / outside).round() as usize).clamp(1, MAX_SHADOW_PROBES)
-            } else {
-                0
-            };
-            let m_right = if right > 0.0 {
-                (n.saturating_sub(m_left)).clamp(1, MAX_SHADOW_PROBES)
-            } else {
-                0
-            };
-            if m_left > 0 {
-                push_side(&mut probes, &mut count, th0, in0, m_left);
-            }
-            // the lit part's ends
-            probes[count] = (in0, r_of(in0.tan()), true);
-            probes[count + 1] = (in1, r_of(in1.tan()), true);
-            count += 2;
-            if m_right > 0 {
-                push_side(&mut probes, &mut count, in1, th1, m_right);
-            }
+        // The probes are walked in order along the ray; where the
+        // visibility flips between two, the boundary is bisected and the
+        // lit piece before it integrated.
+        struct Walk {
+            prev: Option<(f64, bool)>,
+            seg_start: f64,
+            total: f64,
         }
-        let mut seg_start = th0;
-        let (_, mut prev_r, mut prev_lit) = probes[0];
-        for &(_, r, lit) in &probes[1..count] {
+        let step = |w: &mut Walk, r: f64, lit: bool| {
+            let Some((prev_r, prev_lit)) = w.prev else {
+                w.prev = Some((r, lit));
+                return;
+            };
             let r = r.max(prev_r);
             if lit != prev_lit {
                 let (mut lo, mut hi) = (prev_r, r);
@@ -369,17 +318,66 @@ pub(crate) fn inscattered_radiance_on(
                 }
                 let edge = (((0.5 * (lo + hi)) - r_star) / b)
                     .atan()
-                    .clamp(seg_start, th1);
+                    .clamp(w.seg_start, th1);
                 if prev_lit {
-                    total += rule.integrate(seg_start, edge, integrand);
+                    w.total += rule.integrate(w.seg_start, edge, integrand);
                 }
-                seg_start = edge;
-                prev_lit = lit;
+                w.seg_start = edge;
             }
-            prev_r = r;
+            w.prev = Some((r, lit));
+        };
+        // m probes at the midpoints of m equal steps of [a, b_]; their
+        // tangents by the addition theorem (one tan per side)
+        let side = |w: &mut Walk, a: f64, b_: f64, m: usize| {
+            let step_th = (b_ - a) / m as f64;
+            let tan_step = step_th.tan();
+            let mut tan_k = (a + 0.5 * step_th).tan();
+            for k in 0..m {
+                if k > 0 {
+                    // (a non-positive denominator can only come from
+                    // rounding at the far end, theta -> pi/2: the probe goes
+                    // to r1)
+                    let den = 1.0 - tan_k * tan_step;
+                    tan_k = if den > 0.0 {
+                        (tan_k + tan_step) / den
+                    } else {
+                        f64::INFINITY
+                    };
+                }
+                let r = r_of(tan_k);
+                step(w, r, visible(r));
+            }
+        };
+        let mut walk = Walk {
+            prev: None,
+            seg_start: th0,
+            total: 0.0,
+        };
+        let n = q.shadow_probes.max(2);
+        if in1 <= in0 {
+            side(&mut walk, th0, th1, n);
+        } else {
+            // probes shared between the sides by their lengths, at least
+            // one on a side of non-zero length
+            let (left, right) = (in0 - th0, th1 - in1);
+            let m_left = if left > 0.0 {
+                (((n as f64) * left / (left + right)).round() as usize).max(1)
+            } else {
+                0
+            };
+            if m_left > 0 {
+                side(&mut walk, th0, in0, m_left);
+            }
+            // the lit part's ends
+            step(&mut walk, r_of(in0.tan()), true);
+            step(&mut walk, r_of(in1.tan()), true);
+            if right > 0.0 {
+                side(&mut walk, in1, th1, n.saturating_sub(m_left).max(1));
+            }
         }
-        if prev_lit {
-            total += rule.integrate(seg_start, th1, integrand);
+        total = walk.total;
+        if walk.prev.is_some_and(|(_, lit)| lit) {
+            total += rule.integrate(walk.seg_start, th1, integrand);
         }
     }
     sigma_s * light.c0 * total / b
@@ -419,7 +417,7 @@ mod tests {
         };
         let fine = LineQuadrature {
             nodes: 8,
-            shadow_probes: MAX_SHADOW_PROBES,
+            shadow_probes: 64,
             bisection_steps: 30,
         };
         let mut gained = 0;

@@ -158,23 +158,6 @@ pub fn ambient_irradiance_and_gradient(
     n: Vec3,
     q: AmbientQuadrature,
 ) -> (f64, Vec3) {
-    ambient_pass(light, medium, vis, occluder, s, n, q)
-}
-
-/// Most halvings of an azimuth step by [`AmbientQuadrature::azimuth_rel_tol`].
-pub const AZIMUTH_MAX_DEPTH: usize = 4;
-
-/// A and dA/dn at the resolution of `q`.
-#[allow(clippy::too_many_arguments)]
-fn ambient_pass(
-    light: &SpotLight,
-    medium: &Medium,
-    vis: &dyn LightVisibility,
-    occluder: &dyn Occluder,
-    s: Vec3,
-    n: Vec3,
-    q: AmbientQuadrature,
-) -> (f64, Vec3) {
     if medium.scattering_per_m() <= 0.0 || light.c0 <= 0.0 {
         return (0.0, Vec3::ZERO);
     }
@@ -316,19 +299,14 @@ fn ambient_pass(
             let f = |d: f64, free: bool| f(d, free && d <= last_probe);
             // a piece's integral and its first and last nodes' A integrand
             let piece = |a: f64, b: f64, free: bool| -> ([f64; 4], f64, f64) {
-                let h = b - a;
-                let (mut s, mut first, mut last) = ([0.0; 4], 0.0, 0.0);
-                for (k, (x, w)) in rule.nodes.iter().zip(&rule.weights).enumerate() {
-                    let v = f(a + h * x, free);
-                    if k == 0 {
-                        first = v[0];
-                    }
+                let (mut first, mut last) = (None, 0.0);
+                let s = rule.integrate_vec(a, b, |d| {
+                    let v = f(d, free);
+                    first.get_or_insert(v[0]);
                     last = v[0];
-                    for c in 0..4 {
-                        s[c] += w * h * v[c];
-                    }
-                }
-                (s, first, last)
+                    v
+                });
+                (s, first.unwrap_or(0.0), last)
             };
             let mut start = a0;
             let mut prev_d = probe_at(0);
@@ -389,14 +367,19 @@ fn ambient_pass(
         // periodic trapezoid rule over the whole circle
         let n_phi = q.n_phi.max(1);
         let dphi = 2.0 * PI / n_phi as f64;
-        let nodes: Vec<([f64; 4], f64)> = (0..n_phi)
-            .map(|i| per_phi((i as f64 + 0.5) * dphi))
-            .collect();
+        let node = |i: usize| per_phi((i as f64 + 0.5) * dphi);
         let mut sum = [0.0; 4];
+        if q.azimuth_rel_tol <= 0.0 {
+            for i in 0..n_phi {
+                add_into(&mut sum, node(i).0.map(|x| x * dphi));
+            }
+            return finish(sum);
+        }
+        let nodes: Vec<([f64; 4], f64)> = (0..n_phi).map(node).collect();
         for (v, _) in &nodes {
             add_into(&mut sum, v.map(|x| x * dphi));
         }
-        if q.azimuth_rel_tol > 0.0 && nodes.iter().any(|v| v.1 > 0.0) {
+        if nodes.iter().any(|v| v.1 > 0.0) {
             // Refine the steps beside strong silhouettes. Where a kink lies
             // in a step, the trapezoid's error is about dphi |second
             // difference| / 8, and at most dphi (silhouette strength) / 8:
@@ -456,6 +439,9 @@ fn ambient_pass(
     finish(total)
 }
 
+/// Most halvings of an azimuth step by [`AmbientQuadrature::azimuth_rel_tol`].
+pub const AZIMUTH_MAX_DEPTH: usize = 4;
+
 /// Trapezoid `(fa + fb) h / 2`.
 fn trapezoid(fa: [f64; 4], fb: [f64; 4], h: f64) -> [f64; 4] {
     let mut t = [0.0; 4];
@@ -501,16 +487,12 @@ fn gauss_panel(
     (a, b): (f64, f64),
     g: &dyn Fn(f64) -> ([f64; 4], f64),
 ) -> ([f64; 4], f64) {
-    let h = b - a;
-    let mut s = [0.0; 4];
     let mut sil = 0.0f64;
-    for (x, w) in rule.nodes.iter().zip(&rule.weights) {
-        let (v, si) = g(a + h * x);
+    let s = rule.integrate_vec(a, b, |t| {
+        let (v, si) = g(t);
         sil = sil.max(si);
-        for k in 0..4 {
-            s[k] += w * h * v[k];
-        }
-    }
+        v
+    });
     (s, sil)
 }
 

@@ -555,53 +555,59 @@ fn predict_faces_impl(
                     settings.backscatter,
                 ),
             };
-            let (mut sum_var, mut good) = (0.0, 0usize);
-            if settings.shared_face_terms && fv.samples.len() > 1 {
-                let inside = cone.contains(light, first.point);
-                let uniform = fv.samples[1..]
-                    .iter()
-                    .all(|s| cone.contains(light, s.point) == inside);
-                // (the same decision with shared shadow tests: where the
-                // map is sure, theirs is the map's)
-                let lit = if inside {
-                    map.classify_surface(first.point, normal)
-                } else {
-                    Some(false)
-                };
-                if let (true, Some(lit)) = (uniform, lit) {
-                    let d = match (lit, direct) {
-                        (false, _) => 0.0,
-                        (true, Some(direct)) => direct[geom.sample_offset[fi] as usize],
-                        (true, None) => Cone::unconed(light, medium, first.point, normal),
+            let offset = geom.sample_offset[fi] as usize;
+            // the pixel variance at sample `s` given its direct irradiance
+            // `d` (None: no information there)
+            let variance_at = |s: &Sample, d: f64| -> Option<f64> {
+                let e = (d + ambient_at(&s.ambient_nodes, normal)) * s.attenuation;
+                (!(e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full))
+                    .then(|| pixel_variance(rho_bar, rn, e, b))
+            };
+            // the face's light-side terms once, at its first sample, if they
+            // hold for all its samples (see `shared_face_terms`)
+            let shared = (settings.shared_face_terms && fv.samples.len() > 1)
+                .then(|| {
+                    let inside = cone.contains(light, first.point);
+                    let uniform = fv.samples[1..]
+                        .iter()
+                        .all(|s| cone.contains(light, s.point) == inside);
+                    // (the same decision with shared shadow tests: where
+                    // the map is sure, theirs is the map's)
+                    let lit = if inside {
+                        map.classify_surface(first.point, normal)?
+                    } else {
+                        false
                     };
-                    let a = ambient_at(&first.ambient_nodes, normal);
-                    let e = (d + a) * first.attenuation;
-                    if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
-                        return None;
-                    }
-                    good = fv.samples.len();
-                    sum_var = good as f64 * pixel_variance(rho_bar, rn, e, b);
+                    uniform.then(|| match (lit, direct) {
+                        (false, _) => 0.0,
+                        (true, Some(direct)) => direct[offset],
+                        (true, None) => Cone::unconed(light, medium, first.point, normal),
+                    })
+                })
+                .flatten();
+            let (sum_var, good) = match shared {
+                Some(d) => {
+                    let n = fv.samples.len();
+                    (n as f64 * variance_at(&first, d)?, n)
                 }
-            }
-            let per_sample = if good > 0 { &[][..] } else { &fv.samples[..] };
-            for (j, s) in per_sample.iter().enumerate() {
-                let d = if !cone.contains(light, s.point) {
-                    0.0
-                } else if let Some(direct) = direct {
-                    direct[geom.sample_offset[fi] as usize + j]
-                } else if map.surface_lit(model.bvh, s.point, normal) {
-                    Cone::unconed(light, medium, s.point, normal)
-                } else {
-                    0.0
-                };
-                let a = ambient_at(&s.ambient_nodes, normal);
-                let e = (d + a) * s.attenuation;
-                if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
-                    continue;
-                }
-                sum_var += pixel_variance(rho_bar, rn, e, b);
-                good += 1;
-            }
+                None => fv
+                    .samples
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(j, s)| {
+                        let d = if !cone.contains(light, s.point) {
+                            0.0
+                        } else if let Some(direct) = direct {
+                            direct[offset + j]
+                        } else if map.surface_lit(model.bvh, s.point, normal) {
+                            Cone::unconed(light, medium, s.point, normal)
+                        } else {
+                            0.0
+                        };
+                        variance_at(s, d)
+                    })
+                    .fold((0.0, 0usize), |(sum, n), v| (sum + v, n + 1)),
+            };
             if good == 0 {
                 return None;
             }

@@ -330,7 +330,7 @@ pub fn render_with_primary(
                 // share of the pixel's other light that A's refinement
                 // allows (see `a_slack`)
                 let q = AmbientQuadrature {
-                    azimuth_abs_tol: a_slack((i, j)).min(f64::MAX),
+                    azimuth_abs_tol: a_slack((i, j)),
                     ..settings.ambient
                 };
                 let (_, v) = ambient_irradiance_and_gradient(
