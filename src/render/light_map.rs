@@ -11,7 +11,7 @@
 //! computed on the triangle's plane.
 
 use crate::geometry::{Bvh, Mesh, Pose, Ray, SpotLight};
-use crate::math::{ceil_f64, floor_f64, Vec3};
+use crate::math::Vec3;
 use crate::optics::{LightVisibility, VisRay};
 use rayon::prelude::*;
 
@@ -87,13 +87,14 @@ impl LightMap {
                 -half_extent + (j as f64 + 0.5) * texel,
             ))
         };
-        let to_texel = |x: f64| ((x + half_extent) / texel - 0.5).clamp(0.0, size as f64 - 1.0);
+        let per_texel = 1.0 / texel;
+        let top = size as f64 - 1.0;
+        let to_texel = |x: f64| ((x + half_extent) * per_texel - 0.5).clamp(0.0, top);
         // The texels a projected triangle may cover (clamped to the map), or
         // none: only texels within the cone (and a margin) are ever read, so
         // triangles whose bounds lie outside the disc of radius
         // `half_extent` (the cone's tangent plus 2%) are skipped.
-        let span = |t: &raster::Projected| {
-            let (x0, x1, y0, y1) = t.bounds;
+        let span_of = |&(x0, x1, y0, y1): &raster::Bounds2| {
             let nearest_to_axis = |lo: f64, hi: f64| {
                 if lo > 0.0 {
                     lo
@@ -107,13 +108,21 @@ impl LightMap {
             if cx * cx + cy * cy > half_extent * half_extent {
                 return None;
             }
-            Some((
-                ceil_f64(to_texel(x0)) as usize,
-                floor_f64(to_texel(x1)) as usize,
-                ceil_f64(to_texel(y0)) as usize,
-                floor_f64(to_texel(y1)) as usize,
-            ))
+            // to_texel is in [0, size - 1] (NaN casts to 0): truncation
+            // floors, and ceil_f64 / floor_f64 would give the same
+            let floor = |x: f64| x as usize;
+            let ceil = |x: f64| {
+                let t = x as usize;
+                t + ((t as f64) < x) as usize
+            };
+            let (i0, i1) = (ceil(to_texel(x0)), floor(to_texel(x1)));
+            if i0 > i1 {
+                return None;
+            }
+            let (j0, j1) = (ceil(to_texel(y0)), floor(to_texel(y1)));
+            (j0 <= j1).then_some((i0, i1, j0, j1))
         };
+        let span = |t: &raster::Projected| span_of(&t.bounds);
         // Face f's plane oriented so that the light is on its positive side.
         let plane_of = |f: usize| {
             let n = mesh.normals()[f];
@@ -133,14 +142,12 @@ impl LightMap {
             let mut texels = vec![(f32::INFINITY, u32::MAX); size * size];
             let mut planes: Vec<(Vec3, f64)> = Vec::new();
             for (f, face) in mesh.faces().iter().enumerate() {
-                raster::project_face_in_frustum(f, face, &local, window, |t| {
+                let keep = |b: &raster::Bounds2| span_of(b).is_some();
+                raster::project_face_in_frustum(f, face, &local, window, keep, |t| {
                     let Some((i0, i1, j0, j1)) = span(&t) else {
                         return;
                     };
                     let (i1, j1) = (i1.min(size - 1), j1.min(size - 1));
-                    if i0 > i1 || j0 > j1 {
-                        return;
-                    }
                     // the part's plane, once it is seen by a texel
                     let mut index = None;
                     raster::for_each_hit(

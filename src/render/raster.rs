@@ -73,23 +73,50 @@ fn project_triangle(f: usize, [a, b, c]: [Vec3; 3]) -> impl Iterator<Item = Proj
         .filter_map(move |poly| project_part(f, n, d, poly))
 }
 
+/// Bounds on the projection plane: `(x_min, x_max, y_min, y_max)`.
+pub type Bounds2 = (f64, f64, f64, f64);
+
+/// The corners of `poly` (in front of the near plane) projected on z = 1,
+/// and their bounds.
+#[inline]
+fn project_points(poly: &[Vec3; 3]) -> ([(f64, f64); 3], Bounds2) {
+    let p = poly.map(|q| (q.x / q.z, q.y / q.z));
+    (p, bounds_of(&p))
+}
+
+/// Bounds `(x_min, x_max, y_min, y_max)` of three points.
+#[inline]
+fn bounds_of(p: &[(f64, f64); 3]) -> Bounds2 {
+    (
+        p[0].0.min(p[1].0).min(p[2].0),
+        p[0].0.max(p[1].0).max(p[2].0),
+        p[0].1.min(p[1].1).min(p[2].1),
+        p[0].1.max(p[1].1).max(p[2].1),
+    )
+}
+
 /// One clipped part `poly` (in front of the near plane) of face `f`, whose
 /// unclipped plane is `n . q = d`.
 #[inline]
 fn project_part(f: usize, n: Vec3, d: f64, poly: [Vec3; 3]) -> Option<Projected> {
-    let p = poly.map(|q| (q.x / q.z, q.y / q.z));
+    let (p, bounds) = project_points(&poly);
+    finish_part(f, n, d, p, bounds)
+}
+
+/// The projected part from its projected corners `p` and their `bounds`
+/// (`None` if degenerate).
+#[inline]
+fn finish_part(
+    f: usize,
+    n: Vec3,
+    d: f64,
+    p: [(f64, f64); 3],
+    bounds: Bounds2,
+) -> Option<Projected> {
     let area2 = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
     if !area2.is_finite() || area2 == 0.0 {
         return None;
     }
-    let xs = [p[0].0, p[1].0, p[2].0];
-    let ys = [p[0].1, p[1].1, p[2].1];
-    let bounds = (
-        xs.iter().cloned().fold(f64::INFINITY, f64::min),
-        xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-        ys.iter().cloned().fold(f64::INFINITY, f64::min),
-        ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-    );
     // (b - a) x (q - a) for edge a -> b, as a x + b y + c
     let sign = area2.signum();
     let edge = |a: (f64, f64), b: (f64, f64)| {
@@ -128,7 +155,14 @@ pub fn project_mesh_in_frustum(
         .map(|(c, chunk)| {
             let mut out = Vec::new();
             for (k, face) in chunk.iter().enumerate() {
-                project_face_in_frustum(c * CHUNK + k, face, &local, window, |t| out.push(t));
+                project_face_in_frustum(
+                    c * CHUNK + k,
+                    face,
+                    &local,
+                    window,
+                    |_| true,
+                    |t| out.push(t),
+                );
             }
             out
         })
@@ -136,13 +170,23 @@ pub fn project_mesh_in_frustum(
     parts.concat()
 }
 
-/// Each vertex of `mesh` in `frame`'s local coordinates, with the frustum
-/// planes of `window` it lies beyond (bits: near, +x, -x, +y, -y).
+/// A mesh vertex in a frame's local coordinates, with its projection on
+/// z = 1 (meaningful in front of the near plane) and the frustum planes it
+/// lies beyond (bits: near, +x, -x, +y, -y).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LocalVertex {
+    q: Vec3,
+    p: (f64, f64),
+    code: u8,
+}
+
+/// Each vertex of `mesh` in `frame`'s local coordinates (see
+/// [`LocalVertex`]) against the frustum of `window`.
 pub(crate) fn frustum_vertices(
     mesh: &Mesh,
     frame: &Pose,
     (x0, x1, y0, y1): (f64, f64, f64, f64),
-) -> Vec<(Vec3, u8)> {
+) -> Vec<LocalVertex> {
     mesh.vertices()
         .par_iter()
         .with_min_len(4096)
@@ -153,41 +197,53 @@ pub(crate) fn frustum_vertices(
                 | ((x0 * q.z - q.x > 0.0) as u8) << 2
                 | ((q.y - y1 * q.z > 0.0) as u8) << 3
                 | ((y0 * q.z - q.y > 0.0) as u8) << 4;
-            (q, code)
+            LocalVertex {
+                q,
+                p: (q.x / q.z, q.y / q.z),
+                code,
+            }
         })
         .collect()
 }
 
 /// The projected parts of face `f` (corner indices `face`, local corners
 /// and codes in `local` from [`frustum_vertices`]) that can meet a ray of
-/// `window`, passed to `emit`: none if its corners all lie beyond one
-/// plane of the frustum, and only parts whose bounds overlap the window.
+/// `window` and whose bounds `keep` accepts, passed to `emit`: none if its
+/// corners all lie beyond one plane of the frustum, and only parts whose
+/// bounds overlap the window. `keep` sees a part's bounds before the rest
+/// of it is set up (most small faces of a fine mesh meet no sample).
 #[inline]
 pub(crate) fn project_face_in_frustum(
     f: usize,
     face: &[u32; 3],
-    local: &[(Vec3, u8)],
+    local: &[LocalVertex],
     (x0, x1, y0, y1): (f64, f64, f64, f64),
+    keep: impl Fn(&Bounds2) -> bool,
     mut emit: impl FnMut(Projected),
 ) {
     let [a, b, d] = face.map(|i| local[i as usize]);
-    if a.1 & b.1 & d.1 != 0 {
+    if a.code & b.code & d.code != 0 {
         return;
     }
-    let overlaps = |t: &Projected| {
-        let (a0, a1, b0, b1) = t.bounds;
-        !(a1 < x0 || a0 > x1 || b1 < y0 || b0 > y1)
+    let wanted = |bounds: &Bounds2| {
+        let (a0, a1, b0, b1) = *bounds;
+        !(a1 < x0 || a0 > x1 || b1 < y0 || b0 > y1) && keep(bounds)
     };
-    if (a.1 | b.1 | d.1) & 1 == 0 {
-        // wholly in front of the near plane: no clipping
-        let (p, q, r) = (a.0, b.0, d.0);
-        let n = (q - p).cross(r - p);
-        if let Some(t) = project_part(f, n, n.dot(p), [p, q, r]).filter(overlaps) {
+    if (a.code | b.code | d.code) & 1 == 0 {
+        // wholly in front of the near plane: no clipping, and the corners'
+        // projections are at hand
+        let p = [a.p, b.p, d.p];
+        let bounds = bounds_of(&p);
+        if !wanted(&bounds) {
+            return;
+        }
+        let n = (b.q - a.q).cross(d.q - a.q);
+        if let Some(t) = finish_part(f, n, n.dot(a.q), p, bounds) {
             emit(t);
         }
     } else {
-        project_triangle(f, [a.0, b.0, d.0])
-            .filter(overlaps)
+        project_triangle(f, [a.q, b.q, d.q])
+            .filter(|t| wanted(&t.bounds))
             .for_each(emit);
     }
 }
@@ -319,6 +375,8 @@ pub(crate) fn for_each_hit<C>(
 ) where
     C: Fn(usize, usize) -> Option<(f64, f64)>,
 {
+    // narrow rectangles (small triangles) test their few samples directly
+    let affine = affine.filter(|_| i1 > i0 + 2);
     for j in j0..=j1 {
         let (i0, i1) = match affine {
             Some(g) => match g.row_span(t, j, i0, i1) {
