@@ -72,21 +72,30 @@ impl Default for PredictorSettings {
         // 21 x 16 backscatter grid and a 256-texel map, these change the
         // 288 or 40 candidates' gains by at most 0.08% (tank), 0.28%
         // (hills) and 1.1% (cube, where the 8 x 6 directions themselves are
-        // 2.8% from 16 x 12), with the same choice. Fewer polar nodes (4)
-        // would cost 5% on the cube.
+        // 2.8% from 16 x 12), with the same choice.
+        //
+        // A's quadrature: 6 azimuths x 5 polar nodes, each ray cast to find
+        // where the mesh cuts it, no silhouette probes. Against a converged
+        // A (24 x 16 directions, 12 probes, 12-node lines) the gains are
+        // within 0.23% (tank), 0.22% (hills) and 1.8% (cube) of it; with
+        // 6 x 6 directions and 2 probes they were within 0.23%, 0.19% and
+        // 1.5%, for 14-20% more time per decision, with the same choices.
+        // 4 polar nodes would put 4% of a bump's faces more than 1% apart
+        // between shared and per-sample face terms; 4 azimuths would be
+        // 2.4% from the converged A on the cube.
         PredictorSettings {
             ambient_grid: (9, 7),
             backscatter_grid: (41, 31),
             ambient: AmbientQuadrature {
                 n_phi: 6,
-                n_delta: 6,
+                n_delta: 5,
                 line: LineQuadrature {
                     nodes: 4,
                     shadow_probes: 3,
                     bisection_steps: 6,
                 },
-                occlusion_probes: 2,
-                occlusion_bisection: 6,
+                occlusion_probes: 0,
+                occlusion_bisection: 0,
                 azimuth_rel_tol: 0.0,
                 azimuth_abs_tol: 0.0,
             },
