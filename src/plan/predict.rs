@@ -83,6 +83,11 @@ impl Default for PredictorSettings {
         // 4 polar nodes would put 4% of a bump's faces more than 1% apart
         // between shared and per-sample face terms; 4 azimuths would be
         // 2.4% from the converged A on the cube.
+        //
+        // The light map: 64 texels a side. Surface points it cannot classify
+        // are decided by exact rays, so against 128 texels the gains change
+        // by at most 1e-5 (tank), 1e-4 (hills) and 0.37% (cube, through the
+        // volumetric shadows), for 3-20% less time per decision.
         PredictorSettings {
             ambient_grid: (9, 7),
             backscatter_grid: (41, 31),
@@ -104,7 +109,7 @@ impl Default for PredictorSettings {
                 shadow_probes: 3,
                 bisection_steps: 6,
             },
-            light_map_size: 128,
+            light_map_size: 64,
             shared_face_terms: true,
         }
     }
