@@ -86,6 +86,59 @@ pub struct Mesh {
     faces: Vec<[u32; 3]>,
     normals: Vec<Vec3>,
     areas_m2: Vec<f64>,
+    clusters: Vec<FaceCluster>,
+}
+
+/// Faces per [`FaceCluster`].
+pub const FACE_CLUSTER: usize = 64;
+// a cluster's corners index its vertices with a u8
+const _: () = assert!(3 * FACE_CLUSTER <= 256);
+
+/// A run of up to [`FACE_CLUSTER`] consecutive faces with their bounds and
+/// the vertices they use, so that a pass that only needs the faces inside
+/// some volume (a light's frustum) can skip whole runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaceCluster {
+    /// Index of the first face.
+    pub first_face: usize,
+    /// Bounds of the faces, metres.
+    pub lo: Vec3,
+    pub hi: Vec3,
+    /// The vertices the faces use, each once.
+    pub vertices: Vec<u32>,
+    /// Each face's corners as indices into `vertices`.
+    pub corners: Vec<[u8; 3]>,
+}
+
+/// The clusters of consecutive faces of a mesh.
+fn clusters_of(vertices: &[Vec3], faces: &[[u32; 3]]) -> Vec<FaceCluster> {
+    faces
+        .chunks(FACE_CLUSTER)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut used: Vec<u32> = chunk.iter().flatten().copied().collect();
+            used.sort_unstable();
+            used.dedup();
+            // (at most 3 * FACE_CLUSTER = 192 vertices: a u8 each)
+            let corners = chunk
+                .iter()
+                .map(|f| f.map(|v| used.binary_search(&v).map_or(0, |k| k as u8)))
+                .collect();
+            let (mut lo, mut hi) = (Vec3::splat(f64::INFINITY), Vec3::splat(f64::NEG_INFINITY));
+            for &v in &used {
+                let p = vertices[v as usize];
+                lo = Vec3::new(lo.x.min(p.x), lo.y.min(p.y), lo.z.min(p.z));
+                hi = Vec3::new(hi.x.max(p.x), hi.y.max(p.y), hi.z.max(p.z));
+            }
+            FaceCluster {
+                first_face: c * FACE_CLUSTER,
+                lo,
+                hi,
+                vertices: used,
+                corners,
+            }
+        })
+        .collect()
 }
 
 impl Mesh {
@@ -153,11 +206,13 @@ impl Mesh {
             normals.push(cr / (2.0 * area));
             areas.push(area);
         }
+        let clusters = clusters_of(&vertices, &out_faces);
         Ok(Mesh {
             vertices,
             faces: out_faces,
             normals,
             areas_m2: areas,
+            clusters,
         })
     }
 
@@ -166,6 +221,10 @@ impl Mesh {
     }
     pub fn faces(&self) -> &[[u32; 3]] {
         &self.faces
+    }
+    /// The faces in runs of [`FACE_CLUSTER`] (see [`FaceCluster`]).
+    pub fn clusters(&self) -> &[FaceCluster] {
+        &self.clusters
     }
     /// Unit face normals (front side).
     pub fn normals(&self) -> &[Vec3] {
@@ -217,6 +276,7 @@ impl Mesh {
         );
         m.normals.extend_from_slice(&other.normals);
         m.areas_m2.extend_from_slice(&other.areas_m2);
+        m.clusters = clusters_of(&m.vertices, &m.faces);
         m
     }
 }
@@ -250,6 +310,40 @@ mod tests {
         let m = Mesh::new(v, f, "quad").unwrap();
         assert!((m.total_area_m2() - 1.0).abs() < 1e-12);
         assert!((m.normals()[0] - Vec3::Z).norm() < 1e-12);
+    }
+
+    #[test]
+    fn clusters_cover_every_face_with_its_own_corners_and_bounds() {
+        // a heightfield (shared vertices) merged with a soup (none shared)
+        let grid = crate::scenes::heightfield(0.0, 0.0, 1.0, 1.0, 13, 11, |x, y| x * y, "grid");
+        let soup = Mesh::new(
+            (0..300)
+                .map(|i| {
+                    let t = i as f64;
+                    Vec3::new(t.sin(), (1.3 * t).cos(), 0.01 * t + (i % 3) as f64)
+                })
+                .collect(),
+            (0..100).map(|i| [3 * i, 3 * i + 1, 3 * i + 2]).collect(),
+            "soup",
+        )
+        .unwrap();
+        let m = grid.merged(&soup);
+        let mut next = 0;
+        for cl in m.clusters() {
+            assert_eq!(cl.first_face, next);
+            assert!(cl.corners.len() <= FACE_CLUSTER && !cl.corners.is_empty());
+            for (k, c) in cl.corners.iter().enumerate() {
+                let face = m.faces()[cl.first_face + k];
+                assert_eq!(c.map(|i| cl.vertices[i as usize]), face);
+                for v in face {
+                    let p = m.vertices()[v as usize];
+                    assert!(p.x >= cl.lo.x && p.y >= cl.lo.y && p.z >= cl.lo.z);
+                    assert!(p.x <= cl.hi.x && p.y <= cl.hi.y && p.z <= cl.hi.z);
+                }
+            }
+            next += cl.corners.len();
+        }
+        assert_eq!(next, m.face_count());
     }
 
     #[test]

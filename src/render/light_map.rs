@@ -10,6 +10,7 @@
 //! each projected triangle with edge functions and the hit distance is
 //! computed on the triangle's plane.
 
+use crate::geometry::mesh::FACE_CLUSTER;
 use crate::geometry::{Bvh, Mesh, Pose, Ray, SpotLight};
 use crate::math::Vec3;
 use crate::optics::{LightVisibility, VisRay};
@@ -137,36 +138,50 @@ impl LightMap {
             // Small maps (the view predictor builds one per candidate light,
             // many in parallel): one pass over the faces that projects each
             // and writes its few texels at once, in face order, so the
-            // result equals the parallel path's.
-            let local = raster::frustum_vertices(mesh, &frame, window);
+            // result equals the parallel path's. Runs of faces whose bounds
+            // lie beyond a side of the frustum are skipped whole.
             let mut texels = vec![(f32::INFINITY, u32::MAX); size * size];
             let mut planes: Vec<(Vec3, f64)> = Vec::new();
-            for (f, face) in mesh.faces().iter().enumerate() {
-                let keep = |b: &raster::Bounds2| span_of(b).is_some();
-                raster::project_face_in_frustum(f, face, &local, window, keep, |t| {
-                    let Some((i0, i1, j0, j1)) = span(&t) else {
-                        return;
-                    };
-                    let (i1, j1) = (i1.min(size - 1), j1.min(size - 1));
-                    // the part's plane, once it is seen by a texel
-                    let mut index = None;
-                    raster::for_each_hit(
-                        &t,
-                        (i0, i1, j0, j1),
-                        Some(&grid),
-                        &coord,
-                        |i, j, z, _| {
-                            let cell = &mut texels[j * size + i];
-                            if z < cell.0 as f64 {
-                                let k = *index.get_or_insert_with(|| {
-                                    planes.push(plane_of(f));
-                                    planes.len() as u32 - 1
-                                });
-                                *cell = (z as f32, k);
-                            }
-                        },
-                    );
-                });
+            let mut local = Vec::with_capacity(3 * FACE_CLUSTER);
+            let keep = |b: &raster::Bounds2| span_of(b).is_some();
+            let v = mesh.vertices();
+            for cl in mesh.clusters() {
+                if raster::box_outside_frustum(&frame, window, cl.lo, cl.hi) {
+                    continue;
+                }
+                local.clear();
+                local.extend(
+                    cl.vertices
+                        .iter()
+                        .map(|&k| raster::local_vertex(&frame, window, v[k as usize])),
+                );
+                for (k, corners) in cl.corners.iter().enumerate() {
+                    let (f, face) = (cl.first_face + k, corners.map(u32::from));
+                    raster::project_face_in_frustum(f, &face, &local, window, keep, |t| {
+                        let Some((i0, i1, j0, j1)) = span(&t) else {
+                            return;
+                        };
+                        let (i1, j1) = (i1.min(size - 1), j1.min(size - 1));
+                        // the part's plane, once it is seen by a texel
+                        let mut index = None;
+                        raster::for_each_hit(
+                            &t,
+                            (i0, i1, j0, j1),
+                            Some(&grid),
+                            &coord,
+                            |i, j, z, _| {
+                                let cell = &mut texels[j * size + i];
+                                if z < cell.0 as f64 {
+                                    let k = *index.get_or_insert_with(|| {
+                                        planes.push(plane_of(f));
+                                        planes.len() as u32 - 1
+                                    });
+                                    *cell = (z as f32, k);
+                                }
+                            },
+                        );
+                    });
+                }
             }
             (texels, planes)
         } else {

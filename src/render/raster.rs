@@ -190,20 +190,62 @@ pub(crate) fn frustum_vertices(
     mesh.vertices()
         .par_iter()
         .with_min_len(4096)
-        .map(|&v| {
-            let q = frame.to_local(v);
-            let code = (q.z < NEAR_M) as u8
-                | ((q.x - x1 * q.z > 0.0) as u8) << 1
-                | ((x0 * q.z - q.x > 0.0) as u8) << 2
-                | ((q.y - y1 * q.z > 0.0) as u8) << 3
-                | ((y0 * q.z - q.y > 0.0) as u8) << 4;
-            LocalVertex {
-                q,
-                p: (q.x / q.z, q.y / q.z),
-                code,
-            }
-        })
+        .map(|&v| local_vertex(frame, (x0, x1, y0, y1), v))
         .collect()
+}
+
+/// World point `v` as a [`LocalVertex`] of `frame` against the frustum of
+/// `window`.
+#[inline]
+pub(crate) fn local_vertex(
+    frame: &Pose,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+    v: Vec3,
+) -> LocalVertex {
+    let q = frame.to_local(v);
+    let code = (q.z < NEAR_M) as u8
+        | ((q.x - x1 * q.z > 0.0) as u8) << 1
+        | ((x0 * q.z - q.x > 0.0) as u8) << 2
+        | ((q.y - y1 * q.z > 0.0) as u8) << 3
+        | ((y0 * q.z - q.y > 0.0) as u8) << 4;
+    LocalVertex {
+        q,
+        p: (q.x / q.z, q.y / q.z),
+        code,
+    }
+}
+
+/// Whether the world box `lo..hi` lies wholly beyond one plane of the
+/// frustum of `window` in `frame` (near plane included), by a margin far
+/// above rounding: then every face inside it is beyond that plane too, and
+/// [`project_face_in_frustum`] would drop each one.
+pub(crate) fn box_outside_frustum(
+    frame: &Pose,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+    lo: Vec3,
+    hi: Vec3,
+) -> bool {
+    const MARGIN: f64 = 1e-9;
+    let mut beyond = [true; 5];
+    for k in 0..8 {
+        let c = Vec3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        );
+        let q = frame.to_local(c);
+        let out = [
+            NEAR_M - q.z,
+            q.x - x1 * q.z,
+            x0 * q.z - q.x,
+            q.y - y1 * q.z,
+            y0 * q.z - q.y,
+        ];
+        for (b, v) in beyond.iter_mut().zip(out) {
+            *b &= v > MARGIN;
+        }
+    }
+    beyond.iter().any(|&b| b)
 }
 
 /// The projected parts of face `f` (corner indices `face`, local corners
@@ -430,6 +472,48 @@ pub fn clip_near(t: [Vec3; 3]) -> ([[Vec3; 3]; 2], usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn boxes_beyond_a_frustum_plane_hold_only_vertices_beyond_it() {
+        // a mesh's face clusters against frames looking at part of it: a
+        // culled cluster's vertices all lie beyond one plane (so each of its
+        // faces would be dropped), and clusters are culled at all
+        let mesh = crate::scenes::heightfield(
+            -0.5,
+            -0.4,
+            1.0,
+            0.8,
+            60,
+            48,
+            |x, y| 0.05 * (9.0 * x).sin() * (7.0 * y).cos(),
+            "bumps",
+        );
+        let window = (-0.3, 0.3, -0.3, 0.3);
+        for (pos, aim) in [
+            (Vec3::new(0.05, 0.0, 0.3), Vec3::new(0.1, 0.0, -1.0)),
+            (Vec3::new(-0.2, 0.1, 0.04), Vec3::new(1.0, 0.2, -0.3)),
+        ] {
+            let frame = Pose::looking(pos, aim, Vec3::Z);
+            let local = frustum_vertices(&mesh, &frame, window);
+            let mut culled = 0;
+            for cl in mesh.clusters() {
+                if !box_outside_frustum(&frame, window, cl.lo, cl.hi) {
+                    continue;
+                }
+                culled += 1;
+                let common = cl
+                    .vertices
+                    .iter()
+                    .fold(0x1f, |c, &v| c & local[v as usize].code);
+                assert_ne!(common, 0, "a culled cluster has vertices inside");
+            }
+            assert!(
+                culled * 4 > mesh.clusters().len(),
+                "{culled} of {} culled",
+                mesh.clusters().len()
+            );
+        }
+    }
 
     #[test]
     fn frustum_culled_projection_rasterises_like_the_full_one() {
