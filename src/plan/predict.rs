@@ -146,9 +146,9 @@ pub struct FaceView {
     /// Unit camera ray to the first seen sample.
     first_dir: Vec3,
     /// The backscatter-grid nodes around the first seen sample with their
-    /// bilinear weights, if all four see the surface at about the sample's
-    /// range (B is smooth there and is interpolated); `None`: B is
-    /// integrated along the face's own ray.
+    /// weights: bilinear over those that see the surface at about the
+    /// sample's range (B is smooth among them), 0 for the others; `None`:
+    /// B is integrated along the face's own ray.
     backscatter_nodes: Option<[(u32, f64); 4]>,
     samples: Vec<Sample>,
 }
@@ -308,27 +308,40 @@ impl CameraGeometry {
                     ));
                 }
                 let (first, (u0, v0)) = *samples.first()?;
-                // B interpolated where the four nodes around the face see
-                // the surface at about its range (B is smooth there), else
-                // integrated along the face's ray.
+                // B interpolated from those of the four nodes around the
+                // face that see the surface at about its range (B is smooth
+                // among them), if they hold at least a quarter of the
+                // bilinear weight; else integrated along the face's ray.
+                // Against B integrated for every face, the gains are within
+                // 0.12% (tank), 0.37% (hills) and 0.74% (cube), 0.03% more
+                // than with all four nodes required, for 1 in 3 as many own
+                // integrals.
                 let around = backscatter_grid.around(u0, v0);
-                let smooth = around.iter().all(|&(i, _)| {
+                let near = |i: usize| {
                     backscatter_grid.nodes[i]
                         .is_some_and(|n| (n.range_m - first.range_m).abs() < 0.03 * first.range_m)
+                };
+                let w_near: f64 = around
+                    .iter()
+                    .filter(|&&(i, _)| near(i))
+                    .map(|&(_, w)| w)
+                    .sum();
+                let backscatter_nodes = (w_near > 0.25).then(|| {
+                    around.map(|(i, w)| (i as u32, if near(i) { w / w_near } else { 0.0 }))
                 });
                 Some(FaceView {
                     face: f as u32,
                     area_px,
                     first_dir: (first.point - origin) * (1.0 / first.range_m),
-                    backscatter_nodes: smooth.then(|| around.map(|(i, wgt)| (i as u32, wgt))),
+                    backscatter_nodes,
                     samples: samples.into_iter().map(|s| s.0).collect(),
                 })
             })
             .collect();
         let mut backscatter_used = vec![false; backscatter_grid.nodes.len()];
         for fv in &faces {
-            for &(i, _) in fv.backscatter_nodes.iter().flatten() {
-                backscatter_used[i as usize] = true;
+            for &(i, w) in fv.backscatter_nodes.iter().flatten() {
+                backscatter_used[i as usize] |= w > 0.0;
             }
         }
         let mut sample_offset = Vec::with_capacity(faces.len());
