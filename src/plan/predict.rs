@@ -317,18 +317,13 @@ impl CameraGeometry {
                 // than with all four nodes required, for 1 in 3 as many own
                 // integrals.
                 let around = backscatter_grid.around(u0, v0);
-                let near = |i: usize| {
-                    backscatter_grid.nodes[i]
-                        .is_some_and(|n| (n.range_m - first.range_m).abs() < 0.03 * first.range_m)
-                };
-                let w_near: f64 = around
-                    .iter()
-                    .filter(|&&(i, _)| near(i))
-                    .map(|&(_, w)| w)
-                    .sum();
-                let backscatter_nodes = (w_near > 0.25).then(|| {
-                    around.map(|(i, w)| (i as u32, if near(i) { w / w_near } else { 0.0 }))
+                let near = around.map(|(i, w)| {
+                    let at_range = backscatter_grid.nodes[i]
+                        .is_some_and(|n| (n.range_m - first.range_m).abs() < 0.03 * first.range_m);
+                    (i as u32, if at_range { w } else { 0.0 })
                 });
+                let w_near: f64 = near.iter().map(|&(_, w)| w).sum();
+                let backscatter_nodes = (w_near > 0.25).then(|| near.map(|(i, w)| (i, w / w_near)));
                 Some(FaceView {
                     face: f as u32,
                     area_px,

@@ -143,7 +143,6 @@ impl LightMap {
             let mut texels = vec![(f32::INFINITY, u32::MAX); size * size];
             let mut planes: Vec<(Vec3, f64)> = Vec::new();
             let mut local = Vec::with_capacity(3 * FACE_CLUSTER);
-            let keep = |b: &raster::Bounds2| span_of(b).is_some();
             let v = mesh.vertices();
             for cl in mesh.clusters() {
                 if raster::box_outside_frustum(&frame, window, cl.lo, cl.hi) {
@@ -157,19 +156,16 @@ impl LightMap {
                 );
                 for (k, corners) in cl.corners.iter().enumerate() {
                     let (f, face) = (cl.first_face + k, corners.map(u32::from));
-                    raster::project_face_in_frustum(f, &face, &local, window, keep, |t| {
-                        let Some((i0, i1, j0, j1)) = span(&t) else {
-                            return;
-                        };
-                        let (i1, j1) = (i1.min(size - 1), j1.min(size - 1));
-                        // the part's plane, once it is seen by a texel
-                        let mut index = None;
-                        raster::for_each_hit(
-                            &t,
-                            (i0, i1, j0, j1),
-                            Some(&grid),
-                            &coord,
-                            |i, j, z, _| {
+                    raster::project_face_in_frustum(
+                        f,
+                        &face,
+                        &local,
+                        window,
+                        span_of,
+                        |t, rect| {
+                            // the part's plane, once it is seen by a texel
+                            let mut index = None;
+                            raster::for_each_hit(&t, rect, Some(&grid), &coord, |i, j, z, _| {
                                 let cell = &mut texels[j * size + i];
                                 if z < cell.0 as f64 {
                                     let k = *index.get_or_insert_with(|| {
@@ -178,9 +174,9 @@ impl LightMap {
                                     });
                                     *cell = (z as f32, k);
                                 }
-                            },
-                        );
-                    });
+                            });
+                        },
+                    );
                 }
             }
             (texels, planes)

@@ -160,8 +160,8 @@ pub fn project_mesh_in_frustum(
                     face,
                     &local,
                     window,
-                    |_| true,
-                    |t| out.push(t),
+                    |_| Some(()),
+                    |t, ()| out.push(t),
                 );
             }
             out
@@ -185,29 +185,37 @@ pub(crate) struct LocalVertex {
 pub(crate) fn frustum_vertices(
     mesh: &Mesh,
     frame: &Pose,
-    (x0, x1, y0, y1): (f64, f64, f64, f64),
+    window: (f64, f64, f64, f64),
 ) -> Vec<LocalVertex> {
     mesh.vertices()
         .par_iter()
         .with_min_len(4096)
-        .map(|&v| local_vertex(frame, (x0, x1, y0, y1), v))
+        .map(|&v| local_vertex(frame, window, v))
         .collect()
+}
+
+/// How far local point `q` lies beyond each plane of the frustum of
+/// `window` (near, +x, -x, +y, -y; positive: beyond).
+#[inline]
+fn beyond_planes(q: Vec3, (x0, x1, y0, y1): (f64, f64, f64, f64)) -> [f64; 5] {
+    [
+        NEAR_M - q.z,
+        q.x - x1 * q.z,
+        x0 * q.z - q.x,
+        q.y - y1 * q.z,
+        y0 * q.z - q.y,
+    ]
 }
 
 /// World point `v` as a [`LocalVertex`] of `frame` against the frustum of
 /// `window`.
 #[inline]
-pub(crate) fn local_vertex(
-    frame: &Pose,
-    (x0, x1, y0, y1): (f64, f64, f64, f64),
-    v: Vec3,
-) -> LocalVertex {
+pub(crate) fn local_vertex(frame: &Pose, window: (f64, f64, f64, f64), v: Vec3) -> LocalVertex {
     let q = frame.to_local(v);
-    let code = (q.z < NEAR_M) as u8
-        | ((q.x - x1 * q.z > 0.0) as u8) << 1
-        | ((x0 * q.z - q.x > 0.0) as u8) << 2
-        | ((q.y - y1 * q.z > 0.0) as u8) << 3
-        | ((y0 * q.z - q.y > 0.0) as u8) << 4;
+    let code = beyond_planes(q, window)
+        .iter()
+        .enumerate()
+        .fold(0u8, |c, (k, &d)| c | ((d > 0.0) as u8) << k);
     LocalVertex {
         q,
         p: (q.x / q.z, q.y / q.z),
@@ -221,7 +229,7 @@ pub(crate) fn local_vertex(
 /// [`project_face_in_frustum`] would drop each one.
 pub(crate) fn box_outside_frustum(
     frame: &Pose,
-    (x0, x1, y0, y1): (f64, f64, f64, f64),
+    window: (f64, f64, f64, f64),
     lo: Vec3,
     hi: Vec3,
 ) -> bool {
@@ -233,14 +241,7 @@ pub(crate) fn box_outside_frustum(
             if k & 2 == 0 { lo.y } else { hi.y },
             if k & 4 == 0 { lo.z } else { hi.z },
         );
-        let q = frame.to_local(c);
-        let out = [
-            NEAR_M - q.z,
-            q.x - x1 * q.z,
-            x0 * q.z - q.x,
-            q.y - y1 * q.z,
-            y0 * q.z - q.y,
-        ];
+        let out = beyond_planes(frame.to_local(c), window);
         for (b, v) in beyond.iter_mut().zip(out) {
             *b &= v > MARGIN;
         }
@@ -250,18 +251,19 @@ pub(crate) fn box_outside_frustum(
 
 /// The projected parts of face `f` (corner indices `face`, local corners
 /// and codes in `local` from [`frustum_vertices`]) that can meet a ray of
-/// `window` and whose bounds `keep` accepts, passed to `emit`: none if its
-/// corners all lie beyond one plane of the frustum, and only parts whose
-/// bounds overlap the window. `keep` sees a part's bounds before the rest
-/// of it is set up (most small faces of a fine mesh meet no sample).
+/// `window` and whose bounds `keep` accepts, passed to `emit` with what
+/// `keep` made of them: none if its corners all lie beyond one plane of the
+/// frustum, and only parts whose bounds overlap the window. `keep` sees a
+/// part's bounds before the rest of it is set up (most small faces of a
+/// fine mesh meet no sample).
 #[inline]
-pub(crate) fn project_face_in_frustum(
+pub(crate) fn project_face_in_frustum<K>(
     f: usize,
     face: &[u32; 3],
     local: &[LocalVertex],
     (x0, x1, y0, y1): (f64, f64, f64, f64),
-    keep: impl Fn(&Bounds2) -> bool,
-    mut emit: impl FnMut(Projected),
+    keep: impl Fn(&Bounds2) -> Option<K>,
+    mut emit: impl FnMut(Projected, K),
 ) {
     let [a, b, d] = face.map(|i| local[i as usize]);
     if a.code & b.code & d.code != 0 {
@@ -269,24 +271,30 @@ pub(crate) fn project_face_in_frustum(
     }
     let wanted = |bounds: &Bounds2| {
         let (a0, a1, b0, b1) = *bounds;
-        !(a1 < x0 || a0 > x1 || b1 < y0 || b0 > y1) && keep(bounds)
+        if a1 < x0 || a0 > x1 || b1 < y0 || b0 > y1 {
+            None
+        } else {
+            keep(bounds)
+        }
     };
     if (a.code | b.code | d.code) & 1 == 0 {
         // wholly in front of the near plane: no clipping, and the corners'
         // projections are at hand
         let p = [a.p, b.p, d.p];
         let bounds = bounds_of(&p);
-        if !wanted(&bounds) {
+        let Some(k) = wanted(&bounds) else {
             return;
-        }
+        };
         let n = (b.q - a.q).cross(d.q - a.q);
         if let Some(t) = finish_part(f, n, n.dot(a.q), p, bounds) {
-            emit(t);
+            emit(t, k);
         }
     } else {
-        project_triangle(f, [a.q, b.q, d.q])
-            .filter(|t| wanted(&t.bounds))
-            .for_each(emit);
+        for t in project_triangle(f, [a.q, b.q, d.q]) {
+            if let Some(k) = wanted(&t.bounds) {
+                emit(t, k);
+            }
+        }
     }
 }
 
