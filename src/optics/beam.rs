@@ -195,6 +195,10 @@ pub struct LineQuadrature {
     pub shadow_probes: usize,
     /// Bisection steps to locate each shadow boundary between probes.
     pub bisection_steps: usize,
+    /// Probes of a second walk, made when the first one met the shadow:
+    /// a shadowed stretch can hide lit pieces between the first probes
+    /// (rays past a large occluder). Ignored unless above `shadow_probes`.
+    pub shadowed_probes: usize,
 }
 
 impl LineQuadrature {
@@ -203,12 +207,14 @@ impl LineQuadrature {
         nodes: 24,
         shadow_probes: 48,
         bisection_steps: 24,
+        shadowed_probes: 0,
     };
     /// Cheaper settings for the many rays of the ambient integral.
     pub const AMBIENT: LineQuadrature = LineQuadrature {
         nodes: 4,
         shadow_probes: 6,
         bisection_steps: 8,
+        shadowed_probes: 24,
     };
 }
 
@@ -299,8 +305,10 @@ pub(crate) fn inscattered_radiance_on(
             prev: Option<(f64, bool)>,
             seg_start: f64,
             total: f64,
+            shadowed: bool,
         }
         let step = |w: &mut Walk, r: f64, lit: bool| {
+            w.shadowed |= !lit;
             let Some((prev_r, prev_lit)) = w.prev else {
                 w.prev = Some((r, lit));
                 return;
@@ -348,37 +356,49 @@ pub(crate) fn inscattered_radiance_on(
                 step(w, r, visible(r));
             }
         };
-        let mut walk = Walk {
-            prev: None,
-            seg_start: th0,
-            total: 0.0,
+        // One walk over the ray with n probes: the lit pieces' integral, and
+        // whether any probe was in shadow.
+        let walk_with = |n: usize| -> (f64, bool) {
+            let mut walk = Walk {
+                prev: None,
+                seg_start: th0,
+                total: 0.0,
+                shadowed: false,
+            };
+            if in1 <= in0 {
+                side(&mut walk, th0, th1, n);
+            } else {
+                // probes shared between the sides by their lengths, at least
+                // one on a side of non-zero length
+                let (left, right) = (in0 - th0, th1 - in1);
+                let m_left = if left > 0.0 {
+                    (((n as f64) * left / (left + right)).round() as usize).max(1)
+                } else {
+                    0
+                };
+                if m_left > 0 {
+                    side(&mut walk, th0, in0, m_left);
+                }
+                // the lit part's ends
+                step(&mut walk, r_of(in0.tan()), true);
+                step(&mut walk, r_of(in1.tan()), true);
+                if right > 0.0 {
+                    side(&mut walk, in1, th1, n.saturating_sub(m_left).max(1));
+                }
+            }
+            let mut total = walk.total;
+            if walk.prev.is_some_and(|(_, lit)| lit) {
+                total += rule.integrate(walk.seg_start, th1, integrand);
+            }
+            (total, walk.shadowed)
         };
         let n = q.shadow_probes.max(2);
-        if in1 <= in0 {
-            side(&mut walk, th0, th1, n);
+        let (first, shadowed) = walk_with(n);
+        total = if shadowed && q.shadowed_probes > n {
+            walk_with(q.shadowed_probes).0
         } else {
-            // probes shared between the sides by their lengths, at least
-            // one on a side of non-zero length
-            let (left, right) = (in0 - th0, th1 - in1);
-            let m_left = if left > 0.0 {
-                (((n as f64) * left / (left + right)).round() as usize).max(1)
-            } else {
-                0
-            };
-            if m_left > 0 {
-                side(&mut walk, th0, in0, m_left);
-            }
-            // the lit part's ends
-            step(&mut walk, r_of(in0.tan()), true);
-            step(&mut walk, r_of(in1.tan()), true);
-            if right > 0.0 {
-                side(&mut walk, in1, th1, n.saturating_sub(m_left).max(1));
-            }
-        }
-        total = walk.total;
-        if walk.prev.is_some_and(|(_, lit)| lit) {
-            total += rule.integrate(walk.seg_start, th1, integrand);
-        }
+            first
+        };
     }
     sigma_s * light.c0 * total / b
 }
@@ -414,11 +434,13 @@ mod tests {
             nodes: 8,
             shadow_probes: 6,
             bisection_steps: 30,
+            shadowed_probes: 0,
         };
         let fine = LineQuadrature {
             nodes: 8,
             shadow_probes: 64,
             bisection_steps: 30,
+            shadowed_probes: 0,
         };
         let mut gained = 0;
         for (o, d) in [
@@ -444,6 +466,63 @@ mod tests {
             gained += ((plain - reference).abs() > 1e-4 * reference) as usize;
         }
         assert!(gained > 0, "no ray where six probes alone miss an edge");
+    }
+
+    /// Shadow below 12 cm (a shelf under the light) but for a lit layer
+    /// 3 cm thick between two plates, which six probes along a ray from
+    /// the floor may step over.
+    struct Shelf;
+
+    impl LightVisibility for Shelf {
+        fn visible(&self, p: Vec3) -> bool {
+            p.z > 0.12 || (0.04..0.07).contains(&p.z)
+        }
+    }
+
+    #[test]
+    fn a_ray_that_meets_the_shadow_is_probed_again_densely() {
+        let l = down_light();
+        let m = Medium::new(5.0, 0.6);
+        let first_only = LineQuadrature {
+            nodes: 4,
+            shadow_probes: 6,
+            bisection_steps: 8,
+            shadowed_probes: 0,
+        };
+        let reference = LineQuadrature {
+            nodes: 8,
+            shadow_probes: 2000,
+            bisection_steps: 30,
+            shadowed_probes: 0,
+        };
+        let (mut worst_first, mut worst_dense) = (0.0f64, 0.0f64);
+        for (o, d) in [
+            (Vec3::new(0.03, 0.0, 0.0), Vec3::new(-0.3, 0.1, 1.0)),
+            (Vec3::new(0.06, 0.02, 0.0), Vec3::new(-0.5, 0.0, 1.0)),
+            (Vec3::new(-0.02, 0.01, 0.0), Vec3::new(0.2, -0.1, 1.0)),
+        ] {
+            let d = d.normalized();
+            let exact = inscattered_radiance(&l, &m, &Shelf, o, d, 0.3, reference);
+            let at = |q| (inscattered_radiance(&l, &m, &Shelf, o, d, 0.3, q) - exact).abs() / exact;
+            worst_first = worst_first.max(at(first_only));
+            worst_dense = worst_dense.max(at(LineQuadrature::AMBIENT));
+        }
+        // six probes alone miss lit gaps; the second walk finds them
+        assert!(worst_first > 0.05, "{worst_first}");
+        assert!(
+            worst_dense < 0.01,
+            "{worst_dense} (six probes: {worst_first})"
+        );
+        // a ray that never meets the shadow is not walked twice: the same
+        // value as without the second walk
+        let (o, d) = (
+            Vec3::new(0.0, 0.0, 0.19),
+            Vec3::new(0.1, 0.0, -1.0).normalized(),
+        );
+        let a = inscattered_radiance(&l, &m, &Shelf, o, d, 0.05, first_only);
+        let b = inscattered_radiance(&l, &m, &Shelf, o, d, 0.05, LineQuadrature::AMBIENT);
+        assert!(a > 0.0);
+        assert_eq!(a, b);
     }
 
     #[test]

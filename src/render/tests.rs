@@ -294,6 +294,7 @@ fn backscatter_converges_under_refinement() {
                 nodes: n,
                 shadow_probes: 0,
                 bisection_steps: 0,
+                shadowed_probes: 0,
             };
             inscattered_radiance(&l, &medium, &vis, cam.position(), d, r, q)
         };
@@ -490,6 +491,7 @@ fn default_render_matches_converged_quadrature_on_the_tank() {
             nodes: 12,
             shadow_probes: 24,
             bisection_steps: 16,
+            shadowed_probes: 0,
         },
         occlusion_probes: 8,
         occlusion_bisection: 12,
