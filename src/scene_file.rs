@@ -12,8 +12,8 @@ use crate::geometry::{
     load_intrinsics, load_mesh, Albedo, Camera, Distortion, Intrinsics, Pose, SpotLight, Surface,
 };
 use crate::math::Vec3;
-use crate::optics::{AmbientQuadrature, Medium, Sensor};
-use crate::render::{AdaptiveParams, RenderSettings};
+use crate::optics::{Medium, Sensor};
+use crate::render::{AdaptiveParams, OccluderRefinement, RenderSettings};
 use crate::scenes;
 
 /// Why a scene file was rejected.
@@ -129,8 +129,9 @@ struct RawRender {
     backscatter_step_px: Option<usize>,
     rel_tol: Option<f64>,
     brute_force: Option<bool>,
-    /// Adaptive azimuth refinement of A at occluder silhouettes
-    /// (`AmbientQuadrature::ACCURATE`): for scenes with large occluders.
+    /// Refinement of A beside large occluders (`OccluderRefinement`):
+    /// absent = automatic (meshes with creases), true = always, false =
+    /// never.
     silhouette_refinement: Option<bool>,
 }
 
@@ -362,8 +363,12 @@ impl SceneSpec {
         } else {
             RenderSettings::default()
         };
-        if r.silhouette_refinement.unwrap_or(false) && !settings.brute_force {
-            settings.ambient = AmbientQuadrature::ACCURATE;
+        if !settings.brute_force {
+            settings.occluders = match r.silhouette_refinement {
+                None => OccluderRefinement::Auto,
+                Some(true) => OccluderRefinement::Always,
+                Some(false) => OccluderRefinement::Never,
+            };
         }
         let step = |v: Option<usize>,
                     name: &str,
@@ -420,6 +425,7 @@ impl SceneSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::optics::AmbientQuadrature;
 
     const GOOD: &str = r#"
 [camera]
@@ -456,13 +462,25 @@ albedo = 0.7
     }
 
     #[test]
-    fn silhouette_refinement_selects_the_accurate_ambient_quadrature() {
+    fn silhouette_refinement_selects_when_occluders_are_refined() {
         let s = SceneSpec::parse(GOOD, Path::new("scene.toml")).unwrap();
         assert_eq!(s.settings.ambient, AmbientQuadrature::DEFAULT);
+        assert_eq!(s.settings.occluders, OccluderRefinement::Auto);
+        // a flat plane has no creases: automatic means off
+        assert!(!s.settings.refines_occluders(&s.surface.mesh));
+        for (value, mode) in [
+            ("true", OccluderRefinement::Always),
+            ("false", OccluderRefinement::Never),
+        ] {
+            let text = format!("{GOOD}\n[render]\nsilhouette_refinement = {value}\n");
+            let s = SceneSpec::parse(&text, Path::new("scene.toml")).unwrap();
+            assert_eq!(s.settings.occluders, mode);
+        }
         let on = format!("{GOOD}\n[render]\nsilhouette_refinement = true\n");
         let s = SceneSpec::parse(&on, Path::new("scene.toml")).unwrap();
-        assert_eq!(s.settings.ambient, AmbientQuadrature::ACCURATE);
-        assert!(s.settings.ambient.azimuth_rel_tol > 0.0);
+        let resolved = s.settings.resolved(&s.surface.mesh);
+        assert!(resolved.ambient.occluded_rel_tol > 0.0);
+        assert!(resolved.light_map_size >= crate::render::OCCLUDED_LIGHT_MAP);
     }
 
     #[test]

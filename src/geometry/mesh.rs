@@ -87,6 +87,19 @@ pub struct Mesh {
     normals: Vec<Vec3>,
     areas_m2: Vec<f64>,
     clusters: Vec<FaceCluster>,
+    sharpest_edge: SharpestEdge,
+}
+
+/// The largest angle between the normals of two faces sharing an edge,
+/// radians: computed on first use.
+#[derive(Debug, Clone, Default)]
+struct SharpestEdge(std::sync::OnceLock<f64>);
+
+impl PartialEq for SharpestEdge {
+    /// Derived from the faces, which the mesh compares.
+    fn eq(&self, _other: &Self) -> bool {
+        true
+    }
 }
 
 /// Faces per [`FaceCluster`].
@@ -213,6 +226,32 @@ impl Mesh {
             normals,
             areas_m2: areas,
             clusters,
+            sharpest_edge: SharpestEdge::default(),
+        })
+    }
+
+    /// The largest angle between the normals of two faces that share an
+    /// edge (a crease: a box's edges give pi/2, a smooth relief a few
+    /// degrees), radians; 0 if no faces share an edge.
+    pub fn sharpest_edge_rad(&self) -> f64 {
+        *self.sharpest_edge.0.get_or_init(|| {
+            let mut edges: std::collections::HashMap<(u32, u32), usize> =
+                std::collections::HashMap::with_capacity(3 * self.faces.len() / 2);
+            let mut min_cos = 1.0f64;
+            for (f, t) in self.faces.iter().enumerate() {
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    match edges.entry((a.min(b), a.max(b))) {
+                        std::collections::hash_map::Entry::Occupied(e) => {
+                            min_cos = min_cos.min(self.normals[*e.get()].dot(self.normals[f]));
+                        }
+                        std::collections::hash_map::Entry::Vacant(e) => {
+                            e.insert(f);
+                        }
+                    }
+                }
+            }
+            min_cos.clamp(-1.0, 1.0).acos()
         })
     }
 

@@ -68,16 +68,17 @@ pub struct AmbientQuadrature {
     pub occlusion_probes: usize,
     /// Bisection steps that locate each silhouette between probes.
     pub occlusion_bisection: usize,
-    /// Adaptive refinement of the azimuth rule where occluder silhouettes
-    /// cross the beam (points in the shadow of, or beside, an occluder): an
-    /// azimuth step (an arc, outside the cone) whose silhouettes and
-    /// curvature could make it err by more than this fraction of A (plus
-    /// `azimuth_abs_tol`) is halved, up to [`AZIMUTH_MAX_DEPTH`] times,
-    /// while halving changes it by more than that. 0: off.
-    pub azimuth_rel_tol: f64,
-    /// An absolute tolerance (A's units) added to `azimuth_rel_tol`'s: a
+    /// Beside a large occluder (its silhouettes, found by the polar probes,
+    /// take more than [`OCCLUDED_GATE`] tolerances of light from A, or hide
+    /// the light itself), the point is evaluated again with four times the
+    /// azimuths and twice the polar and line-integral shadow probes, then
+    /// doubled again, up to [`OCCLUDED_DOUBLINGS`] evaluations,
+    /// while a doubling changes A by more than this fraction of A (plus
+    /// `occluded_abs_tol`). 0: off.
+    pub occluded_rel_tol: f64,
+    /// An absolute tolerance (A's units) added to `occluded_rel_tol`'s: a
     /// renderer passes the share of the pixel's other light it allows.
-    pub azimuth_abs_tol: f64,
+    pub occluded_abs_tol: f64,
 }
 
 impl AmbientQuadrature {
@@ -91,16 +92,20 @@ impl AmbientQuadrature {
         // 5.2% to 0.17%); more directions without it do worse.
         occlusion_probes: 6,
         occlusion_bisection: 10,
-        // Off: on the tank relief it costs 1.8x per frame (see the README
-        // and `ACCURATE`).
-        azimuth_rel_tol: 0.0,
-        azimuth_abs_tol: 0.0,
+        // Off: the renderer turns it on for meshes with creases (see
+        // `OccluderRefinement`); on the smooth tank relief it costs 1.5-1.7x
+        // per frame and changes A by less than its tolerance.
+        occluded_rel_tol: 0.0,
+        occluded_abs_tol: 0.0,
     };
-    /// The default with the azimuthal refinement at silhouettes: beside a
-    /// large occluder it takes A's error from ~3% to under 0.1% of the
-    /// pixel value (see the README).
+    /// The default with the refinement beside large occluders: a point
+    /// whose occluders take light is evaluated again with four, then eight
+    /// and sixteen times the azimuths (and twice, four and eight times the
+    /// probes) while that changes A by more than 0.2% (plus the pixel's
+    /// share of D and B). Beside and in the shadow of a box it takes the
+    /// pixel error from up to 20% to about 0.1-0.4% (see the README).
     pub const ACCURATE: AmbientQuadrature = AmbientQuadrature {
-        azimuth_rel_tol: 2e-3,
+        occluded_rel_tol: 2e-3,
         ..AmbientQuadrature::DEFAULT
     };
     /// Fine settings for reference evaluations.
@@ -110,9 +115,23 @@ impl AmbientQuadrature {
         line: LineQuadrature::BACKSCATTER,
         occlusion_probes: 32,
         occlusion_bisection: 20,
-        azimuth_rel_tol: 0.0,
-        azimuth_abs_tol: 0.0,
+        occluded_rel_tol: 0.0,
+        occluded_abs_tol: 0.0,
     };
+
+    /// Twice the azimuths, polar probes and first line-integral shadow
+    /// probes (the rule beside a large occluder).
+    pub fn doubled(self) -> AmbientQuadrature {
+        AmbientQuadrature {
+            n_phi: 2 * self.n_phi,
+            occlusion_probes: 2 * self.occlusion_probes,
+            line: LineQuadrature {
+                shadow_probes: 2 * self.line.shadow_probes,
+                ..self.line
+            },
+            ..self
+        }
+    }
 }
 
 /// Ambient irradiance at surface point `s` with unit normal `n`: the light
@@ -161,6 +180,71 @@ pub fn ambient_irradiance_and_gradient(
     if medium.scattering_per_m() <= 0.0 || light.c0 <= 0.0 {
         return (0.0, Vec3::ZERO);
     }
+    // (with the refinement on, the arcs by the trapezoid rule throughout)
+    let robust = q.occluded_rel_tol > 0.0;
+    let pass = |q: AmbientQuadrature| ambient_pass(light, medium, vis, occluder, s, n, q, robust);
+    let (mut v, mut occluded) = pass(q);
+    // Beside a large occluder the rule's directions are too few: evaluated
+    // again with more directions and probes, while the occluder takes
+    // enough light to matter and the last step changed A by more than the
+    // tolerance. (Sample-based error estimates, such as the rule on every
+    // other azimuth, do not work here: both alias the windows of light
+    // between a box's silhouette corners alike.)
+    if q.occluded_rel_tol > 0.0 {
+        let mut qk = q;
+        for _ in 0..OCCLUDED_DOUBLINGS {
+            let tol = q.occluded_rel_tol * v[0].abs() + q.occluded_abs_tol;
+            if occluded <= OCCLUDED_GATE * tol {
+                break;
+            }
+            // the first step to four times the azimuths: windows of light
+            // between the occluder's silhouettes that twelve azimuths step
+            // over, twenty-four often do too (and agree)
+            qk = if qk.n_phi == q.n_phi {
+                AmbientQuadrature {
+                    n_phi: 4 * q.n_phi,
+                    ..qk.doubled()
+                }
+            } else {
+                qk.doubled()
+            };
+            let (finer, occ) = pass(qk);
+            let change = (finer[0] - v[0]).abs();
+            (v, occluded) = (finer, occ);
+            if change <= tol {
+                break;
+            }
+        }
+    }
+    (v[0], Vec3::new(v[1], v[2], v[3]))
+}
+
+/// Most evaluations after the first beside a large occluder
+/// ([`AmbientQuadrature::occluded_rel_tol`]): 4, 8 and 16 times the
+/// azimuths.
+pub const OCCLUDED_DOUBLINGS: usize = 3;
+
+/// A point's rule is doubled only where the light its occluders take
+/// (estimated from the silhouettes its polar probes found) exceeds this
+/// many tolerances.
+pub const OCCLUDED_GATE: f64 = 1.0;
+
+/// One evaluation of [`ambient_irradiance_and_gradient`] by the rule `q`:
+/// A's integrand and the vector irradiance's, and the light the occluder
+/// silhouettes found take from A (an estimate). `robust_arcs` integrates
+/// the azimuth arcs of a point outside the cone by the trapezoid rule
+/// instead of Gauss–Legendre (see there).
+#[allow(clippy::too_many_arguments)]
+fn ambient_pass(
+    light: &SpotLight,
+    medium: &Medium,
+    vis: &dyn LightVisibility,
+    occluder: &dyn Occluder,
+    s: Vec3,
+    n: Vec3,
+    q: AmbientQuadrature,
+    robust_arcs: bool,
+) -> ([f64; 4], f64) {
     let to_l = light.position - s;
     let dist_l = to_l.norm();
     let w0 = to_l / dist_l;
@@ -180,10 +264,11 @@ pub fn ambient_irradiance_and_gradient(
     let (w0d, ow0) = (w0.dot(light.direction), o_l.dot(w0));
     // Longest useful ray: far beyond the beam's extent near s.
     let rule = unit_rule(q.n_delta);
-    // The polar integral at azimuth phi, and the strength of the occluder
-    // silhouettes found in it (0: none).
+    // The polar integral at azimuth phi (A's integrand and the vector
+    // irradiance's), and an estimate of the light the occluder's blocked
+    // runs take from it: each run's width times the integrand beside it.
     let per_phi = |phi: f64| -> ([f64; 4], f64) {
-        let mut edge_strength = 0.0f64;
+        let mut shadow = 0.0f64;
         let mut total = [0.0; 4];
         let (sp, cp) = phi.sin_cos();
         let b = cp * n1 + sp * n2;
@@ -311,8 +396,13 @@ pub fn ambient_irradiance_and_gradient(
             let mut start = a0;
             let mut prev_d = probe_at(0);
             let mut prev_b = blocked(prev_d);
-            // an edge whose unblocked side still awaits its first node
-            let mut pending_edge = false;
+            // the blocked run in progress: where it began and the integrand
+            // beside its start (0 at the window's start; unbounded where the
+            // run hides the light itself, s being in the occluder's shadow)
+            let start_size = if a0 <= 0.0 { f64::INFINITY } else { 0.0 };
+            let mut run: Option<(f64, f64)> = prev_b.then_some((a0, start_size));
+            // a run that ended at an edge, awaiting the integrand beside its end
+            let mut closing: Option<(f64, f64, f64)> = None;
             for m in 1..np + 1 {
                 let dk = probe_at(m);
                 let bk = blocked(dk);
@@ -330,14 +420,14 @@ pub fn ambient_irradiance_and_gradient(
                     let free = !prev_b;
                     let (v, first, last) = piece(start, edge, free);
                     add_into(&mut total, v);
-                    // the integrand next to the edge on its unblocked side
-                    if pending_edge {
-                        edge_strength = edge_strength.max(first.abs());
+                    if let Some((r0, j0, r1)) = closing.take() {
+                        shadow += j0.max(first.abs()) * (r1 - r0);
                     }
                     if free {
-                        edge_strength = edge_strength.max(last.abs());
+                        run = Some((edge, last.abs()));
+                    } else if let Some((r0, j0)) = run.take() {
+                        closing = Some((r0, j0, edge));
                     }
-                    pending_edge = !free;
                     start = edge;
                     prev_b = bk;
                 }
@@ -346,183 +436,77 @@ pub fn ambient_irradiance_and_gradient(
             let free = !prev_b;
             let (v, first, _) = piece(start, b0, free);
             add_into(&mut total, v);
-            if pending_edge {
-                edge_strength = edge_strength.max(first.abs());
+            if let Some((r0, j0, r1)) = closing {
+                shadow += j0.max(first.abs()) * (r1 - r0);
+            }
+            if let (Some((r0, j0)), true) = (run, prev_b) {
+                shadow += j0 * (b0 - r0);
             }
         }
-        // The size of the jumps silhouettes put into the polar integrand,
-        // times the polar range: a bound on how much the azimuth's value can
-        // change as the silhouettes move.
-        (total, edge_strength * (hi - lo))
+        (total, shadow)
     };
     // Azimuths whose half-plane meets the cone: |u(phi).d| >= kappa, where
-    // u(phi).d = rho cos(phi - phi_d). Outside s's own cone section the
-    // integrand vanishes like a square root at the arc ends; Gauss–Legendre
-    // under phi = a + (b - a)(1 - cos(pi t))/2 is smooth there.
+    // u(phi).d = rho cos(phi - phi_d).
     let (d1, d2) = (e1.dot(light.direction), e2.dot(light.direction));
     let rho = (d1 * d1 + d2 * d2).sqrt();
     let kk = cos_c * cos_c - w0.dot(light.direction).powi(2);
-    let finish = |v: [f64; 4]| (v[0], Vec3::new(v[1], v[2], v[3]));
+    let mut total = [0.0; 4];
+    let mut occluded = 0.0;
     if s_in_cone || kk <= 0.0 || rho <= 0.0 {
         // periodic trapezoid rule over the whole circle
         let n_phi = q.n_phi.max(1);
         let dphi = 2.0 * PI / n_phi as f64;
-        let node = |i: usize| per_phi((i as f64 + 0.5) * dphi);
-        let mut sum = [0.0; 4];
-        if q.azimuth_rel_tol <= 0.0 {
-            for i in 0..n_phi {
-                add_into(&mut sum, node(i).0.map(|x| x * dphi));
-            }
-            return finish(sum);
+        for i in 0..n_phi {
+            let (v, shadow) = per_phi((i as f64 + 0.5) * dphi);
+            add_into(&mut total, v.map(|x| x * dphi));
+            occluded += shadow * dphi;
         }
-        let nodes: Vec<([f64; 4], f64)> = (0..n_phi).map(node).collect();
-        for (v, _) in &nodes {
-            add_into(&mut sum, v.map(|x| x * dphi));
-        }
-        if nodes.iter().any(|v| v.1 > 0.0) {
-            // Refine the steps beside strong silhouettes. Where a kink lies
-            // in a step, the trapezoid's error is about dphi |second
-            // difference| / 8, and at most dphi (silhouette strength) / 8:
-            // a step is refined if both exceed the tolerance, its trapezoid
-            // (v_i + v_i+1) dphi / 2 replaced by the adaptive one (on the
-            // tank relief and beside a box, a per-step tolerance of the
-            // point's whole tolerance measured as accurate as a share of it,
-            // for less work).
-            let tol = q.azimuth_rel_tol * sum[0].abs() + q.azimuth_abs_tol;
-            let at = |k: usize| nodes[k % n_phi].0[0];
-            let second = |i: usize| (at(i + n_phi - 1) - 2.0 * at(i) + at(i + 1)).abs();
-            for i in 0..n_phi {
-                let j = (i + 1) % n_phi;
-                let ((vi, si), (vj, sj)) = (nodes[i], nodes[j]);
-                if dphi * si.max(sj) / 8.0 <= tol || dphi * second(i).max(second(j)) / 8.0 <= tol {
-                    continue;
-                }
-                let a0 = (i as f64 + 0.5) * dphi;
-                let coarse = trapezoid(vi, vj, dphi);
-                let fine = refine_trapezoid(&per_phi, (a0, a0 + dphi), (vi, vj), coarse, tol);
-                for k in 0..4 {
-                    sum[k] += fine[k] - coarse[k];
-                }
-            }
-        }
-        return finish(sum);
+        return (total, occluded);
     }
     let kappa = kk.sqrt() / rho;
     if kappa >= 1.0 {
-        return (0.0, Vec3::ZERO);
+        return (total, occluded);
     }
     let phi_d = d2.atan2(d1);
     let half = kappa.acos();
-    let arc_rule = unit_rule(q.n_phi.div_ceil(2).max(4));
-    let mut total = [0.0; 4];
+    // Outside s's own cone section the integrand vanishes like a square
+    // root at the arc ends; under phi = a + (b - a)(1 - cos(pi t)) / 2 it is
+    // smooth there, and Gauss–Legendre in t integrates it. Beside a large
+    // occluder (`robust_arcs`) the integrand jumps where silhouettes end, and
+    // the trapezoid rule in t (which the substitution also suits: with its
+    // Jacobian the integrand is even about both ends and zero there) errs
+    // far less than Gauss–Legendre does across a jump (measured beside a
+    // box: 0.85% of the pixel against 3.8%).
+    let gauss = unit_rule(q.n_phi.div_ceil(2).max(4));
+    let n_steps = q.n_phi.div_ceil(2).max(4) + 1;
+    let trapezoid: Vec<(f64, f64)> = if robust_arcs {
+        let h = 1.0 / n_steps as f64;
+        (1..n_steps).map(|k| (k as f64 * h, h)).collect()
+    } else {
+        Vec::new()
+    };
+    let rule: Vec<(f64, f64)> = if robust_arcs {
+        trapezoid
+    } else {
+        gauss
+            .nodes
+            .iter()
+            .copied()
+            .zip(gauss.weights.iter().copied())
+            .collect()
+    };
     for centre in [phi_d, phi_d + PI] {
         let (a0, b0) = (centre - half, centre + half);
-        // Gauss–Legendre in t, phi = a0 + (b0 - a0)(1 - cos(pi t)) / 2
-        let g = |t: f64| {
+        for &(t, wt) in &rule {
             let (st, ct) = (PI * t).sin_cos();
             let phi = a0 + (b0 - a0) * 0.5 * (1.0 - ct);
-            let (v, strength) = per_phi(phi);
-            (v.map(|v| v * (b0 - a0) * 0.5 * PI * st), strength)
-        };
-        let (whole, strength) = gauss_panel(arc_rule, (0.0, 1.0), &g);
-        // as for the periodic rule: silhouettes may change the arc's value
-        // by up to (strength) (arc width); refined if a share of that
-        // exceeds the arc's tolerance
-        let tol = q.azimuth_rel_tol * whole[0].abs() + 0.5 * q.azimuth_abs_tol;
-        let arc = if q.azimuth_rel_tol > 0.0 && strength * (b0 - a0) / 8.0 > tol {
-            refine_gauss(arc_rule, &g, (0.0, 1.0), whole, tol)
-        } else {
-            whole
-        };
-        add_into(&mut total, arc);
-    }
-    finish(total)
-}
-
-/// Most halvings of an azimuth step by [`AmbientQuadrature::azimuth_rel_tol`].
-pub const AZIMUTH_MAX_DEPTH: usize = 4;
-
-/// Trapezoid `(fa + fb) h / 2`.
-fn trapezoid(fa: [f64; 4], fb: [f64; 4], h: f64) -> [f64; 4] {
-    let mut t = [0.0; 4];
-    for k in 0..4 {
-        t[k] = 0.5 * h * (fa[k] + fb[k]);
-    }
-    t
-}
-
-/// The integral over `(a, b)` of `f` (its first component judged) by the
-/// trapezoid rule halved while a halving changes it by more than `tol`
-/// (split between the halves), at most [`AZIMUTH_MAX_DEPTH`] times;
-/// `coarse` is the trapezoid over `(a, b)` from the end values `(fa, fb)`.
-fn refine_trapezoid(
-    f: &dyn Fn(f64) -> ([f64; 4], f64),
-    (a, b): (f64, f64),
-    (fa, fb): ([f64; 4], [f64; 4]),
-    coarse: [f64; 4],
-    tol: f64,
-) -> [f64; 4] {
-    let mut total = [0.0; 4];
-    let mut stack = vec![(a, b, fa, fb, coarse, tol, AZIMUTH_MAX_DEPTH)];
-    while let Some((a, b, fa, fb, coarse, tol, depth)) = stack.pop() {
-        let m = 0.5 * (a + b);
-        let (fm, _) = f(m);
-        let (left, right) = (trapezoid(fa, fm, m - a), trapezoid(fm, fb, b - m));
-        let mut fine = left;
-        add_into(&mut fine, right);
-        if depth <= 1 || (fine[0] - coarse[0]).abs() <= tol {
-            add_into(&mut total, fine);
-        } else {
-            stack.push((a, m, fa, fm, left, 0.5 * tol, depth - 1));
-            stack.push((m, b, fm, fb, right, 0.5 * tol, depth - 1));
+            let weight = wt * (b0 - a0) * 0.5 * PI * st;
+            let (v, shadow) = per_phi(phi);
+            add_into(&mut total, v.map(|x| x * weight));
+            occluded += shadow * weight;
         }
     }
-    total
-}
-
-/// `rule` over `(a, b)` of `g`, and the largest silhouette strength a node
-/// reported.
-fn gauss_panel(
-    rule: &crate::optics::quadrature::UnitRule,
-    (a, b): (f64, f64),
-    g: &dyn Fn(f64) -> ([f64; 4], f64),
-) -> ([f64; 4], f64) {
-    let mut sil = 0.0f64;
-    let s = rule.integrate_vec(a, b, |t| {
-        let (v, si) = g(t);
-        sil = sil.max(si);
-        v
-    });
-    (s, sil)
-}
-
-/// The integral over `(a, b)` of `g` by `rule` on panels halved while a
-/// halving changes a panel's value by more than `tol` (split between the
-/// halves), at most [`AZIMUTH_MAX_DEPTH`] times; `whole` is the one-panel
-/// value.
-fn refine_gauss(
-    rule: &crate::optics::quadrature::UnitRule,
-    g: &dyn Fn(f64) -> ([f64; 4], f64),
-    (a, b): (f64, f64),
-    whole: [f64; 4],
-    tol: f64,
-) -> [f64; 4] {
-    let mut total = [0.0; 4];
-    let mut stack = vec![(a, b, whole, tol, AZIMUTH_MAX_DEPTH)];
-    while let Some((a, b, whole, tol, depth)) = stack.pop() {
-        let m = 0.5 * (a + b);
-        let (left, _) = gauss_panel(rule, (a, m), g);
-        let (right, _) = gauss_panel(rule, (m, b), g);
-        let mut fine = left;
-        add_into(&mut fine, right);
-        if depth <= 1 || (fine[0] - whole[0]).abs() <= tol {
-            add_into(&mut total, fine);
-        } else {
-            stack.push((a, m, left, 0.5 * tol, depth - 1));
-            stack.push((m, b, right, 0.5 * tol, depth - 1));
-        }
-    }
-    total
+    (total, occluded)
 }
 
 #[cfg(test)]
@@ -532,38 +516,6 @@ mod tests {
 
     fn light() -> SpotLight {
         SpotLight::new(Vec3::new(0.05, 0.0, 0.2), -Vec3::Z, 30f64.to_radians(), 1.0)
-    }
-
-    #[test]
-    fn azimuthal_refinement_integrates_a_kink() {
-        // a kink at 0.3 in (0, 1): the integral is (0.3^2 + 0.7^2) / 2
-        let exact = 0.29;
-        let f = |x: f64| ([(x - 0.3).abs(), 1.0, 0.0, 0.0], 1.0);
-        let (fa, fb) = (f(0.0).0, f(1.0).0);
-        let coarse = trapezoid(fa, fb, 1.0);
-        let fine = refine_trapezoid(&f, (0.0, 1.0), (fa, fb), coarse, 1e-6);
-        // 2^AZIMUTH_MAX_DEPTH steps: the kink's step errs by at most
-        // (slope jump) h^2 / 8
-        let h = 0.5f64.powi(AZIMUTH_MAX_DEPTH as i32);
-        assert!((coarse[0] - exact).abs() > 0.2);
-        assert!(
-            (fine[0] - exact).abs() <= 2.0 * h * h / 8.0 + 1e-12,
-            "{}",
-            fine[0]
-        );
-        // the smooth component is integrated exactly
-        assert!((fine[1] - 1.0).abs() < 1e-12);
-        // a loose tolerance stops at the first halving
-        let once = refine_trapezoid(&f, (0.0, 1.0), (fa, fb), coarse, 1.0);
-        assert!((once[0] - 0.5 * (0.5 * (0.3 + 0.2) + 0.5 * (0.2 + 0.7))).abs() < 1e-12);
-
-        let rule = unit_rule(6);
-        let (whole, strength) = gauss_panel(rule, (0.0, 1.0), &f);
-        assert_eq!(strength, 1.0);
-        let refined = refine_gauss(rule, &f, (0.0, 1.0), whole, 1e-7);
-        let (e_whole, e_refined) = ((whole[0] - exact).abs(), (refined[0] - exact).abs());
-        assert!(e_refined < e_whole / 20.0, "{e_refined} vs {e_whole}");
-        assert!((refined[1] - 1.0).abs() < 1e-12);
     }
 
     #[test]
@@ -670,8 +622,8 @@ mod tests {
                 line: LineQuadrature::BACKSCATTER,
                 occlusion_probes: 0,
                 occlusion_bisection: 0,
-                azimuth_rel_tol: 0.0,
-                azimuth_abs_tol: 0.0,
+                occluded_rel_tol: 0.0,
+                occluded_abs_tol: 0.0,
             };
             let v = ambient_irradiance(&l, &m, &Unoccluded, &NoOccluder, s, Vec3::Z, q);
             let err = (v - fine).abs() / fine;

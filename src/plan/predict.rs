@@ -102,8 +102,8 @@ impl Default for PredictorSettings {
                 },
                 occlusion_probes: 0,
                 occlusion_bisection: 0,
-                azimuth_rel_tol: 0.0,
-                azimuth_abs_tol: 0.0,
+                occluded_rel_tol: 0.0,
+                occluded_abs_tol: 0.0,
             },
             backscatter: LineQuadrature {
                 nodes: 6,

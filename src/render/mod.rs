@@ -17,7 +17,7 @@ use std::f64::consts::PI;
 
 use rayon::prelude::*;
 
-use crate::geometry::{Bvh, Camera, Ray, SpotLight, Surface};
+use crate::geometry::{Bvh, Camera, Mesh, Ray, SpotLight, Surface};
 use crate::math::Vec3;
 use crate::optics::{
     ambient_irradiance_and_gradient, direct_irradiance, inscattered_radiance, AmbientQuadrature,
@@ -57,7 +57,41 @@ pub struct RenderSettings {
     /// Evaluate everything at every pixel with exact shadow rays and fine
     /// quadrature (slow; the reference for tests).
     pub brute_force: bool,
+    /// When A is refined beside large occluders. Default
+    /// [`OccluderRefinement::Auto`].
+    pub occluders: OccluderRefinement,
 }
+
+/// When the renderer refines the ambient term A beside large occluders
+/// (the quadrature's `occluded_rel_tol` set to
+/// [`AmbientQuadrature::ACCURATE`]'s, and a light map of at least
+/// [`OCCLUDED_LIGHT_MAP`] texels).
+///
+/// A box, a step or a cube seen from the floor beside it hides light in
+/// windows between its silhouette's corners that the default twelve
+/// azimuths step over (measured: up to 20% of the pixel). A smooth relief
+/// (the `tank` and `hills` scenes, whose faces meet at under 20 degrees)
+/// has no corners in its silhouettes, and the refinement there costs time
+/// (1.5-1.7x per frame) without changing A by more than its tolerance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OccluderRefinement {
+    /// Refine if the mesh has an edge sharper than [`CREASE_RAD`].
+    #[default]
+    Auto,
+    /// Always refine.
+    Always,
+    /// Use the settings' quadrature as it is.
+    Never,
+}
+
+/// An edge whose faces' normals differ by more than this (30 degrees) is a
+/// crease, radians.
+pub const CREASE_RAD: f64 = std::f64::consts::PI / 6.0;
+
+/// The smallest light map used where occluders are refined, texels (the
+/// volumetric shadow of a box edge seen from beside it: 1024 texels left
+/// 3% of the pixel there, 2048 0.4%).
+pub const OCCLUDED_LIGHT_MAP: usize = 2048;
 
 impl Default for RenderSettings {
     fn default() -> Self {
@@ -77,15 +111,16 @@ impl Default for RenderSettings {
             ambient: AmbientQuadrature::DEFAULT,
             backscatter: LineQuadrature::BACKSCATTER,
             brute_force: false,
+            occluders: OccluderRefinement::Auto,
         }
     }
 }
 
 impl RenderSettings {
     /// Looser refinement of A than the default (p99 error of E about 0.2%,
-    /// well under a frame's photon noise) for half the cost: for frames
-    /// that are descattered with E and B rendered by the same settings
-    /// (simulations, the scan's model).
+    /// well under a frame's photon noise) for half the cost, and no
+    /// refinement beside occluders: for frames that are descattered with E
+    /// and B rendered by the same settings (simulations, the scan's model).
     pub fn fast() -> Self {
         let d = RenderSettings::default();
         RenderSettings {
@@ -95,6 +130,7 @@ impl RenderSettings {
                 ..d.ambient_grid
             },
             image_rel_tol: 2e-2,
+            occluders: OccluderRefinement::Never,
             ..d
         }
     }
@@ -105,7 +141,38 @@ impl RenderSettings {
             brute_force: true,
             ambient: AmbientQuadrature::FINE,
             light_map_size: 2048,
+            occluders: OccluderRefinement::Never,
             ..RenderSettings::default()
+        }
+    }
+
+    /// Whether these settings refine A beside the occluders of `mesh`.
+    pub fn refines_occluders(&self, mesh: &Mesh) -> bool {
+        match self.occluders {
+            OccluderRefinement::Always => true,
+            OccluderRefinement::Never => false,
+            OccluderRefinement::Auto => mesh.sharpest_edge_rad() > CREASE_RAD,
+        }
+    }
+
+    /// The settings a view of `mesh` is rendered with: those given, with
+    /// the occluder refinement applied if it is on.
+    pub fn resolved(&self, mesh: &Mesh) -> RenderSettings {
+        if !self.refines_occluders(mesh) {
+            return *self;
+        }
+        let tol = if self.ambient.occluded_rel_tol > 0.0 {
+            self.ambient.occluded_rel_tol
+        } else {
+            AmbientQuadrature::ACCURATE.occluded_rel_tol
+        };
+        RenderSettings {
+            light_map_size: self.light_map_size.max(OCCLUDED_LIGHT_MAP),
+            ambient: AmbientQuadrature {
+                occluded_rel_tol: tol,
+                ..self.ambient
+            },
+            ..*self
         }
     }
 }
@@ -209,6 +276,7 @@ pub fn render_with_primary(
     let (w, h) = (primary.width, primary.height);
     let medium = &scene.medium;
     let bvh = scene.bvh;
+    let settings = &settings.resolved(bvh.mesh());
     // The brute-force path needs no distance map: every shadow test is a ray.
     let map = (!settings.brute_force)
         .then(|| LightMap::build(light, bvh.mesh(), settings.light_map_size));
@@ -330,7 +398,7 @@ pub fn render_with_primary(
                 // share of the pixel's other light that A's refinement
                 // allows (see `a_slack`)
                 let q = AmbientQuadrature {
-                    azimuth_abs_tol: a_slack((i, j)),
+                    occluded_abs_tol: a_slack((i, j)),
                     ..settings.ambient
                 };
                 let (_, v) = ambient_irradiance_and_gradient(

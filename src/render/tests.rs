@@ -7,6 +7,12 @@ use crate::optics::cone_interval;
 
 /// A floor grid (size 0.4 x 0.3 m) and, optionally, a box 4 cm tall on it.
 fn floor_and_box(with_box: bool) -> Mesh {
+    floor_with_box(with_box.then_some((-0.06, -0.02, -0.02, 0.02, 0.04)))
+}
+
+/// A 40 x 30 cm floor and, optionally, a box `(x0, x1, y0, y1, height)`
+/// standing on it, metres.
+fn floor_with_box(bx: Option<(f64, f64, f64, f64, f64)>) -> Mesh {
     let (nx, ny) = (20usize, 15usize);
     let mut v = Vec::new();
     let mut f = Vec::new();
@@ -29,9 +35,8 @@ fn floor_and_box(with_box: bool) -> Mesh {
             f.push([a, d, c]);
         }
     }
-    if with_box {
+    if let Some((x0, x1, y0, y1, z1)) = bx {
         let o = v.len() as i64;
-        let (x0, x1, y0, y1, z1) = (-0.06, -0.02, -0.02, 0.02, 0.04);
         for &(x, y, z) in &[
             (x0, y0, 0.0),
             (x1, y0, 0.0),
@@ -495,8 +500,8 @@ fn default_render_matches_converged_quadrature_on_the_tank() {
         },
         occlusion_probes: 8,
         occlusion_bisection: 12,
-        azimuth_rel_tol: 0.0,
-        azimuth_abs_tol: 0.0,
+        occluded_rel_tol: 0.0,
+        occluded_abs_tol: 0.0,
     };
     let reference = render(&scene, &cam, &light, &converged);
     let fast = render(&scene, &cam, &light, &RenderSettings::default());
@@ -657,9 +662,9 @@ fn backscatter_agrees_with_independent_monte_carlo() {
 }
 
 /// Right beside a large occluder (floor points in a 4 cm box's shadow,
-/// inside the cone, where A is the whole surface signal), with the
-/// azimuthal refinement at silhouettes (`AmbientQuadrature::ACCURATE`):
-/// the rendered pixel differs from one whose A is the converged quadrature
+/// inside the cone, where A is the whole surface signal), with the default
+/// settings (which refine A beside the box: its edges are creases): the
+/// rendered pixel differs from one whose A is the converged quadrature
 /// (96 x 48 directions, exact visibility rays) by under 0.5% of the pixel
 /// value, and A agrees with an independent Monte-Carlo estimate within its
 /// error.
@@ -669,10 +674,8 @@ fn ambient_in_shadow_agrees_with_independent_monte_carlo() {
     let l = light(5000.0);
     let medium = Medium::new(5.0, 0.6);
     let (w, h) = (80usize, 60usize);
-    let settings = RenderSettings {
-        ambient: AmbientQuadrature::ACCURATE,
-        ..RenderSettings::default()
-    };
+    let settings = RenderSettings::default();
+    assert!(settings.refines_occluders(&mesh));
     let f = render_simple(
         &mesh,
         Albedo::Uniform(0.5),
@@ -735,4 +738,151 @@ fn ambient_in_shadow_agrees_with_independent_monte_carlo() {
             "A at pixel {k}: render {got}, Monte Carlo {mc} +- {se}"
         );
     }
+}
+
+/// Beside and in the shadow of a tall box (8 cm, 5 cm from the light's
+/// axis), the default renderer against an independent Monte-Carlo estimate
+/// of A with exact visibility rays: within 0.5% of the pixel (plus the
+/// estimate's error) at floor pixels in the cone in its shadow and outside
+/// the cone beside it. Without the refinement the same pixels are off by
+/// several percent (here the window of light between the box's silhouette
+/// corners that twelve azimuths step over).
+#[test]
+fn a_tall_box_is_refined_to_the_monte_carlo_ambient() {
+    let mesh = floor_with_box(Some((-0.03, 0.01, -0.03, 0.01, 0.08)));
+    assert!(mesh.sharpest_edge_rad() > crate::render::CREASE_RAD);
+    let l = SpotLight::aimed_at(
+        Vec3::new(0.05, 0.0, 0.2),
+        Vec3::ZERO,
+        20f64.to_radians(),
+        5000.0,
+    );
+    let medium = Medium::new(5.0, 0.6);
+    let (w, h) = (80usize, 60usize);
+    let render_with = |occluders| {
+        let settings = RenderSettings {
+            occluders,
+            ..RenderSettings::default()
+        };
+        render_simple(
+            &mesh,
+            Albedo::Uniform(0.5),
+            medium,
+            &l,
+            &settings,
+            w as u32,
+            h as u32,
+        )
+    };
+    let f = render_with(crate::render::OccluderRefinement::Auto);
+    let plain = render_with(crate::render::OccluderRefinement::Never);
+    let bvh = Bvh::new(&mesh);
+    let cam = camera(w as u32, h as u32);
+    let prim = PrimaryVisibility::compute(&cam, &bvh);
+    // floor pixels away from the box and from shadow edges, in the cone
+    // in the box's shadow and outside the cone beside it
+    let pick = |in_cone: bool| -> Vec<usize> {
+        (3..h - 3)
+            .flat_map(|j| (3..w - 3).map(move |i| j * w + i))
+            .filter(|&k| {
+                let (i, j) = (k % w, k / w);
+                f.face_id[k] >= 0
+                    && f.face_id[k] < 600
+                    && l.in_cone(prim.hit(i, j).unwrap().point) == in_cone
+                    && (j - 2..=j + 2).all(|jj| {
+                        (i - 2..=i + 2).all(|ii| {
+                            let q = jj * w + ii;
+                            f.face_id[q] < 600 && !f.lit[q]
+                        })
+                    })
+            })
+            .collect()
+    };
+    let (shadowed, outside) = (pick(true), pick(false));
+    assert!(
+        shadowed.len() >= 20 && outside.len() >= 20,
+        "{} shadowed, {} outside the cone",
+        shadowed.len(),
+        outside.len()
+    );
+    let exact = ExactVisibility::new(&bvh, l.position);
+    let mut worst_plain = 0.0f64;
+    // in the shadow: against the converged quadrature (the Monte-Carlo
+    // estimator's variance is large where little of the beam is seen)
+    for &k in shadowed.iter().step_by(shadowed.len() / 6).take(6) {
+        let hp = prim.hit(k % w, k / w).unwrap();
+        let converged = crate::optics::ambient_irradiance(
+            &l,
+            &medium,
+            &exact,
+            &bvh,
+            hp.point,
+            hp.normal,
+            AmbientQuadrature::FINE,
+        );
+        // the pixel's error per unit error of A (D = 0 here)
+        let per_a = 0.5 * f.signal[k] / f.ambient[k] / f.clean[k];
+        let err = (f.ambient[k] - converged).abs() * per_a;
+        assert!(
+            err < 5e-3,
+            "pixel {k}: A {} vs converged {converged}: {err:.2e} of the pixel",
+            f.ambient[k]
+        );
+        worst_plain = worst_plain.max((plain.ambient[k] - converged).abs() * per_a);
+    }
+    // outside the cone beside the box: against Monte Carlo (where the
+    // converged Gauss azimuths are themselves 0.5-3% off)
+    for (n, &k) in outside
+        .iter()
+        .step_by(outside.len() / 6)
+        .take(6)
+        .enumerate()
+    {
+        let hp = prim.hit(k % w, k / w).unwrap();
+        let (mc, se) = monte_carlo_ambient(
+            &l,
+            &medium,
+            &bvh,
+            hp.point,
+            hp.normal,
+            400_000,
+            40 + n as u64,
+        );
+        let per_a = 0.5 * f.signal[k] / f.ambient[k] / f.clean[k];
+        let err = (f.ambient[k] - mc).abs() * per_a;
+        assert!(
+            err < 5e-3 + 4.0 * se * per_a,
+            "pixel {k}: A {} vs Monte Carlo {mc} +- {se}: {err:.2e} of the pixel",
+            f.ambient[k]
+        );
+    }
+    assert!(
+        worst_plain > 2e-2,
+        "without the refinement: {worst_plain:.2e}"
+    );
+}
+
+/// The automatic refinement beside occluders is on for meshes with creases
+/// (a box's edges) and off for the smooth built-in reliefs, whose
+/// benchmark speed it would cost.
+#[test]
+fn occluders_are_refined_where_the_mesh_has_creases() {
+    let s = RenderSettings::default();
+    for name in ["tank", "hills"] {
+        let scene = crate::scenes::builtin(name).unwrap();
+        let sharpest = scene.surface.mesh.sharpest_edge_rad();
+        assert!(sharpest < 20f64.to_radians(), "{name}: {sharpest}");
+        assert!(!s.refines_occluders(&scene.surface.mesh));
+    }
+    let cube = crate::scenes::builtin("cube").unwrap();
+    assert!((cube.surface.mesh.sharpest_edge_rad() - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+    assert!(s.refines_occluders(&cube.surface.mesh));
+    assert!(!RenderSettings::fast().refines_occluders(&cube.surface.mesh));
+    // a flat floor alone has none; with a box on it, the box's edges
+    assert!(floor_and_box(false).sharpest_edge_rad() < 1e-6);
+    assert!((floor_and_box(true).sharpest_edge_rad() - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+    let resolved = s.resolved(&floor_and_box(true));
+    assert!(resolved.ambient.occluded_rel_tol > 0.0);
+    assert!(resolved.light_map_size >= crate::render::OCCLUDED_LIGHT_MAP);
+    assert_eq!(s.resolved(&floor_and_box(false)), s);
 }
