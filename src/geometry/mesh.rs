@@ -87,15 +87,15 @@ pub struct Mesh {
     normals: Vec<Vec3>,
     areas_m2: Vec<f64>,
     clusters: Vec<FaceCluster>,
-    sharpest_edge: SharpestEdge,
+    sharpest_edge: Cached,
+    steepest_face: Cached,
 }
 
-/// The largest angle between the normals of two faces sharing an edge,
-/// radians: computed on first use.
+/// A value derived from the faces, computed on first use.
 #[derive(Debug, Clone, Default)]
-struct SharpestEdge(std::sync::OnceLock<f64>);
+struct Cached(std::sync::OnceLock<f64>);
 
-impl PartialEq for SharpestEdge {
+impl PartialEq for Cached {
     /// Derived from the faces, which the mesh compares.
     fn eq(&self, _other: &Self) -> bool {
         true
@@ -226,7 +226,8 @@ impl Mesh {
             normals,
             areas_m2: areas,
             clusters,
-            sharpest_edge: SharpestEdge::default(),
+            sharpest_edge: Cached::default(),
+            steepest_face: Cached::default(),
         })
     }
 
@@ -251,6 +252,25 @@ impl Mesh {
                     }
                 }
             }
+            min_cos.clamp(-1.0, 1.0).acos()
+        })
+    }
+
+    /// The largest angle between a face's normal and the mesh's
+    /// area-weighted mean normal, radians: how far the surface turns from
+    /// its general orientation (the built-in reliefs reach about 50
+    /// degrees; a box standing on a floor, or a sphere, 90 and more).
+    pub fn steepest_face_rad(&self) -> f64 {
+        *self.steepest_face.0.get_or_init(|| {
+            let mut mean = Vec3::ZERO;
+            for (n, a) in self.normals.iter().zip(&self.areas_m2) {
+                mean += *n * *a;
+            }
+            if mean.norm() <= 0.0 {
+                return std::f64::consts::PI;
+            }
+            let up = mean.normalized();
+            let min_cos = self.normals.iter().fold(1.0f64, |m, n| m.min(n.dot(up)));
             min_cos.clamp(-1.0, 1.0).acos()
         })
     }

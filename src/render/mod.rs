@@ -67,15 +67,17 @@ pub struct RenderSettings {
 /// [`AmbientQuadrature::ACCURATE`]'s, and a light map of at least
 /// [`OCCLUDED_LIGHT_MAP`] texels).
 ///
-/// A box, a step or a cube seen from the floor beside it hides light in
-/// windows between its silhouette's corners that the default twelve
-/// azimuths step over (measured: up to 20% of the pixel). A smooth relief
-/// (the `tank` and `hills` scenes, whose faces meet at under 20 degrees)
-/// has no corners in its silhouettes, and the refinement there costs time
+/// A box, a step, a cube or a sphere seen from the floor beside it hides
+/// light in windows between its silhouettes that the default twelve
+/// azimuths step over (measured: up to 20% of the pixel beside a box, 0.8%
+/// beside a sphere). A low relief (the `tank` and `hills` scenes, whose
+/// faces meet at under 20 degrees and turn at most about 50 degrees from
+/// the general orientation) does not, and the refinement there costs time
 /// (1.5-1.7x per frame) without changing A by more than its tolerance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum OccluderRefinement {
-    /// Refine if the mesh has an edge sharper than [`CREASE_RAD`].
+    /// Refine if the mesh has an edge sharper than [`CREASE_RAD`] or a face
+    /// steeper than [`STEEP_RAD`] (a large occluder).
     #[default]
     Auto,
     /// Always refine.
@@ -87,6 +89,11 @@ pub enum OccluderRefinement {
 /// An edge whose faces' normals differ by more than this (30 degrees) is a
 /// crease, radians.
 pub const CREASE_RAD: f64 = std::f64::consts::PI / 6.0;
+
+/// A face whose normal turns more than this (60 degrees) from the mesh's
+/// mean normal stands up from the surface (a wall, a sphere's side),
+/// radians.
+pub const STEEP_RAD: f64 = std::f64::consts::PI / 3.0;
 
 /// The smallest light map used where occluders are refined, texels (the
 /// volumetric shadow of a box edge seen from beside it: 1024 texels left
@@ -151,7 +158,9 @@ impl RenderSettings {
         match self.occluders {
             OccluderRefinement::Always => true,
             OccluderRefinement::Never => false,
-            OccluderRefinement::Auto => mesh.sharpest_edge_rad() > CREASE_RAD,
+            OccluderRefinement::Auto => {
+                mesh.sharpest_edge_rad() > CREASE_RAD || mesh.steepest_face_rad() > STEEP_RAD
+            }
         }
     }
 

@@ -863,15 +863,17 @@ fn a_tall_box_is_refined_to_the_monte_carlo_ambient() {
 }
 
 /// The automatic refinement beside occluders is on for meshes with creases
-/// (a box's edges) and off for the smooth built-in reliefs, whose
-/// benchmark speed it would cost.
+/// (a box's edges) or faces that stand up from the surface (a dome), and
+/// off for the low built-in reliefs, whose benchmark speed it would cost.
 #[test]
-fn occluders_are_refined_where_the_mesh_has_creases() {
+fn occluders_are_refined_where_the_mesh_has_creases_or_steep_faces() {
     let s = RenderSettings::default();
     for name in ["tank", "hills"] {
         let scene = crate::scenes::builtin(name).unwrap();
         let sharpest = scene.surface.mesh.sharpest_edge_rad();
         assert!(sharpest < 20f64.to_radians(), "{name}: {sharpest}");
+        let steepest = scene.surface.mesh.steepest_face_rad();
+        assert!(steepest < 55f64.to_radians(), "{name}: {steepest}");
         assert!(!s.refines_occluders(&scene.surface.mesh));
     }
     let cube = crate::scenes::builtin("cube").unwrap();
@@ -880,6 +882,21 @@ fn occluders_are_refined_where_the_mesh_has_creases() {
     assert!(!RenderSettings::fast().refines_occluders(&cube.surface.mesh));
     // a flat floor alone has none; with a box on it, the box's edges
     assert!(floor_and_box(false).sharpest_edge_rad() < 1e-6);
+    assert!(floor_and_box(false).steepest_face_rad() < 1e-6);
+    assert!(floor_and_box(true).steepest_face_rad() > 89f64.to_radians());
+    // a smooth dome (no creases) standing up from the floor is refined too
+    let dome = crate::scenes::heightfield(
+        -0.05,
+        -0.05,
+        0.1,
+        0.1,
+        100,
+        100,
+        |x, y| 0.06 * (-(x * x + y * y) / (2.0 * 0.015f64.powi(2))).exp(),
+        "dome",
+    );
+    assert!(dome.sharpest_edge_rad() < crate::render::CREASE_RAD);
+    assert!(s.refines_occluders(&dome));
     assert!((floor_and_box(true).sharpest_edge_rad() - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
     let resolved = s.resolved(&floor_and_box(true));
     assert!(resolved.ambient.occluded_rel_tol > 0.0);
