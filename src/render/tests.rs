@@ -661,6 +661,26 @@ fn backscatter_agrees_with_independent_monte_carlo() {
     }
 }
 
+/// A at a pixel's surface point by the converged quadrature (96 x 48
+/// directions) with exact visibility rays.
+fn converged_ambient(
+    l: &SpotLight,
+    medium: &Medium,
+    bvh: &Bvh,
+    exact: &ExactVisibility,
+    hp: &crate::render::PixelHit,
+) -> f64 {
+    crate::optics::ambient_irradiance(
+        l,
+        medium,
+        exact,
+        bvh,
+        hp.point,
+        hp.normal,
+        AmbientQuadrature::FINE,
+    )
+}
+
 /// Right beside a large occluder (floor points in a 4 cm box's shadow,
 /// inside the cone, where A is the whole surface signal), with the default
 /// settings (which refine A beside the box: its edges are creases): the
@@ -712,15 +732,7 @@ fn ambient_in_shadow_agrees_with_independent_monte_carlo() {
         .enumerate()
     {
         let hp = prim.hit(k % w, k / w).unwrap();
-        let converged = crate::optics::ambient_irradiance(
-            &l,
-            &medium,
-            &exact,
-            &bvh,
-            hp.point,
-            hp.normal,
-            AmbientQuadrature::FINE,
-        );
+        let converged = converged_ambient(&l, &medium, &bvh, &exact, hp);
         // the pixel with the converged A in place of the rendered one
         // (D = 0 here; signal = A exp(-beta l_SC) / pi)
         let to_e = f.signal[k] / f.ambient[k];
@@ -811,15 +823,7 @@ fn a_tall_box_is_refined_to_the_monte_carlo_ambient() {
     // estimator's variance is large where little of the beam is seen)
     for &k in shadowed.iter().step_by(shadowed.len() / 6).take(6) {
         let hp = prim.hit(k % w, k / w).unwrap();
-        let converged = crate::optics::ambient_irradiance(
-            &l,
-            &medium,
-            &exact,
-            &bvh,
-            hp.point,
-            hp.normal,
-            AmbientQuadrature::FINE,
-        );
+        let converged = converged_ambient(&l, &medium, &bvh, &exact, hp);
         // the pixel's error per unit error of A (D = 0 here)
         let per_a = 0.5 * f.signal[k] / f.ambient[k] / f.clean[k];
         let err = (f.ambient[k] - converged).abs() * per_a;
