@@ -92,9 +92,10 @@ impl AmbientQuadrature {
         // 5.2% to 0.17%); more directions without it do worse.
         occlusion_probes: 6,
         occlusion_bisection: 10,
-        // Off: the renderer turns it on for meshes with creases (see
-        // `OccluderRefinement`); on the smooth tank relief it costs 1.5-1.7x
-        // per frame and changes A by less than its tolerance.
+        // Off: the renderer turns it on for meshes with large occluders
+        // (creases or steep faces, see `OccluderRefinement`); on the low
+        // tank relief it costs 1.5-1.7x per frame and changes A by less
+        // than its tolerance.
         occluded_rel_tol: 0.0,
         occluded_abs_tol: 0.0,
     };
@@ -190,7 +191,7 @@ pub fn ambient_irradiance_and_gradient(
     // tolerance. (Sample-based error estimates, such as the rule on every
     // other azimuth, do not work here: both alias the windows of light
     // between a box's silhouette corners alike.)
-    if q.occluded_rel_tol > 0.0 {
+    if robust {
         let mut qk = q;
         for _ in 0..OCCLUDED_DOUBLINGS {
             let tol = q.occluded_rel_tol * v[0].abs() + q.occluded_abs_tol;
@@ -478,26 +479,19 @@ fn ambient_pass(
     // far less than Gauss–Legendre does across a jump (measured beside a
     // box: 0.85% of the pixel against 3.8%).
     let gauss = unit_rule(q.n_phi.div_ceil(2).max(4));
-    let n_steps = q.n_phi.div_ceil(2).max(4) + 1;
-    let trapezoid: Vec<(f64, f64)> = if robust_arcs {
-        let h = 1.0 / n_steps as f64;
-        (1..n_steps).map(|k| (k as f64 * h, h)).collect()
-    } else {
-        Vec::new()
-    };
-    let rule: Vec<(f64, f64)> = if robust_arcs {
-        trapezoid
-    } else {
-        gauss
-            .nodes
-            .iter()
-            .copied()
-            .zip(gauss.weights.iter().copied())
-            .collect()
+    let n_nodes = gauss.nodes.len();
+    let h = 1.0 / (n_nodes + 1) as f64;
+    // node k's parameter and weight
+    let node = |k: usize| -> (f64, f64) {
+        if robust_arcs {
+            ((k + 1) as f64 * h, h)
+        } else {
+            (gauss.nodes[k], gauss.weights[k])
+        }
     };
     for centre in [phi_d, phi_d + PI] {
         let (a0, b0) = (centre - half, centre + half);
-        for &(t, wt) in &rule {
+        for (t, wt) in (0..n_nodes).map(node) {
             let (st, ct) = (PI * t).sin_cos();
             let phi = a0 + (b0 - a0) * 0.5 * (1.0 - ct);
             let weight = wt * (b0 - a0) * 0.5 * PI * st;
