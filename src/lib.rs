@@ -4,24 +4,22 @@
 //! submerged surface's albedo, descatters frames with a single-scattering
 //! image model and fuses the albedo over a mesh. See `README.md` and
 //! `../shared/DESIGN.md`.
+//!
+//! This crate is the application: the rig file ([`config`]), the rig
+//! assembled from it ([`rig`]), the scan ([`scan`]), calibration
+//! ([`calibrate`]), reports ([`report`]), the scene file ([`scene_file`]) and
+//! the command line ([`cli`], for the binary). The layers below are their
+//! own crates, re-exported here under the names the application uses: the
+//! model (`nbuv-model`: geometry, optics, render, estimate, plan, scenes,
+//! file formats) and the hardware (`nbuv-hw`, as [`hw`]).
 
 pub mod calibrate;
 pub mod cli;
-pub mod cli_calibrate;
-pub mod cli_rig;
-mod cli_scan;
-mod cli_simulate;
 pub mod config;
-pub mod estimate;
-pub mod geometry;
-pub mod hw;
-pub mod io;
-pub mod math;
-pub mod optics;
-pub mod plan;
-pub mod render;
 pub mod report;
 pub mod rig;
 pub mod scan;
 pub mod scene_file;
-pub mod scenes;
+
+pub use nbuv_hw as hw;
+pub use nbuv_model::{estimate, geometry, io, math, optics, plan, render, scenes};

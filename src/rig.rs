@@ -13,7 +13,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Duration;
 
-use nbuv_firmware::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Fault};
+use nbuv_emulator::{Emulator, EmulatorConfig, EmulatorHandle, Fault};
 use nbuv_firmware::profile::DEFAULT_PROFILE;
 
 use crate::calibrate::medium::SheetFrame;

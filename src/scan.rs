@@ -109,7 +109,7 @@ pub struct ScanSettings {
     /// Renderer settings for the model's E and B (and the simulated camera).
     pub render: RenderSettings,
     /// Faults armed in the simulated boards (tests).
-    pub faults: Vec<Vec<nbuv_firmware::emulator::Fault>>,
+    pub faults: Vec<Vec<nbuv_emulator::Fault>>,
     /// Only re-fuse the recorded frames (`nbuv fuse`): never open the rig;
     /// a view missing from the journal is an error.
     pub fuse_only: bool,

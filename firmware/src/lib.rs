@@ -7,14 +7,15 @@
 //! protocol with grblHAL's axis conventions (X Y Z A B), so the host works
 //! the same with a stock GRBL / grblHAL board. See `firmware/README.md`.
 //!
-//! With the `std` feature, [`sim`] has simulated pins (steppers on rails
-//! with limit switches, the LED); with `emulator`, [`emulator`] runs the core
-//! on a pseudo-terminal.
+//! The simulated pins (steppers on rails with limit switches, the LED) and
+//! the pseudo-terminal emulator live in the `nbuv-emulator` crate
+//! (`crates/nbuv-emulator`), which depends on this one; this crate has no
+//! std feature.
 #![no_std]
 // Per-axis state lives in parallel fixed arrays indexed by axis.
 #![allow(clippy::needless_range_loop)]
 
-#[cfg(any(test, feature = "std"))]
+#[cfg(test)]
 extern crate std;
 
 pub mod buf;
@@ -23,14 +24,5 @@ pub mod machine;
 pub mod motion;
 pub mod profile;
 
-#[cfg(any(test, feature = "std"))]
-pub mod sim;
-
-#[cfg(feature = "emulator")]
-pub mod emulator;
-
 pub use machine::{Firmware, Pins, State, BANNER};
 pub use profile::{AxisProfile, RigProfile, DEFAULT_AXES, DEFAULT_PROFILE, N_AXIS};
-
-#[cfg(test)]
-mod tests;

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use nbuv::config::RigConfig;
 use nbuv::render::RenderSettings;
 use nbuv::scan::{scan, ScanError, ScanSettings, Strategy};
-use nbuv_firmware::emulator::Fault;
+use nbuv_emulator::Fault;
 
 fn config() -> RigConfig {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("rig.toml");

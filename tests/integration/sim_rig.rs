@@ -11,7 +11,7 @@ use nbuv::config::RigConfig;
 use nbuv::hw::{ErrorKind, HwError, Plotter};
 use nbuv::render::RenderSettings;
 use nbuv::rig::{Rig, RigOptions, TankContents};
-use nbuv_firmware::emulator::{Fault, Snapshot};
+use nbuv_emulator::{Fault, Snapshot};
 
 fn config() -> RigConfig {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("rig.toml");

@@ -1,0 +1,471 @@
+//! One controller on one port: line-by-line sending, reply matching,
+//! status polling (at most one `?` outstanding, bounded rate, staleness
+//! timeout), the progress watchdog, banner waits and the safe stop.
+//!
+//! Every method returns a typed [`HwError`]; the caller
+//! ([`super::GrblPlotter`]) turns an error into a fault that locks motion.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use super::codes::{describe_alarm, describe_error};
+use super::protocol::{parse_line, Banner, GrblState, LineBuffer, RawLine, Reply, StatusReport};
+use super::transport::Transport;
+use crate::{ErrorKind, HwError};
+
+/// Timing of the link (see [`super::GrblOptions`]).
+#[derive(Debug, Clone)]
+pub(crate) struct Timing {
+    pub banner_timeout: Duration,
+    pub reset_banner_timeout: Duration,
+    pub reply_timeout: Duration,
+    pub status_interval: Duration,
+    pub status_timeout: Duration,
+    pub progress_timeout: Duration,
+    pub hold_timeout: Duration,
+    pub interrupt: Option<Arc<AtomicBool>>,
+}
+
+/// How to wait for the reply of a line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Wait {
+    /// A query or setting: a fixed reply time-out.
+    Query,
+    /// Motion (or anything that waits for motion): poll status, use the
+    /// progress watchdog, and treat an `Alarm` status as a fault.
+    Motion,
+    /// Homing: like motion, but the controller may report `Alarm` before
+    /// the cycle starts.
+    Homing,
+}
+
+/// Outcome of a safe stop of one controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct StopOutcome {
+    /// No `ALARM:3` (reset in motion) was seen and the hold completed.
+    pub position_kept: bool,
+}
+
+pub(crate) struct Link {
+    t: Box<dyn Transport>,
+    pub name: String,
+    rx: LineBuffer,
+    queue: VecDeque<Reply>,
+    pub alive: bool,
+    pub banner: Option<Banner>,
+    pub version: Option<String>,
+    pub build_options: Option<String>,
+    pub settings: BTreeMap<u32, f64>,
+    pub wco_mm: Option<Vec<f64>>,
+    pub last_status: Option<StatusReport>,
+    /// Time the last status report arrived.
+    last_status_at: Option<Instant>,
+    /// Time the outstanding `?` was sent (at most one).
+    poll_sent_at: Option<Instant>,
+    /// Consecutive `?` that went unanswered (a lost byte is re-asked).
+    unanswered_polls: u32,
+    /// Time the last `?` was sent (for the rate limit).
+    last_poll_at: Option<Instant>,
+    pub last_ack: Option<String>,
+    pub last_alarm: Option<u16>,
+    pub messages: Vec<String>,
+    pub timing: Timing,
+}
+
+impl Link {
+    /// Unanswered `?` in a row that make the status stale.
+    pub const MAX_UNANSWERED_POLLS: u32 = 3;
+
+    pub fn new(t: Box<dyn Transport>, timing: Timing) -> Link {
+        let name = t.name();
+        Link {
+            t,
+            name,
+            rx: LineBuffer::new(),
+            queue: VecDeque::new(),
+            alive: true,
+            banner: None,
+            version: None,
+            build_options: None,
+            settings: BTreeMap::new(),
+            wco_mm: None,
+            last_status: None,
+            last_status_at: None,
+            poll_sent_at: None,
+            unanswered_polls: 0,
+            last_poll_at: None,
+            last_ack: None,
+            last_alarm: None,
+            messages: Vec::new(),
+            timing,
+        }
+    }
+
+    fn err(&self, kind: ErrorKind, msg: impl std::fmt::Display) -> HwError {
+        HwError::new(kind, format!("controller on {}: {msg}", self.name))
+    }
+
+    fn dead(&mut self, e: HwError) -> HwError {
+        self.alive = false;
+        let last = match &self.last_ack {
+            Some(l) => format!("last acknowledged line: {l:?}"),
+            None => "no line was acknowledged".to_string(),
+        };
+        HwError::new(
+            ErrorKind::Disconnected,
+            format!(
+                "{}; {last}; reconnect, then home before moving",
+                e.message()
+            ),
+        )
+    }
+
+    pub fn write(&mut self, bytes: &[u8]) -> Result<(), HwError> {
+        if !self.alive {
+            return Err(self.err(ErrorKind::Disconnected, "port is closed"));
+        }
+        self.t.write_all(bytes).map_err(|e| self.dead(e))
+    }
+
+    fn check_interrupt(&self) -> Result<(), HwError> {
+        if let Some(f) = &self.timing.interrupt {
+            if f.load(Ordering::SeqCst) {
+                return Err(self.err(ErrorKind::Interrupted, "interrupted by the operator"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Read once (waiting up to `wait`) and queue every complete line.
+    /// Garbled lines are errors, except garbled status reports, which are
+    /// dropped (the poll is re-sent; staleness catches a dead link).
+    fn pump(&mut self, wait: Duration) -> Result<(), HwError> {
+        if !self.alive {
+            return Err(self.err(ErrorKind::Disconnected, "port is closed"));
+        }
+        let mut buf = [0u8; 512];
+        let n = self.t.read(&mut buf, wait).map_err(|e| self.dead(e))?;
+        self.rx.push(&buf[..n]);
+        while let Some(raw) = self.rx.next_line() {
+            let line = match raw {
+                RawLine::TooLong => {
+                    return Err(self.err(
+                        ErrorKind::Protocol,
+                        "received more than 1024 bytes without a line end (wrong baud rate or noise on the line)",
+                    ))
+                }
+                RawLine::Line(l) => l,
+            };
+            match parse_line(&line) {
+                Ok(Reply::Empty) => {}
+                Ok(Reply::Status(s)) => {
+                    self.poll_sent_at = None;
+                    self.unanswered_polls = 0;
+                    self.last_status_at = Some(Instant::now());
+                    if let Some(w) = &s.wco_mm {
+                        self.wco_mm = Some(w.clone());
+                    }
+                    self.queue.push_back(Reply::Status(s));
+                }
+                Ok(r) => self.queue.push_back(r),
+                Err(e) if line.trim_start().starts_with('<') => {
+                    // A corrupted status report: forget the poll, ask again.
+                    self.poll_sent_at = None;
+                    self.messages.push(format!("dropped garbled status: {e}"));
+                }
+                Err(e) => {
+                    return Err(self.err(
+                        ErrorKind::Protocol,
+                        format!(
+                            "garbled reply ({e}); cannot tell whether the last line was accepted"
+                        ),
+                    ))
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Send `?` if none is outstanding and the rate limit allows; fail if
+    /// the outstanding one is stale.
+    fn service_poll(&mut self) -> Result<(), HwError> {
+        let now = Instant::now();
+        if let Some(sent) = self.poll_sent_at {
+            if now.duration_since(sent) > self.timing.status_timeout {
+                self.unanswered_polls += 1;
+                if self.unanswered_polls >= Self::MAX_UNANSWERED_POLLS {
+                    return Err(self.err(
+                        ErrorKind::Timeout,
+                        format!(
+                            "no status report to {} requests, {:.1} s each: the controller stopped answering",
+                            self.unanswered_polls,
+                            self.timing.status_timeout.as_secs_f64()
+                        ),
+                    ));
+                }
+                // The `?` or its report may have been lost on the line:
+                // count that one as gone and ask again.
+                self.write(b"?")?;
+                self.poll_sent_at = Some(now);
+                self.last_poll_at = Some(now);
+            }
+            return Ok(());
+        }
+        let due = self
+            .last_poll_at
+            .is_none_or(|t| now.duration_since(t) >= self.timing.status_interval);
+        if due {
+            self.write(b"?")?;
+            self.poll_sent_at = Some(now);
+            self.last_poll_at = Some(now);
+        }
+        Ok(())
+    }
+
+    /// Handle a push message that is not a reply; errors for alarms and
+    /// banners (a reset we did not ask for).
+    fn absorb_push(&mut self, r: Reply, wait: Wait) -> Result<Option<Reply>, HwError> {
+        match r {
+            Reply::Alarm(n) => {
+                self.last_alarm = Some(n);
+                Err(self.err(ErrorKind::Alarm, describe_alarm(n)))
+            }
+            Reply::Banner(b) => {
+                self.banner = Some(b);
+                Err(self.err(
+                    ErrorKind::Reset,
+                    "the controller reset itself (startup banner mid-run): position lost, home before moving",
+                ))
+            }
+            Reply::Status(s) => {
+                if s.state == GrblState::Alarm && wait == Wait::Motion {
+                    self.last_status = Some(s);
+                    return Err(self.err(
+                        ErrorKind::Alarm,
+                        "the controller reports the Alarm state during motion",
+                    ));
+                }
+                self.last_status = Some(s.clone());
+                Ok(Some(Reply::Status(s)))
+            }
+            Reply::Message(m) => {
+                self.messages.push(m);
+                Ok(None)
+            }
+            other => Ok(Some(other)),
+        }
+    }
+
+    /// Discard stale input and process pushes that arrived while idle
+    /// (an alarm or a banner between moves is a fault).
+    pub fn drain(&mut self) -> Result<(), HwError> {
+        self.pump(Duration::ZERO)?;
+        while let Some(r) = self.queue.pop_front() {
+            match r {
+                Reply::Ok | Reply::Error(_) => {
+                    return Err(self.err(
+                        ErrorKind::Protocol,
+                        "an unexpected reply arrived while no line was outstanding",
+                    ))
+                }
+                other => {
+                    self.absorb_push(other, Wait::Query)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Send one line and wait for its `ok`. Other output (settings, `[VER]`
+    /// ...) arriving meanwhile is returned.
+    pub fn command(&mut self, line: &str, wait: Wait) -> Result<Vec<Reply>, HwError> {
+        self.check_interrupt()?;
+        let mut out = Vec::new();
+        let mut bytes = line.as_bytes().to_vec();
+        bytes.push(b'\n');
+        self.write(&bytes)?;
+        let start = Instant::now();
+        let mut last_progress = start;
+        let mut last_seen: Option<(GrblState, Option<Vec<f64>>)> = None;
+        loop {
+            self.check_interrupt()?;
+            let now = Instant::now();
+            match wait {
+                Wait::Query => {
+                    if now.duration_since(start) > self.timing.reply_timeout {
+                        return Err(self.err(
+                            ErrorKind::Timeout,
+                            format!(
+                                "no reply to {line:?} within {:.1} s",
+                                self.timing.reply_timeout.as_secs_f64()
+                            ),
+                        ));
+                    }
+                }
+                Wait::Motion | Wait::Homing => {
+                    self.service_poll()?;
+                    if now.duration_since(last_progress) > self.timing.progress_timeout {
+                        return Err(self.err(
+                            ErrorKind::Timeout,
+                            format!(
+                                "no progress for {:.1} s while waiting for {line:?} (motor stalled or controller hung?)",
+                                self.timing.progress_timeout.as_secs_f64()
+                            ),
+                        ));
+                    }
+                }
+            }
+            if self.queue.is_empty() {
+                self.pump(Duration::from_millis(5))?;
+            }
+            while let Some(r) = self.queue.pop_front() {
+                match r {
+                    Reply::Ok => {
+                        self.last_ack = Some(line.to_string());
+                        return Ok(out);
+                    }
+                    Reply::Error(n) => {
+                        return Err(self.err(
+                            ErrorKind::Protocol,
+                            format!("{} in reply to {line:?}", describe_error(n)),
+                        ))
+                    }
+                    other => {
+                        if let Some(r) = self.absorb_push(other, wait)? {
+                            if let Reply::Status(s) = &r {
+                                let seen = (s.state, s.machine_position_mm(self.wco_mm.as_deref()));
+                                if last_seen.as_ref() != Some(&seen) {
+                                    last_progress = Instant::now();
+                                    last_seen = Some(seen);
+                                }
+                            } else {
+                                out.push(r);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// A status report requested after this call started (respecting the
+    /// rate limit and the one-outstanding rule).
+    pub fn fresh_status(&mut self) -> Result<StatusReport, HwError> {
+        self.check_interrupt()?;
+        let asked_after = Instant::now();
+        loop {
+            self.service_poll()?;
+            self.pump(Duration::from_millis(5))?;
+            while let Some(r) = self.queue.pop_front() {
+                match r {
+                    Reply::Ok | Reply::Error(_) => {
+                        return Err(self.err(
+                            ErrorKind::Protocol,
+                            "an unexpected reply arrived while no line was outstanding",
+                        ))
+                    }
+                    other => {
+                        if let Some(Reply::Status(s)) = self.absorb_push(other, Wait::Query)? {
+                            let asked = self.last_poll_at.is_some_and(|t| t >= asked_after);
+                            if asked && self.poll_sent_at.is_none() {
+                                return Ok(s);
+                            }
+                        }
+                    }
+                }
+            }
+            self.check_interrupt()?;
+        }
+    }
+
+    /// Machine position of the last status, mm (WPos converted with the
+    /// remembered WCO).
+    pub fn machine_position(&self, s: &StatusReport) -> Result<Vec<f64>, HwError> {
+        s.machine_position_mm(self.wco_mm.as_deref())
+            .ok_or_else(|| {
+                self.err(
+                ErrorKind::Protocol,
+                "status reports WPos but no WCO has been received yet; set $10=1 to report MPos",
+            )
+            })
+    }
+
+    /// Wait for a banner for up to `timeout`; garbage before it is ignored
+    /// (boot loaders and line noise on connect).
+    pub fn wait_banner(&mut self, timeout: Duration) -> Result<Option<Banner>, HwError> {
+        let start = Instant::now();
+        while start.elapsed() < timeout {
+            match self.pump(Duration::from_millis(10)) {
+                Ok(()) => {}
+                Err(e) if e.kind() == ErrorKind::Protocol => {
+                    self.rx.clear();
+                    continue;
+                }
+                Err(e) => return Err(e),
+            }
+            while let Some(r) = self.queue.pop_front() {
+                match r {
+                    Reply::Banner(b) => {
+                        self.banner = Some(b.clone());
+                        // Messages right after the banner belong to it.
+                        return Ok(Some(b));
+                    }
+                    Reply::Alarm(n) => self.last_alarm = Some(n),
+                    _ => {}
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// Feed hold, wait (bounded) for the hold to complete, then soft reset
+    /// and wait for the banner. Reports whether the position was kept.
+    pub fn safe_stop(&mut self) -> Result<StopOutcome, HwError> {
+        self.write(b"!")?;
+        let start = Instant::now();
+        let mut held = false;
+        self.last_alarm = None;
+        let saved_interrupt = self.timing.interrupt.take();
+        let result = (|| {
+            while start.elapsed() < self.timing.hold_timeout {
+                let s = match self.fresh_status() {
+                    Ok(s) => s,
+                    Err(e) if matches!(e.kind(), ErrorKind::Alarm | ErrorKind::Reset) => continue,
+                    // Not answering: reset anyway (position counted as lost).
+                    Err(e) if e.kind() == ErrorKind::Timeout => break,
+                    Err(e) => return Err(e),
+                };
+                if matches!(
+                    s.state,
+                    GrblState::Hold(0)
+                        | GrblState::Idle
+                        | GrblState::Alarm
+                        | GrblState::Sleep
+                        | GrblState::Door(_)
+                ) {
+                    held = true;
+                    break;
+                }
+            }
+            self.write(&[0x18])?;
+            self.queue.clear();
+            self.poll_sent_at = None;
+            self.last_poll_at = None;
+            let banner = self.wait_banner(self.timing.reset_banner_timeout)?;
+            if banner.is_none() {
+                return Err(self.err(ErrorKind::Timeout, "no startup banner after the soft reset"));
+            }
+            self.queue.clear();
+            Ok(StopOutcome {
+                position_kept: held
+                    && self
+                        .last_alarm
+                        .is_none_or(super::codes::alarm_keeps_position),
+            })
+        })();
+        self.timing.interrupt = saved_interrupt;
+        result
+    }
+}

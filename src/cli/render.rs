@@ -1,0 +1,101 @@
+//! `nbuv render`: one view of a scene file with the image-formation model.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+
+use crate::geometry::Bvh;
+use crate::io::frame::write_frame;
+use crate::render::{render, Scene};
+use crate::scene_file::SceneSpec;
+
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// Scene file (TOML); see README.md for the format.
+    #[arg(long, default_value = "scenes/tank-v0.toml")]
+    pub scene: PathBuf,
+    /// Output folder (created if needed).
+    #[arg(long, default_value = "out/render")]
+    pub out: PathBuf,
+    /// Also write every component as a NumPy .npy array.
+    #[arg(long)]
+    pub npy: bool,
+    /// Seed of the sensor noise (overrides the scene file's render.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Evaluate every pixel exactly with exact shadow rays (slow reference).
+    #[arg(long)]
+    pub brute_force: bool,
+}
+
+pub fn render_cmd(a: RenderArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let mut spec = SceneSpec::load(&a.scene)?;
+    if a.brute_force {
+        spec.settings = crate::render::RenderSettings::reference();
+    }
+    let seed = a.seed.unwrap_or(spec.seed);
+    let bvh = Bvh::new(&spec.surface.mesh);
+    let scene = Scene {
+        surface: &spec.surface,
+        bvh: &bvh,
+        medium: spec.medium,
+    };
+    let t1 = Instant::now();
+    let frame = render(&scene, &spec.camera, &spec.light, &spec.settings);
+    let render_s = t1.elapsed().as_secs_f64();
+    let exposure = frame.expose(&spec.sensor, seed);
+    let k = &spec.camera.intrinsics;
+    let meta = serde_json::json!({
+        "scene_file": a.scene.display().to_string(),
+        "surface": spec.surface_source,
+        "faces": spec.surface.mesh.face_count(),
+        "camera": {
+            "position_m": spec.camera.position().to_array(),
+            "forward": spec.camera.pose.forward().to_array(),
+            "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
+            "width": k.width, "height": k.height,
+        },
+        "light": {
+            "position_m": spec.light.position.to_array(),
+            "direction": spec.light.direction.to_array(),
+            "half_angle_deg": spec.light.half_angle_rad.to_degrees(),
+            "c0": spec.light.c0,
+        },
+        "medium": spec.medium,
+        "sensor": spec.sensor,
+        "seed": seed,
+        "brute_force": spec.settings.brute_force,
+        "render_seconds": render_s,
+    });
+    let files = write_frame(&a.out, &frame, &exposure, a.npy, meta)
+        .with_context(|| format!("writing the outputs to {}", a.out.display()))?;
+    let sat = exposure.saturated.iter().filter(|&&s| s).count();
+    let seen = frame.face_id.iter().filter(|&&f| f >= 0).count();
+    // A closed stdout (e.g. piped into `head`) is not an error of the
+    // render: the outputs are on disk. Report, never panic.
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(
+        out,
+        "rendered {}x{} of {} ({} faces) in {:.2} s ({} exact A and {} B evaluations); {:.1}% of pixels see the surface, {} saturated",
+        frame.width,
+        frame.height,
+        spec.surface_source,
+        spec.surface.mesh.face_count(),
+        render_s,
+        frame.ambient_evaluations,
+        frame.backscatter_evaluations,
+        100.0 * seen as f64 / frame.clean.len() as f64,
+        sat
+    );
+    let _ = writeln!(
+        out,
+        "wrote {} files to {} in {:.2} s total",
+        files.len(),
+        a.out.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

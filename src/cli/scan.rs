@@ -1,0 +1,185 @@
+//! `nbuv scan`: the experiment on the rig.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::config::RigConfig;
+use crate::scan::{scan, ScanSettings, Strategy};
+
+/// `run.json`: how the scan was started, so that `--resume` and `nbuv
+/// fuse` go on with the same camera size, views and strategies.
+#[derive(Debug, Serialize, Deserialize)]
+struct RunRecord {
+    rig: PathBuf,
+    width: Option<u32>,
+    views: Option<usize>,
+    strategy: String,
+}
+
+/// `runs/scan`, or the first of `runs/scan-2`, `-3`, ... that holds no scan.
+fn default_out() -> PathBuf {
+    let base = Path::new("runs");
+    (1..)
+        .map(|n| match n {
+            1 => base.join("scan"),
+            n => base.join(format!("scan-{n}")),
+        })
+        .find(|d| !d.join("journal.jsonl").exists())
+        .expect("an unused run directory")
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ScanArgs {
+    /// The rig file.
+    #[arg(long, default_value = "rig.toml")]
+    pub rig: PathBuf,
+    /// Strategies to run: nbuv, fixed, or both (NBUV first) [default: both;
+    /// with --resume, the scan's own].
+    #[arg(long, value_parser = ["nbuv", "fixed", "both"])]
+    pub strategy: Option<String>,
+    /// Run directory (refused if it already holds a scan, unless --resume)
+    /// [default: runs/scan, or runs/scan-2, -3, ... if that holds one].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the scan recorded in this run directory.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Take only the first N views of the path [with --resume: the
+    /// scan's own].
+    #[arg(long)]
+    pub views: Option<usize>,
+    /// Camera width in pixels for a quick run (height follows at 4:3;
+    /// simulated camera only) [with --resume: the scan's own].
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Only redo the fusion from the recorded frames (see `nbuv fuse`).
+    #[arg(skip)]
+    pub fuse_only: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct FuseArgs {
+    /// The run directory of a complete scan.
+    pub run: PathBuf,
+    /// The rig file (its calibration files are used: new ones give a new
+    /// fusion of the same frames).
+    #[arg(long, default_value = "rig.toml")]
+    pub rig: PathBuf,
+    /// Strategies to fuse: nbuv, fixed, or both [default: the scan's].
+    #[arg(long, value_parser = ["nbuv", "fixed", "both"])]
+    pub strategy: Option<String>,
+    /// Views the scan took [default: the scan's, from its run.json].
+    #[arg(long)]
+    pub views: Option<usize>,
+    /// Camera width the scan used [default: the scan's, from its run.json].
+    #[arg(long)]
+    pub width: Option<u32>,
+}
+
+pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
+    let (out, resume) = match &a.resume {
+        Some(dir) => (dir.clone(), true),
+        None => (a.out.clone().unwrap_or_else(default_out), false),
+    };
+    let record_path = out.join("run.json");
+    if resume {
+        match std::fs::read_to_string(&record_path) {
+            Ok(text) => {
+                let r: RunRecord = serde_json::from_str(&text)
+                    .with_context(|| format!("{}: not a run record", record_path.display()))?;
+                a.width = a.width.or(r.width);
+                a.views = a.views.or(r.views);
+                a.strategy = a.strategy.or(Some(r.strategy));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e).with_context(|| format!("reading {}", record_path.display())),
+        }
+    }
+    let strategy = a.strategy.clone().unwrap_or_else(|| "both".into());
+    let mut config = RigConfig::load(&a.rig)?;
+    if !resume && !out.join("journal.jsonl").exists() {
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let r = RunRecord {
+            rig: a.rig.clone(),
+            width: a.width,
+            views: a.views,
+            strategy: strategy.clone(),
+        };
+        std::fs::write(&record_path, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("writing {}", record_path.display()))?;
+    }
+    if let Some(w) = a.width {
+        if !(32..=4096).contains(&w) {
+            anyhow::bail!("--width must be 32..=4096 pixels, got {w}");
+        }
+        let k = &config.camera.intrinsics;
+        let hfov = 2.0 * (0.5 * k.width as f64 / k.fx).atan();
+        config.camera.intrinsics = crate::geometry::Intrinsics::from_hfov(w, w * 3 / 4, hfov);
+        config.geometry.intrinsics = config.camera.intrinsics;
+    }
+    let strategies = match strategy.as_str() {
+        "nbuv" => vec![Strategy::Nbuv],
+        "fixed" => vec![Strategy::Fixed],
+        _ => vec![Strategy::Nbuv, Strategy::Fixed],
+    };
+    let settings = ScanSettings {
+        strategies: strategies.clone(),
+        out: out.clone(),
+        resume,
+        stop_after_views: None,
+        views: a.views,
+        time_scale: None,
+        render: crate::render::RenderSettings::fast(),
+        faults: Vec::new(),
+        fuse_only: a.fuse_only,
+        camera_timeout_at_capture: None,
+    };
+    let path_len = config.scan.as_ref().map_or(1, |s| s.camera_path_mm.len());
+    let total = strategies.len() as u64 * a.views.unwrap_or(path_len).min(path_len) as u64;
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} views  eta {eta}  {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let result = scan(
+        &config,
+        &settings,
+        Some(super::shared::interrupt_flag()),
+        |name, t, n, gain| {
+            bar.set_length(strategies.len() as u64 * n as u64);
+            bar.inc(1);
+            bar.set_message(match gain {
+                Some(g) => format!("{name} view {t}: gain {g:.1}"),
+                None => format!("{name} view {t}"),
+            });
+        },
+    );
+    bar.finish_and_clear();
+    let summary = match result {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!(
+                "the scan stopped; the journal in {} is flushed: continue with `nbuv scan --resume {}`",
+                out.display(),
+                out.display()
+            );
+            return Err(e.into());
+        }
+    };
+    println!("strategy  total_uncertainty      entropy  albedo_rmse");
+    for (name, s) in &summary.strategies {
+        println!(
+            "{name:<8}  {:>17.3}  {:>11.1}  {:>11}",
+            s.total_uncertainty,
+            s.entropy,
+            s.albedo_rmse.map_or("-".into(), |r| format!("{r:.4}"))
+        );
+    }
+    println!(
+        "outputs in {}: report.html, summary.json, journal.jsonl, textured meshes (*.obj), PLY, albedo/sigma maps",
+        out.display()
+    );
+    Ok(())
+}
