@@ -47,6 +47,7 @@ fn frames() -> (Sheet, Vec<SheetFrame>) {
                 image_e: e.electrons,
                 saturated: e.saturated,
                 frames_averaged: 1,
+                relative_intensity: 1.0,
             }
         })
         .collect();

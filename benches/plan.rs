@@ -84,6 +84,7 @@ impl Setup {
         let v0 = View {
             camera_position_m: c,
             camera_forward: -Vec3::Z,
+            camera_up: Vec3::Y,
             light: fixed_light(
                 &self.bvh,
                 c,
@@ -119,6 +120,7 @@ fn greedy(c: &mut Criterion, bench: &str, scene: &str, width: u32, height: u32, 
     let camera = View {
         camera_position_m: cam_pos,
         camera_forward: -Vec3::Z,
+        camera_up: Vec3::Y,
         light: lights[0],
     }
     .camera(model.intrinsics);
@@ -157,6 +159,7 @@ fn path_cube(c: &mut Criterion) {
         .map(|&cp| View {
             camera_position_m: cp,
             camera_forward: -Vec3::Z,
+            camera_up: Vec3::Y,
             light: fixed_light(
                 &setup.bvh,
                 cp,

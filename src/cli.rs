@@ -5,6 +5,8 @@
 
 mod calibrate;
 mod emulate;
+mod export;
+mod fuse;
 mod render;
 mod rig;
 mod scan;
@@ -15,7 +17,8 @@ mod texture;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use self::scan::{FuseArgs, ScanArgs};
+use self::fuse::FuseArgs;
+use self::scan::ScanArgs;
 
 /// nbuv: the next best underwater view.
 #[derive(Debug, Parser)]
@@ -55,8 +58,13 @@ pub enum Command {
     /// the fixed baseline), with a run journal that `--resume` continues.
     Scan(ScanArgs),
     /// Redo the fusion of a recorded scan offline (e.g. with new
-    /// calibration files); writes the outputs and summary again.
+    /// calibration files), or fuse frames from disk described by a
+    /// frame-set manifest (--frames); writes the outputs and summary.
     Fuse(FuseArgs),
+    /// Write a recorded scan as frame-set manifests with its frames in e-,
+    /// its calibration and mesh, to re-fuse it elsewhere with `nbuv fuse
+    /// --frames`.
+    Export(export::ExportArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -111,14 +119,22 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Texture(a) => texture::texture_cmd(a),
         Command::Simulate(a) => simulate::simulate_cmd(a),
         Command::Scan(a) => scan::scan_cmd(a),
-        Command::Fuse(a) => scan::scan_cmd(ScanArgs {
-            rig: a.rig,
-            strategy: a.strategy,
-            out: Some(a.run.clone()),
-            resume: Some(a.run),
-            views: a.views,
-            width: a.width,
-            fuse_only: true,
-        }),
+        Command::Fuse(a) => match (a.frames.is_some(), a.run.clone()) {
+            (true, _) => fuse::fuse_frames_cmd(a),
+            (false, Some(run)) => scan::scan_cmd(ScanArgs {
+                rig: a.rig,
+                strategy: a.strategy,
+                out: Some(run.clone()),
+                resume: Some(run),
+                views: a.views,
+                width: a.width,
+                mask: a.mask,
+                fuse_only: true,
+            }),
+            (false, None) => {
+                anyhow::bail!("give the run directory of a scan, or --frames MANIFEST")
+            }
+        },
+        Command::Export(a) => export::export_cmd(a),
     }
 }

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::calibrate::medium::Sheet;
+use crate::fuse::PixelMask;
 use crate::geometry::{Intrinsics, SpotLight};
 use crate::hw::envelope::Envelope;
 use crate::hw::sim::SimRigGeometry;
@@ -67,6 +68,8 @@ struct RawScan {
     candidate_radii_mm: Vec<f64>,
     #[serde(default = "default_azimuths")]
     candidate_azimuths: usize,
+    /// Pixels left out of the fusion: "none" or "ambient-only".
+    mask: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -381,6 +384,8 @@ pub struct ScanConfig {
     /// the rig's 40 states). Candidates outside the envelope are dropped.
     pub candidate_radii_mm: Vec<f64>,
     pub candidate_azimuths: usize,
+    /// Pixels left out of the fusion besides saturated ones.
+    pub mask: PixelMask,
 }
 
 impl ScanConfig {
@@ -858,6 +863,10 @@ impl RigConfig {
                     fixed_light_offset_mm: s.fixed_light_offset_mm,
                     candidate_radii_mm: s.candidate_radii_mm.clone(),
                     candidate_azimuths: s.candidate_azimuths,
+                    mask: match s.mask.as_deref() {
+                        None => PixelMask::None,
+                        Some(m) => m.parse().map_err(|e: String| field("scan.mask", e))?,
+                    },
                 })
             }
         };
@@ -900,6 +909,19 @@ mod tests {
         let sheet = c.calibration.sheet.as_ref().unwrap();
         assert!(sheet.states.len() >= 3);
         assert!(c.sim.is_some());
+    }
+
+    #[test]
+    fn the_scan_mask_is_read() {
+        let c = RigConfig::parse(&repo_rig(), Path::new("rig.toml")).unwrap();
+        assert_eq!(c.scan.unwrap().mask, PixelMask::None);
+        let text = repo_rig().replacen(
+            "candidate_azimuths = 8",
+            "candidate_azimuths = 8\nmask = \"ambient-only\"",
+            1,
+        );
+        let c = RigConfig::parse(&text, Path::new("rig.toml")).unwrap();
+        assert_eq!(c.scan.unwrap().mask, PixelMask::AmbientOnly);
     }
 
     #[test]
@@ -978,6 +1000,14 @@ mod tests {
                     1,
                 ),
                 "scan.candidate_radii_mm",
+            ),
+            (
+                repo_rig().replacen(
+                    "candidate_azimuths = 8",
+                    "candidate_azimuths = 8\nmask = \"shadows\"",
+                    1,
+                ),
+                "scan.mask",
             ),
         ];
         for (text, fieldname) in cases {

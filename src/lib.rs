@@ -16,6 +16,9 @@
 pub mod calibrate;
 pub mod cli;
 pub mod config;
+pub mod export;
+pub mod frames;
+pub mod fuse;
 pub mod report;
 pub mod rig;
 pub mod scan;

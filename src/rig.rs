@@ -378,6 +378,7 @@ impl Rig {
                 image_e,
                 saturated,
                 frames_averaged: lit.frames_averaged as u32,
+                relative_intensity: 1.0,
             });
         }
         Ok(frames)

@@ -22,21 +22,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::calibrate::files::{read_medium_file, read_sensor_file};
 use crate::config::{RigConfig, ScanConfig, ScanSurface};
-use crate::estimate::atlas::{Atlas, FrameView, TexelFusion};
-use crate::estimate::{
-    descatter, entropy_sum, total_uncertainty, DescatterOptions, FaceFusion, QualityParams,
-    ViewQuality,
-};
+use crate::estimate::QualityParams;
+pub use crate::fuse::StrategySummary;
+use crate::fuse::{scanned_faces, FuseError, FuseSetup, Fusion, ViewFrame, SATURATION_FRACTION};
 use crate::geometry::{Albedo, Bvh, SpotLight, Surface};
 use crate::hw::{HwError, Plotter};
 use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
 use crate::plan::candidates::{rings, LightTemplate, TravelEnvelope};
-use crate::plan::frames::render_view;
 use crate::plan::model::r_min_from_nadir;
 use crate::plan::{choose_light, CameraGeometry, PredictorSettings, ScanModel, View};
 use crate::render::RenderSettings;
-use crate::report::top_view::{positions_png, sigma_png, PathPanel};
+use crate::report::run::{write_run_plots, write_run_report, RunHeader, RunStrategy, RunView};
 use crate::rig::{Rig, RigOptions, TankContents};
 
 /// Why a scan stopped.
@@ -72,6 +69,17 @@ impl ScanError {
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> ScanError {
     ScanError::Io(format!("{}: {e}", path.display()))
+}
+
+impl From<FuseError> for ScanError {
+    fn from(e: FuseError) -> Self {
+        match e {
+            FuseError::Output(_) | FuseError::Report(_) | FuseError::FrameSize { .. } => {
+                ScanError::Io(e.to_string())
+            }
+            e => ScanError::Compute(e.to_string()),
+        }
+    }
 }
 
 /// A scan strategy.
@@ -145,19 +153,6 @@ pub struct JournalEntry {
     pub time: String,
 }
 
-/// The result of one strategy.
-#[derive(Debug, Clone, Serialize)]
-pub struct StrategySummary {
-    pub total_uncertainty: f64,
-    pub entropy: f64,
-    /// lambda-weighted RMSE of the per-face albedo against the simulated
-    /// truth, over the scanned faces (None on a real rig).
-    pub albedo_rmse: Option<f64>,
-    /// The views as journalled, without their time stamps (so that a
-    /// resumed run's summary equals an uninterrupted one's).
-    pub views: Vec<serde_json::Value>,
-}
-
 /// The whole run.
 #[derive(Debug, Clone, Serialize)]
 pub struct ScanSummary {
@@ -167,20 +162,22 @@ pub struct ScanSummary {
 }
 
 /// What the estimator needs to know of the rig.
-struct Inputs {
-    surface: Surface,
+pub(crate) struct Inputs {
+    pub(crate) surface: Surface,
     /// Whether `surface.albedo` is the truth (the simulated rig's scene).
-    albedo_is_truth: bool,
-    medium: Medium,
-    c0: f64,
-    sensor: Sensor,
-    e_per_dn: f64,
+    pub(crate) albedo_is_truth: bool,
+    pub(crate) medium: Medium,
+    /// C0 at the configured exposure and duty, e- m^2/sr.
+    pub(crate) c0: f64,
+    pub(crate) sensor: Sensor,
+    /// e- per DN of the recorded frames.
+    pub(crate) e_per_dn: f64,
 }
 
 /// The model's surface (`[scan]`: a built-in scene or a mesh file) and
 /// what the calibration files say; on the simulated rig a missing file
 /// falls back on the simulated truth, on a real rig it is an error.
-fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, ScanError> {
+pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, ScanError> {
     let sim = config.sim.as_ref();
     let (surface, albedo_is_truth) = match &scan.surface {
         ScanSurface::Builtin(name) => {
@@ -238,6 +235,19 @@ fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, ScanError> {
     })
 }
 
+/// The journal's entries (none if there is no journal). A line torn by a
+/// power cut is the only one that can be partial, the last: reading stops
+/// at the first line that does not parse.
+pub(crate) fn read_journal(journal_path: &Path) -> Vec<JournalEntry> {
+    match std::fs::File::open(journal_path) {
+        Ok(f) => std::io::BufReader::new(f)
+            .lines()
+            .map_while(|l| l.ok().and_then(|l| serde_json::from_str(&l).ok()))
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
 /// World position of a carriage at machine `mm`, and back.
 fn to_mm(origin: Vec3, p: Vec3) -> [f64; 2] {
     [(p.x - origin.x) * 1e3, (p.y - origin.y) * 1e3]
@@ -288,20 +298,7 @@ fn scan_with(
         )));
     }
     std::fs::create_dir_all(out.join("frames")).map_err(|e| io_err(out, e))?;
-    let recorded: Vec<JournalEntry> = match std::fs::File::open(&journal_path) {
-        Ok(f) => std::io::BufReader::new(f)
-            .lines()
-            .enumerate()
-            .map(|(n, l)| {
-                let l = l.map_err(|e| io_err(&journal_path, e))?;
-                serde_json::from_str(&l)
-                    .map_err(|e| io_err(&journal_path, format!("line {}: {e}", n + 1)))
-            })
-            // a line torn by a power cut is the only one that can be partial: the last
-            .take_while(|r| r.is_ok())
-            .collect::<Result<_, _>>()?,
-        Err(_) => Vec::new(),
-    };
+    let recorded = read_journal(&journal_path);
 
     let bvh = Bvh::new(&inp.surface.mesh);
     let k = config.camera.intrinsics;
@@ -315,52 +312,35 @@ fn scan_with(
         0.5,
         QualityParams::new(r_min),
     );
-    let geometry = &config.geometry;
-    let template = LightTemplate {
-        half_angle_rad: geometry.light_half_angle_rad,
-        c0: inp.c0,
-    };
-    let env = config.plotter.envelope;
-    let light_env = TravelEnvelope {
-        min_m: geometry.light_origin_m
-            + Vec3::new(env.min_mm[2] * 1e-3, env.min_mm[3] * 1e-3, -1.0),
-        max_m: geometry.light_origin_m + Vec3::new(env.max_mm[2] * 1e-3, env.max_mm[3] * 1e-3, 1.0),
-    };
+    let setup = FuseSetup::new(model, settings.render, plan.mask)
+        .map_err(|e| ScanError::Compute(format!("texture atlas: {e}")))?;
     let n_views = settings
         .views
         .unwrap_or(plan.camera_path_mm.len())
         .min(plan.camera_path_mm.len());
     let cams: Vec<[f64; 2]> = plan.camera_path_mm[..n_views].to_vec();
-    let radii_m: Vec<f64> = plan.candidate_radii_mm.iter().map(|r| r * 1e-3).collect();
-    let predictor = PredictorSettings::default();
-    let atlas = Arc::new(
-        Atlas::build(&inp.surface.mesh, r_min)
-            .map_err(|e| ScanError::Compute(format!("texture atlas: {e}")))?,
-    );
-    let opts = DescatterOptions::new(model.rho_bar, inp.sensor.read_noise_e);
-    let sat_dn = 0.98 * inp.sensor.full_well_e / inp.e_per_dn;
-
-    let mut captured_now = 0usize;
-    let mut summary = ScanSummary {
-        rig: config.path.display().to_string(),
-        scanned_faces: 0,
-        strategies: Default::default(),
+    let mut capture = Capture {
+        config,
+        settings,
+        plan,
+        inp: &inp,
+        interrupt,
+        rig,
+        seed,
+        captured_now: 0,
     };
-    let mut q_sums: Vec<Vec<f64>> = Vec::new();
-    let mut results = Vec::new();
     let mut journal = OpenOptions::new()
         .create(true)
         .append(true)
         .open(&journal_path)
         .map_err(|e| io_err(&journal_path, e))?;
-
+    let geometry = &config.geometry;
+    let mut results: Vec<(&str, Fusion, Vec<JournalEntry>)> = Vec::new();
     for (si, &strategy) in settings.strategies.iter().enumerate() {
         let name = strategy.name();
-        let mut fusion = FaceFusion::new(model.lambda.clone());
-        let mut texels = TexelFusion::new(atlas.clone());
+        let mut fusion = Fusion::new(&setup);
         let mut entries = Vec::new();
         for (t, &cam_mm) in cams.iter().enumerate() {
-            let c = geometry.camera_at(cam_mm).position();
             let done = recorded
                 .iter()
                 .find(|e| e.strategy == name && e.view == t)
@@ -374,285 +354,379 @@ fn scan_with(
                             journal_path.display()
                         )));
                     }
-                    if settings.stop_after_views.is_some_and(|n| captured_now >= n) {
-                        return Err(ScanError::Hardware(HwError::new(
-                            crate::hw::ErrorKind::Interrupted,
-                            format!("stopped after {captured_now} new views (as asked)"),
-                        )));
-                    }
-                    // choose the light
-                    let beside = |off| ScanConfig::light_mm_for(geometry, cam_mm, off);
-                    let (light_mm, cands, gains, predicted) = if t == 0 {
-                        (beside(plan.initial_light_offset_mm), vec![], vec![], None)
-                    } else if strategy == Strategy::Fixed {
-                        (beside(plan.fixed_light_offset_mm), vec![], vec![], None)
-                    } else {
-                        // rings around the light's position right beside the camera
-                        let centre = geometry.light_at(beside([0.0, 0.0])).position;
-                        let lights: Vec<SpotLight> = rings(
-                            centre,
-                            &radii_m,
-                            plan.candidate_azimuths,
-                            geometry.light_direction,
-                            template,
-                            &light_env,
-                        );
-                        if lights.is_empty() {
-                            return Err(ScanError::Compute(format!(
-                                "no candidate light inside the envelope at view {t}"
-                            )));
-                        }
-                        let cam = View {
-                            camera_position_m: c,
-                            camera_forward: geometry.camera_direction,
-                            light: lights[0],
-                        }
-                        .camera(k);
-                        let geom = CameraGeometry::compute(&model, &cam, &predictor);
-                        let choice =
-                            choose_light(&model, &geom, &lights, &fusion.q_ml(), &predictor)
-                                .ok_or_else(|| ScanError::Compute("no candidate".into()))?;
-                        (
-                            to_mm(geometry.light_origin_m, lights[choice.index].position),
-                            lights
-                                .iter()
-                                .map(|l| to_mm(geometry.light_origin_m, l.position))
-                                .collect(),
-                            choice.gains.clone(),
-                            Some(choice.gain),
-                        )
-                    };
-                    if rig.is_none() {
-                        let r = Rig::open(
-                            config,
-                            RigOptions {
-                                contents: TankContents::Model,
-                                interrupt: interrupt.clone(),
-                                render: settings.render,
-                                time_scale: settings.time_scale,
-                                faults: settings.faults.clone(),
-                                camera_timeout_at_capture: settings.camera_timeout_at_capture,
-                            },
-                        )?;
-                        *rig = Some(r);
-                        rig.as_mut().expect("just set").plotter.home()?;
-                    }
-                    let r = rig.as_mut().expect("opened above");
-                    let pos = r.move_to(cam_mm, light_mm)?;
-                    let base = seed
-                        .wrapping_mul(1_000_003)
-                        .wrapping_add((si * 1000 + t) as u64 * 2);
-                    // lower the exposure and retake while pixels saturate
-                    let mut exposure = config.camera.exposure_s;
-                    r.camera.set_exposure_s(exposure)?;
-                    let mut retake = 0;
-                    let lit = loop {
-                        r.camera.reseed(base + 100 * retake as u64);
-                        let lit = r.capture_lit()?;
-                        let n_sat = lit.data.iter().filter(|&&v| v as f64 >= sat_dn).count();
-                        if (n_sat as f64) <= SATURATED_FRACTION_MAX * lit.data.len() as f64
-                            || retake >= RETAKES_MAX
-                        {
-                            break lit;
-                        }
-                        retake += 1;
-                        exposure *= 0.5;
-                        r.camera.set_exposure_s(exposure)?;
-                    };
-                    r.camera.reseed(base + 1);
-                    let dark = r.capture_dark()?;
-                    r.camera.set_exposure_s(config.camera.exposure_s)?;
-                    let stem = format!("{name}_{t:03}");
-                    let lit_file = format!("frames/{stem}_lit.npy");
-                    let dark_file = format!("frames/{stem}_dark.npy");
-                    for (f, frame) in [(&lit_file, &lit), (&dark_file, &dark)] {
-                        crate::io::npy::write_npy(
-                            out.join(f),
-                            frame.width,
-                            frame.height,
-                            &frame.data,
-                        )
-                        .map_err(|e| ScanError::Io(e.to_string()))?;
-                    }
-                    let e = JournalEntry {
-                        strategy: name.into(),
-                        view: t,
-                        camera_mm_commanded: cam_mm,
-                        light_mm_commanded: light_mm,
-                        camera_mm_reported: pos.camera_xy_mm,
-                        light_mm_reported: pos.light_xy_mm,
-                        led_duty: config.light.duty,
-                        exposure_s: lit.exposure_s,
-                        gain: lit.gain,
-                        frames_averaged: lit.frames_averaged,
-                        lit_file,
-                        dark_file,
-                        candidates_mm: cands,
-                        gains,
-                        predicted_gain: predicted,
-                        time: crate::io::time::now_utc(),
-                    };
+                    let e = capture.view(&setup.model, &fusion, strategy, si, t, cam_mm)?;
                     let line =
                         serde_json::to_string(&e).map_err(|x| ScanError::Io(x.to_string()))?;
                     writeln!(journal, "{line}").map_err(|x| io_err(&journal_path, x))?;
                     journal.sync_all().map_err(|x| io_err(&journal_path, x))?;
-                    captured_now += 1;
                     e
                 }
             };
-            // fuse the recorded frames at the reported positions
-            let (w, h, lit) = crate::io::npy::read_npy::<f32>(out.join(&entry.lit_file))
-                .map_err(|e| ScanError::Io(e.to_string()))?;
-            let (_, _, dark) = crate::io::npy::read_npy::<f32>(out.join(&entry.dark_file))
-                .map_err(|e| ScanError::Io(e.to_string()))?;
-            let view = View {
-                camera_position_m: geometry.camera_at(entry.camera_mm_reported).position(),
-                camera_forward: geometry.camera_direction,
-                // C0 was calibrated at the configured exposure and duty
-                light: SpotLight {
-                    c0: inp.c0
-                        * (entry.exposure_s / config.camera.exposure_s)
-                        * (entry.led_duty / config.light.duty),
-                    ..geometry.light_at(entry.light_mm_reported)
-                },
-            };
-            let predicted = render_view(&model, &view, &settings.render);
-            if (predicted.width, predicted.height) != (w, h) {
-                return Err(ScanError::Io(format!(
-                    "{}: {w} x {h} frame, the camera is {} x {}",
-                    entry.lit_file, predicted.width, predicted.height
-                )));
-            }
-            let electrons: Vec<f32> = lit
-                .iter()
-                .zip(&dark)
-                .map(|(l, d)| ((l - d) as f64 * inp.e_per_dn) as f32)
-                .collect();
-            let saturated: Vec<bool> = lit.iter().map(|&v| v as f64 >= sat_dn).collect();
-            let d = descatter(
-                w,
-                h,
-                &electrons,
-                &predicted.backscatter,
-                &predicted.signal,
-                &saturated,
-                &opts,
-            )
-            .map_err(|e| ScanError::Compute(e.to_string()))?;
-            let stem = entry.lit_file.trim_end_matches("_lit.npy");
-            let sigma_img: Vec<f32> = d
-                .variance
-                .iter()
-                .zip(&d.valid)
-                .map(|(v, &ok)| if ok { v.sqrt() } else { f32::NAN })
-                .collect();
-            let rho_img: Vec<f32> = d
-                .rho_hat
-                .iter()
-                .zip(&d.valid)
-                .map(|(r, &ok)| if ok { *r } else { f32::NAN })
-                .collect();
-            crate::io::exr::write_exr_f32(out.join(format!("{stem}_rho_hat.exr")), w, h, &rho_img)
-                .and_then(|_| {
-                    crate::io::exr::write_exr_f32(
-                        out.join(format!("{stem}_sigma.exr")),
-                        w,
-                        h,
-                        &sigma_img,
-                    )
-                })
-                .map_err(|e| ScanError::Io(e.to_string()))?;
-            let q = ViewQuality::from_frame(
-                &predicted.face_id,
-                &d,
-                inp.surface.mesh.areas_m2(),
-                &model.quality,
-            )
-            .map_err(|e| ScanError::Compute(e.to_string()))?;
-            fusion
-                .add_view(&q)
-                .map_err(|e| ScanError::Compute(e.to_string()))?;
-            texels
-                .add_view(
-                    &view.camera(k),
-                    &bvh,
-                    FrameView {
-                        width: w as u32,
-                        height: h as u32,
-                        rho_hat: &d.rho_hat,
-                        variance: &d.variance,
-                        valid: &d.valid,
-                    },
-                )
-                .map_err(|e| ScanError::Compute(e.to_string()))?;
+            fuse_entry(config, &inp, &setup, &mut fusion, &entry, out)?;
             progress(name, t, cams.len(), entry.predicted_gain);
             entries.push(entry);
         }
-        q_sums.push(fusion.q_ml());
-        results.push((name, fusion, texels, entries));
+        results.push((name, fusion, entries));
     }
-    // the scanned surface: faces some strategy saw
-    let nf = model.faces();
-    let prior = crate::estimate::Q_PRIOR;
-    let scanned: Vec<bool> = (0..nf)
-        .map(|f| q_sums.iter().any(|q| q[f] > prior * (1.0 + 1e-12)))
+    finish(config, &inp, &setup, out, results, geometry)
+}
+
+/// Fuse the journalled view `entry` (its frames on disk, the positions the
+/// controller reported).
+fn fuse_entry(
+    config: &RigConfig,
+    inp: &Inputs,
+    setup: &FuseSetup,
+    fusion: &mut Fusion,
+    entry: &JournalEntry,
+    out: &Path,
+) -> Result<(), ScanError> {
+    let geometry = &config.geometry;
+    let (w, h, lit) = crate::io::npy::read_npy::<f32>(out.join(&entry.lit_file))
+        .map_err(|e| ScanError::Io(e.to_string()))?;
+    let (_, _, dark) = crate::io::npy::read_npy::<f32>(out.join(&entry.dark_file))
+        .map_err(|e| ScanError::Io(e.to_string()))?;
+    if dark.len() != lit.len() {
+        return Err(ScanError::Io(format!(
+            "{}: {} values, the lit frame {} has {}",
+            entry.dark_file,
+            dark.len(),
+            entry.lit_file,
+            lit.len()
+        )));
+    }
+    let view = View {
+        camera_position_m: geometry.camera_at(entry.camera_mm_reported).position(),
+        camera_forward: geometry.camera_direction,
+        camera_up: geometry.camera_up,
+        light: entry_light(config, inp.c0, entry),
+    };
+    let sat_dn = SATURATION_FRACTION * inp.sensor.full_well_e / inp.e_per_dn;
+    let electrons: Vec<f32> = lit
+        .iter()
+        .zip(&dark)
+        .map(|(l, d)| ((l - d) as f64 * inp.e_per_dn) as f32)
         .collect();
-    summary.scanned_faces = scanned.iter().filter(|&&s| s).count();
+    let saturated: Vec<bool> = lit.iter().map(|&v| v as f64 >= sat_dn).collect();
+    fusion.add_view(
+        setup,
+        &ViewFrame {
+            name: &entry.lit_file,
+            camera: view.camera(setup.model.intrinsics),
+            light: view.light,
+            width: w,
+            height: h,
+            image_e: &electrons,
+            saturated: &saturated,
+            frames_averaged: entry.frames_averaged,
+            stem: entry.lit_file.trim_end_matches("_lit.npy"),
+        },
+        out,
+    )?;
+    Ok(())
+}
+
+/// The light of a journalled view: at the reported position, C0 scaled
+/// from the calibration's exposure and duty to the view's.
+pub(crate) fn entry_light(config: &RigConfig, c0: f64, entry: &JournalEntry) -> SpotLight {
+    SpotLight {
+        c0: c0
+            * (entry.exposure_s / config.camera.exposure_s)
+            * entry_relative_power(config, entry),
+        ..config.geometry.light_at(entry.light_mm_reported)
+    }
+}
+
+/// The LED power of a journalled view relative to the calibration's.
+pub(crate) fn entry_relative_power(config: &RigConfig, entry: &JournalEntry) -> f64 {
+    entry.led_duty / config.light.duty
+}
+
+/// Capturing new views on the rig (opened on first use).
+struct Capture<'a, 'r> {
+    config: &'a RigConfig,
+    settings: &'a ScanSettings,
+    plan: &'a ScanConfig,
+    inp: &'a Inputs,
+    interrupt: Option<Arc<std::sync::atomic::AtomicBool>>,
+    rig: &'r mut Option<Rig>,
+    seed: u64,
+    captured_now: usize,
+}
+
+impl Capture<'_, '_> {
+    /// Choose the light of view `t` of `strategy` (NBUV: by predicted gain
+    /// for the current `fusion`), move, capture lit and dark frames (lower
+    /// exposure while saturated), write them; the journal entry.
+    fn view(
+        &mut self,
+        model: &ScanModel,
+        fusion: &Fusion,
+        strategy: Strategy,
+        si: usize,
+        t: usize,
+        cam_mm: [f64; 2],
+    ) -> Result<JournalEntry, ScanError> {
+        let (config, settings) = (self.config, self.settings);
+        if settings
+            .stop_after_views
+            .is_some_and(|n| self.captured_now >= n)
+        {
+            return Err(ScanError::Hardware(HwError::new(
+                crate::hw::ErrorKind::Interrupted,
+                format!("stopped after {} new views (as asked)", self.captured_now),
+            )));
+        }
+        let (light_mm, cands, gains, predicted) =
+            self.choose(model, fusion, strategy, t, cam_mm)?;
+        if self.rig.is_none() {
+            let r = Rig::open(
+                config,
+                RigOptions {
+                    contents: TankContents::Model,
+                    interrupt: self.interrupt.clone(),
+                    render: settings.render,
+                    time_scale: settings.time_scale,
+                    faults: settings.faults.clone(),
+                    camera_timeout_at_capture: settings.camera_timeout_at_capture,
+                },
+            )?;
+            *self.rig = Some(r);
+            self.rig.as_mut().expect("just set").plotter.home()?;
+        }
+        let r = self.rig.as_mut().expect("opened above");
+        let pos = r.move_to(cam_mm, light_mm)?;
+        let base = self
+            .seed
+            .wrapping_mul(1_000_003)
+            .wrapping_add((si * 1000 + t) as u64 * 2);
+        let sat_dn = SATURATION_FRACTION * self.inp.sensor.full_well_e / self.inp.e_per_dn;
+        // lower the exposure and retake while pixels saturate
+        let mut exposure = config.camera.exposure_s;
+        r.camera.set_exposure_s(exposure)?;
+        let mut retake = 0;
+        let lit = loop {
+            r.camera.reseed(base + 100 * retake as u64);
+            let lit = r.capture_lit()?;
+            let n_sat = lit.data.iter().filter(|&&v| v as f64 >= sat_dn).count();
+            if (n_sat as f64) <= SATURATED_FRACTION_MAX * lit.data.len() as f64
+                || retake >= RETAKES_MAX
+            {
+                break lit;
+            }
+            retake += 1;
+            exposure *= 0.5;
+            r.camera.set_exposure_s(exposure)?;
+        };
+        r.camera.reseed(base + 1);
+        let dark = r.capture_dark()?;
+        r.camera.set_exposure_s(config.camera.exposure_s)?;
+        let name = strategy.name();
+        let stem = format!("{name}_{t:03}");
+        let lit_file = format!("frames/{stem}_lit.npy");
+        let dark_file = format!("frames/{stem}_dark.npy");
+        for (f, frame) in [(&lit_file, &lit), (&dark_file, &dark)] {
+            crate::io::npy::write_npy(settings.out.join(f), frame.width, frame.height, &frame.data)
+                .map_err(|e| ScanError::Io(e.to_string()))?;
+        }
+        self.captured_now += 1;
+        Ok(JournalEntry {
+            strategy: name.into(),
+            view: t,
+            camera_mm_commanded: cam_mm,
+            light_mm_commanded: light_mm,
+            camera_mm_reported: pos.camera_xy_mm,
+            light_mm_reported: pos.light_xy_mm,
+            led_duty: config.light.duty,
+            exposure_s: lit.exposure_s,
+            gain: lit.gain,
+            frames_averaged: lit.frames_averaged,
+            lit_file,
+            dark_file,
+            candidates_mm: cands,
+            gains,
+            predicted_gain: predicted,
+            time: crate::io::time::now_utc(),
+        })
+    }
+
+    /// The light of view `t`: v(0) and the fixed baseline beside the
+    /// camera; NBUV the candidate with the largest predicted gain. Returns
+    /// its position (mm), the candidates (mm), their gains and the chosen
+    /// gain.
+    #[allow(clippy::type_complexity)]
+    fn choose(
+        &self,
+        model: &ScanModel,
+        fusion: &Fusion,
+        strategy: Strategy,
+        t: usize,
+        cam_mm: [f64; 2],
+    ) -> Result<([f64; 2], Vec<[f64; 2]>, Vec<f64>, Option<f64>), ScanError> {
+        let (geometry, plan) = (&self.config.geometry, self.plan);
+        let beside = |off| ScanConfig::light_mm_for(geometry, cam_mm, off);
+        if t == 0 {
+            return Ok((beside(plan.initial_light_offset_mm), vec![], vec![], None));
+        }
+        if strategy == Strategy::Fixed {
+            return Ok((beside(plan.fixed_light_offset_mm), vec![], vec![], None));
+        }
+        let template = LightTemplate {
+            half_angle_rad: geometry.light_half_angle_rad,
+            c0: self.inp.c0,
+        };
+        let env = self.config.plotter.envelope;
+        let light_env = TravelEnvelope {
+            min_m: geometry.light_origin_m
+                + Vec3::new(env.min_mm[2] * 1e-3, env.min_mm[3] * 1e-3, -1.0),
+            max_m: geometry.light_origin_m
+                + Vec3::new(env.max_mm[2] * 1e-3, env.max_mm[3] * 1e-3, 1.0),
+        };
+        let radii_m: Vec<f64> = plan.candidate_radii_mm.iter().map(|r| r * 1e-3).collect();
+        // rings around the light's position right beside the camera
+        let centre = geometry.light_at(beside([0.0, 0.0])).position;
+        let lights: Vec<SpotLight> = rings(
+            centre,
+            &radii_m,
+            plan.candidate_azimuths,
+            geometry.light_direction,
+            template,
+            &light_env,
+        );
+        if lights.is_empty() {
+            return Err(ScanError::Compute(format!(
+                "no candidate light inside the envelope at view {t}"
+            )));
+        }
+        let cam = View {
+            camera_position_m: geometry.camera_at(cam_mm).position(),
+            camera_forward: geometry.camera_direction,
+            camera_up: geometry.camera_up,
+            light: lights[0],
+        }
+        .camera(model.intrinsics);
+        let predictor = PredictorSettings::default();
+        let geom = CameraGeometry::compute(model, &cam, &predictor);
+        let choice = choose_light(model, &geom, &lights, &fusion.faces.q_ml(), &predictor)
+            .ok_or_else(|| ScanError::Compute("no candidate".into()))?;
+        Ok((
+            to_mm(geometry.light_origin_m, lights[choice.index].position),
+            lights
+                .iter()
+                .map(|l| to_mm(geometry.light_origin_m, l.position))
+                .collect(),
+            choice.gains.clone(),
+            Some(choice.gain),
+        ))
+    }
+}
+
+/// The run's outputs: per strategy the fused mesh, maps and figures,
+/// `summary.json`, `plan.json`, the plots and `report.html`.
+fn finish(
+    config: &RigConfig,
+    inp: &Inputs,
+    setup: &FuseSetup,
+    out: &Path,
+    results: Vec<(&str, Fusion, Vec<JournalEntry>)>,
+    geometry: &crate::hw::sim::SimRigGeometry,
+) -> Result<ScanSummary, ScanError> {
+    let faces: Vec<&crate::estimate::FaceFusion> =
+        results.iter().map(|(_, f, _)| &f.faces).collect();
+    let scanned = scanned_faces(&faces);
+    let nf = setup.model.faces();
     let truth: Option<Vec<f64>> = inp
         .albedo_is_truth
         .then(|| (0..nf).map(|f| inp.surface.face_mean_albedo(f)).collect());
-    let mut sigmas: Vec<(String, Vec<f64>)> = Vec::new();
-    let mut paths: Vec<(String, Vec<JournalEntry>)> = Vec::new();
-    for (name, fusion, texels, entries) in results {
-        let sigma = fusion.sigma_ml();
-        sigmas.push((name.to_string(), sigma.clone()));
-        paths.push((name.to_string(), entries.clone()));
-        let rho = fusion.rho_ml();
-        let q = fusion.q_ml();
-        let pick = |v: &[f64]| -> Vec<f64> {
-            v.iter()
-                .zip(&scanned)
-                .map(|(x, &s)| if s { *x } else { 0.0 })
-                .collect()
-        };
-        let lam = pick(&model.lambda);
-        let (mut se, mut wsum) = (0.0, 0.0);
-        if let Some(truth) = &truth {
-            for f in 0..nf {
-                if scanned[f] {
-                    se += model.lambda[f] * (rho[f] - truth[f]).powi(2);
-                    wsum += model.lambda[f];
+    let mut summary = ScanSummary {
+        rig: config.path.display().to_string(),
+        scanned_faces: scanned.iter().filter(|&&s| s).count(),
+        strategies: Default::default(),
+    };
+    for (name, fusion, entries) in &results {
+        fusion.write_outputs(out, name, &inp.surface.mesh)?;
+        let views = entries
+            .iter()
+            .map(|e| {
+                let mut v = serde_json::to_value(e).unwrap_or_default();
+                if let Some(m) = v.as_object_mut() {
+                    m.remove("time");
                 }
-            }
-        }
-        crate::report::write_fusion_outputs(out, name, &inp.surface.mesh, &texels, &rho, &sigma)
-            .map_err(|e| ScanError::Io(e.to_string()))?;
+                v
+            })
+            .collect();
         summary.strategies.insert(
             name.to_string(),
-            StrategySummary {
-                total_uncertainty: total_uncertainty(&lam, &sigma),
-                entropy: entropy_sum(&lam, &q),
-                albedo_rmse: (wsum > 0.0).then(|| (se / wsum).sqrt()),
-                views: entries
-                    .iter()
-                    .map(|e| {
-                        let mut v = serde_json::to_value(e).unwrap_or_default();
-                        if let Some(m) = v.as_object_mut() {
-                            m.remove("time");
-                        }
-                        v
-                    })
-                    .collect(),
-            },
+            StrategySummary::new(&fusion.faces, &scanned, truth.as_deref(), views),
         );
     }
     let text = serde_json::to_string_pretty(&summary).map_err(|e| ScanError::Io(e.to_string()))?;
     std::fs::write(out.join("summary.json"), text).map_err(|e| io_err(out, e))?;
-    // the plan that was carried out: per strategy and view, the commanded
-    // positions, the candidates and their predicted gains
-    let plan: serde_json::Value = paths
+    write_plan(out, &results)?;
+    let sigmas: Vec<Vec<f64>> = results.iter().map(|(_, f, _)| f.faces.sigma_ml()).collect();
+    let views: Vec<Vec<RunView>> = results
         .iter()
-        .map(|(name, entries)| {
+        .map(|(_, _, entries)| entries.iter().map(|e| run_view(geometry, e)).collect())
+        .collect();
+    let strategies: Vec<RunStrategy> = results
+        .iter()
+        .zip(&sigmas)
+        .zip(&views)
+        .map(|(((name, _, _), sigma), views)| RunStrategy {
+            name,
+            summary: &summary.strategies[*name],
+            sigma,
+            views,
+        })
+        .collect();
+    let plots = write_run_plots(out, &inp.surface.mesh, &scanned, &strategies)
+        .map_err(|e| ScanError::Io(e.to_string()))?;
+    let header = RunHeader {
+        title: "nbuv scan",
+        subtitle: format!(
+            "rig: {} &middot; scanned faces: {}",
+            summary.rig, summary.scanned_faces
+        ),
+        camera_column: "camera mm",
+        light_column: "light mm",
+        links: vec![
+            ("summary.json", "summary.json"),
+            ("plan.json", "plan.json"),
+            ("journal.jsonl", "journal"),
+        ],
+    };
+    write_run_report(out, &header, &strategies, &plots).map_err(|e| io_err(out, e))?;
+    Ok(summary)
+}
+
+/// A journalled view as the plots and the report show it.
+fn run_view(geometry: &crate::hw::sim::SimRigGeometry, e: &JournalEntry) -> RunView {
+    let c = geometry.camera_at(e.camera_mm_reported).position();
+    let l = geometry.light_at(e.light_mm_reported).position;
+    RunView {
+        view: e.view,
+        camera_xy_m: [c.x, c.y],
+        light_xy_m: [l.x, l.y],
+        camera_label: format!(
+            "{:.1}, {:.1}",
+            e.camera_mm_reported[0], e.camera_mm_reported[1]
+        ),
+        light_label: format!(
+            "{:.1}, {:.1}",
+            e.light_mm_reported[0], e.light_mm_reported[1]
+        ),
+        predicted_gain: e.predicted_gain,
+        frame_href: e.lit_file.clone(),
+        stem: e.lit_file.trim_end_matches("_lit.npy").to_string(),
+    }
+}
+
+/// `plan.json`: the plan carried out, per strategy and view the commanded
+/// positions, the candidates and their predicted gains.
+fn write_plan(out: &Path, results: &[(&str, Fusion, Vec<JournalEntry>)]) -> Result<(), ScanError> {
+    let plan: serde_json::Value = results
+        .iter()
+        .map(|(name, _, entries)| {
             let views: Vec<serde_json::Value> = entries
                 .iter()
                 .map(|e| {
@@ -666,7 +740,7 @@ fn scan_with(
                     })
                 })
                 .collect();
-            (name.clone(), serde_json::Value::Array(views))
+            (name.to_string(), serde_json::Value::Array(views))
         })
         .collect::<serde_json::Map<_, _>>()
         .into();
@@ -674,189 +748,5 @@ fn scan_with(
         out.join("plan.json"),
         serde_json::to_string_pretty(&plan).map_err(|e| ScanError::Io(e.to_string()))?,
     )
-    .map_err(|e| io_err(out, e))?;
-    write_plots(out, geometry, &inp.surface.mesh, &scanned, &sigmas, &paths)
-        .map_err(|e| ScanError::Io(e.to_string()))?;
-    write_report(out, &summary).map_err(|e| io_err(out, e))?;
-    Ok(summary)
-}
-
-/// The run's PNG plots: the camera and light path of each strategy,
-/// the predicted gain per view, a histogram of the per-face sigma, and the
-/// per-face sigma of every strategy side by side (top view).
-fn write_plots(
-    out: &Path,
-    geometry: &crate::hw::sim::SimRigGeometry,
-    mesh: &crate::geometry::Mesh,
-    scanned: &[bool],
-    sigmas: &[(String, Vec<f64>)],
-    paths: &[(String, Vec<JournalEntry>)],
-) -> Result<(), crate::io::OutputError> {
-    use crate::io::plot::{xy_plot, PlotSpec, Series};
-    const COLORS: [[u8; 3]; 4] = [[220, 40, 30], [40, 90, 200], [30, 160, 60], [200, 140, 0]];
-    let spec = |title, x, y, log_y| PlotSpec {
-        title,
-        x_label: x,
-        y_label: y,
-        log_x: false,
-        log_y,
-        width: 640,
-        height: 420,
-    };
-    // path: cameras and lights over the mesh, at the reported positions
-    let panels: Vec<PathPanel> = paths
-        .iter()
-        .map(|(name, entries)| PathPanel {
-            name: name.clone(),
-            stops: entries
-                .iter()
-                .map(|e| {
-                    let c = geometry.camera_at(e.camera_mm_reported).position();
-                    let l = geometry.light_at(e.light_mm_reported).position;
-                    ([c.x, c.y], [l.x, l.y])
-                })
-                .collect(),
-        })
-        .collect();
-    positions_png(&out.join("path.png"), mesh, &panels)?;
-    // predicted gain per view
-    let gains: Vec<(String, Vec<(f64, f64)>)> = paths
-        .iter()
-        .map(|(n, e)| {
-            (
-                n.to_uppercase(),
-                e.iter()
-                    .filter_map(|v| v.predicted_gain.map(|g| (v.view as f64, g)))
-                    .collect(),
-            )
-        })
-        .collect();
-    let series: Vec<Series> = gains
-        .iter()
-        .enumerate()
-        .map(|(i, (n, p))| Series {
-            name: n,
-            points: p,
-            color: COLORS[i % 4],
-            line: true,
-        })
-        .collect();
-    xy_plot(
-        out.join("gain.png"),
-        &spec(
-            "PREDICTED GAIN OF THE CHOSEN LIGHT",
-            "VIEW",
-            "GAIN NATS",
-            false,
-        ),
-        &series,
-    )?;
-    // sigma histogram over the scanned faces (log bins)
-    let bins: Vec<f64> = (0..=40)
-        .map(|i| 10f64.powf(-3.0 + 2.5 * i as f64 / 40.0))
-        .collect();
-    let hist: Vec<(String, Vec<(f64, f64)>)> = sigmas
-        .iter()
-        .map(|(n, sg)| {
-            let mut c = vec![0.0f64; bins.len() - 1];
-            for (f, &v) in sg.iter().enumerate() {
-                if scanned[f] {
-                    if let Some(b) = bins.windows(2).position(|w| v >= w[0] && v < w[1]) {
-                        c[b] += 1.0;
-                    }
-                }
-            }
-            let pts = c
-                .iter()
-                .enumerate()
-                .map(|(b, &k)| ((bins[b] * bins[b + 1]).sqrt(), k.max(0.5)))
-                .collect();
-            (n.to_uppercase(), pts)
-        })
-        .collect();
-    let series: Vec<Series> = hist
-        .iter()
-        .enumerate()
-        .map(|(i, (n, p))| Series {
-            name: n,
-            points: p,
-            color: COLORS[i % 4],
-            line: true,
-        })
-        .collect();
-    let mut hs = spec(
-        "PER-FACE SIGMA OVER THE SCANNED FACES",
-        "SIGMA",
-        "FACES",
-        true,
-    );
-    hs.log_x = true;
-    xy_plot(out.join("sigma_histogram.png"), &hs, &series)?;
-    // per-face sigma side by side, top view
-    let sg: Vec<(&str, &[f64])> = sigmas
-        .iter()
-        .map(|(n, v)| (n.as_str(), v.as_slice()))
-        .collect();
-    sigma_png(&out.join("sigma_maps.png"), mesh, &sg)
-}
-
-/// The fields of a journalled view the report shows.
-#[derive(Deserialize)]
-struct ViewRow {
-    view: usize,
-    camera_mm_reported: [f64; 2],
-    light_mm_reported: [f64; 2],
-    predicted_gain: Option<f64>,
-    lit_file: String,
-}
-
-/// A self-contained `report.html` linking the run's outputs.
-fn write_report(out: &Path, s: &ScanSummary) -> std::io::Result<()> {
-    let mut html = String::from(
-        "<!doctype html><html><head><meta charset=\"utf-8\"><title>nbuv scan</title>\
-         <style>body{font-family:sans-serif;margin:2em}td,th{padding:4px 10px;border-bottom:1px solid #ddd}</style>\
-         </head><body><h1>nbuv scan</h1>",
-    );
-    html += &format!(
-        "<p>rig: {} &middot; scanned faces: {}</p>",
-        s.rig, s.scanned_faces
-    );
-    html += "<table><tr><th>strategy</th><th>total uncertainty U</th><th>entropy</th><th>albedo RMSE</th><th>outputs</th></tr>";
-    for (name, st) in &s.strategies {
-        html += &format!(
-            "<tr><td>{name}</td><td>{:.3}</td><td>{:.1}</td><td>{}</td><td>\
-             <a href=\"{name}.obj\">textured mesh (OBJ)</a> &middot; <a href=\"{name}_albedo.png\">albedo</a> &middot; \
-             <a href=\"{name}_sigma.png\">sigma</a> &middot; <a href=\"{name}_faces.ply\">PLY</a></td></tr>",
-            st.total_uncertainty,
-            st.entropy,
-            st.albedo_rmse.map_or("-".into(), |r| format!("{r:.4}"))
-        );
-    }
-    html += "</table><h2>Plots</h2><p><img src=\"path.png\" alt=\"path\"> <img src=\"gain.png\" alt=\"gain per view\"></p>\
-             <p><img src=\"sigma_maps.png\" alt=\"per-face sigma\"> <img src=\"sigma_histogram.png\" alt=\"sigma histogram\"></p>\
-             <p><a href=\"path.png\">path.png</a> &middot; <a href=\"gain.png\">gain.png</a> &middot; \
-             <a href=\"sigma_maps.png\">sigma_maps.png</a> &middot; <a href=\"sigma_histogram.png\">sigma_histogram.png</a></p>";
-    html += "<h2>Views</h2><p><a href=\"summary.json\">summary.json</a> &middot; <a href=\"plan.json\">plan.json</a> &middot; <a href=\"journal.jsonl\">journal</a></p>";
-    for (name, st) in &s.strategies {
-        html += &format!("<h3>{name}</h3><table><tr><th>view</th><th>camera mm</th><th>light mm</th><th>predicted gain</th><th>frame</th></tr>");
-        for v in &st.views {
-            let Ok(e) = serde_json::from_value::<ViewRow>(v.clone()) else {
-                continue;
-            };
-            let stem = e.lit_file.trim_end_matches("_lit.npy");
-            html += &format!(
-                "<tr><td>{}</td><td>{:.1}, {:.1}</td><td>{:.1}, {:.1}</td><td>{}</td><td><a href=\"{}\">lit</a> &middot; <a href=\"{stem}_rho_hat.exr\">rho_hat</a> &middot; <a href=\"{stem}_sigma.exr\">sigma</a></td></tr>",
-                e.view,
-                e.camera_mm_reported[0],
-                e.camera_mm_reported[1],
-                e.light_mm_reported[0],
-                e.light_mm_reported[1],
-                e.predicted_gain.map_or("-".into(), |g| format!("{g:.1}")),
-                e.lit_file
-            );
-        }
-        html += "</table>";
-    }
-    html += "</body></html>\n";
-    std::fs::write(out.join("report.html"), html)
+    .map_err(|e| io_err(out, e))
 }

@@ -226,6 +226,7 @@ mod tests {
                     image_e: e.electrons,
                     saturated: e.saturated,
                     frames_averaged: 1,
+                    relative_intensity: 1.0,
                 }
             })
             .collect();

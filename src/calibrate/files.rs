@@ -17,6 +17,10 @@ pub struct SensorValues {
     pub read_noise_e: f64,
     /// Full-well capacity, e-.
     pub full_well_e: f64,
+    /// Raw value of a pixel that received no light, DN: subtracted from
+    /// frames in DN that come without a dark frame. Default 0.
+    #[serde(default)]
+    pub black_level_dn: f64,
 }
 
 /// The medium numbers of `medium.toml`.
@@ -25,6 +29,11 @@ pub struct MediumValues {
     pub medium: Medium,
     /// Source intensity C0 at the calibrated exposure and duty, e- m^2/sr.
     pub c0: f64,
+    /// Exposure time at which `c0` holds, s (`None` in files written before
+    /// it was recorded).
+    pub exposure_s: Option<f64>,
+    /// The LED cone's fitted half-angle, rad, if the calibration fitted it.
+    pub cone_half_angle_rad: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -35,6 +44,7 @@ struct SensorFile {
 #[derive(Deserialize)]
 struct MediumFile {
     medium: MediumBody,
+    cone: Option<ConeBody>,
 }
 
 #[derive(Deserialize)]
@@ -43,6 +53,12 @@ struct MediumBody {
     g: f64,
     omega: f64,
     c0: f64,
+    exposure_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+struct ConeBody {
+    half_angle_deg: f64,
 }
 
 fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T>, CalibrationError> {
@@ -67,10 +83,23 @@ pub fn read_sensor_file(path: &Path) -> Result<Option<SensorValues>, Calibration
         return Ok(None);
     };
     let s = f.sensor;
-    if !(s.gain_e_per_dn > 0.0 && s.read_noise_e >= 0.0 && s.full_well_e > 0.0) {
+    if !(s.gain_e_per_dn > 0.0
+        && s.read_noise_e >= 0.0
+        && s.full_well_e > 0.0
+        && s.gain_e_per_dn.is_finite()
+        && s.read_noise_e.is_finite()
+        && s.full_well_e.is_finite())
+    {
         return Err(CalibrationError::Input(format!(
             "{}: gain, read noise and full well must be positive",
             path.display()
+        )));
+    }
+    if !s.black_level_dn.is_finite() {
+        return Err(CalibrationError::Input(format!(
+            "{}: black_level_dn must be finite, got {}",
+            path.display(),
+            s.black_level_dn
         )));
     }
     Ok(Some(s))
@@ -87,15 +116,68 @@ pub fn read_medium_file(path: &Path) -> Result<Option<MediumValues>, Calibration
         g: m.g,
         omega: m.omega,
     };
-    medium
-        .validate()
-        .map_err(|e| CalibrationError::Input(format!("{}: {e}", path.display())))?;
+    let unusable = |what: String| {
+        CalibrationError::Input(format!(
+            "{}: {what}: this medium file cannot be used; calibrate the medium again \
+             (`nbuv calibrate medium`, which keeps omega in [0, 1]) or correct the value",
+            path.display()
+        ))
+    };
+    medium.validate().map_err(unusable)?;
     if !(m.c0.is_finite() && m.c0 > 0.0) {
-        return Err(CalibrationError::Input(format!(
-            "{}: c0 must be > 0, got {}",
-            path.display(),
-            m.c0
-        )));
+        return Err(unusable(format!("c0 must be > 0, got {}", m.c0)));
     }
-    Ok(Some(MediumValues { medium, c0: m.c0 }))
+    if let Some(t) = m.exposure_s {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(unusable(format!("exposure_s must be > 0, got {t}")));
+        }
+    }
+    let cone_half_angle_rad = match f.cone {
+        None => None,
+        Some(c) if c.half_angle_deg > 0.0 && c.half_angle_deg < 90.0 => {
+            Some(c.half_angle_deg.to_radians())
+        }
+        Some(c) => {
+            return Err(unusable(format!(
+                "cone.half_angle_deg must be in (0, 90), got {}",
+                c.half_angle_deg
+            )))
+        }
+    };
+    Ok(Some(MediumValues {
+        medium,
+        c0: m.c0,
+        exposure_s: m.exposure_s,
+        cone_half_angle_rad,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_out_of_range_medium_file_says_to_calibrate_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("medium.toml");
+        std::fs::write(
+            &p,
+            "[medium]\nbeta_per_m = 5.0\ng = 0.6\nomega = 25053.0\nc0 = 5000.0\n",
+        )
+        .unwrap();
+        let e = read_medium_file(&p).unwrap_err().to_string();
+        assert!(e.contains("medium.toml") && e.contains("omega"), "{e}");
+        assert!(e.contains("nbuv calibrate medium"), "{e}");
+        assert!(!e.contains("resume"), "{e}");
+        std::fs::write(
+            &p,
+            "[medium]\nbeta_per_m = 5.0\ng = 0.6\nomega = 0.9\nc0 = 5000.0\nexposure_s = 0.05\n\
+             [cone]\nhalf_angle_deg = 30.0\n",
+        )
+        .unwrap();
+        let m = read_medium_file(&p).unwrap().unwrap();
+        assert_eq!(m.medium.omega, 0.9);
+        assert_eq!(m.exposure_s, Some(0.05));
+        assert!((m.cone_half_angle_rad.unwrap() - 30f64.to_radians()).abs() < 1e-15);
+    }
 }

@@ -6,8 +6,11 @@
 //! weighted by each pixel's noise variance. C0 (and `C0 omega`, the offset)
 //! enter the model linearly, so for each trial `(beta, g)` they are solved
 //! for exactly (variable projection) and Levenberg–Marquardt runs over the
-//! two nonlinear parameters only. Standard errors come from the full
-//! Jacobian at the solution, inflated by the reduced chi-square when the
+//! two nonlinear parameters only. Omega is held at a given value (by
+//! default at 1) or fitted inside [0, 1]: where the unconstrained solution
+//! leaves that range, the constrained optimum of the (convex) linear
+//! sub-problem lies on a bound, so the better of omega = 0 and omega = 1 is
+//! taken. Standard errors come from the full Jacobian at the solution, inflated by the reduced chi-square when the
 //! residual exceeds the noise; a residual far above the noise raises a
 //! warning instead of passing silently.
 //!
@@ -66,10 +69,22 @@ pub struct SheetFrame {
     pub light: SpotLight,
     /// LED-on minus LED-off (dark) frame, e- per pixel, row-major.
     pub image_e: Vec<f32>,
+    /// The light's intensity in this frame relative to the fitted C0 (1 at
+    /// the reference exposure and LED power; 0.5 for half the exposure).
+    pub relative_intensity: f64,
     /// Pixels saturated in either frame: no information.
     pub saturated: Vec<bool>,
     /// Frames averaged into `image_e` (its noise variance is divided by it).
     pub frames_averaged: u32,
+}
+
+/// How the single-scattering albedo omega enters the fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OmegaFit {
+    /// Held at this value (in [0, 1]).
+    Held(f64),
+    /// Fitted, bounded to [0, 1].
+    Fitted,
 }
 
 /// How the medium is fitted.
@@ -79,8 +94,9 @@ pub struct MediumFitOptions {
     pub initial_beta_per_m: f64,
     /// Starting anisotropy. Default 0.5.
     pub initial_g: f64,
-    /// Also fit the single-scattering albedo omega. Default false (omega = 1).
-    pub fit_omega: bool,
+    /// The single-scattering albedo omega: held (default: at 1) or fitted
+    /// inside [0, 1].
+    pub omega: OmegaFit,
     /// Also fit a constant offset, e- (residual black level). Default false.
     pub fit_offset: bool,
     /// Pixels used per frame, evenly spread over the usable ones. Default 500.
@@ -109,7 +125,7 @@ impl Default for MediumFitOptions {
         MediumFitOptions {
             initial_beta_per_m: 3.0,
             initial_g: 0.5,
-            fit_omega: false,
+            omega: OmegaFit::Held(1.0),
             fit_offset: false,
             pixels_per_frame: 500,
             cone_margin_rad: 1.5f64.to_radians(),
@@ -132,8 +148,12 @@ pub struct MediumFit {
     pub g: Estimate,
     /// Source intensity C0 with the camera constant folded in, e- m^2/sr.
     pub c0: Estimate,
-    /// Single-scattering albedo, when fitted.
+    /// Single-scattering albedo, when fitted (at a bound of [0, 1]: its
+    /// standard error is NaN, and a warning says so).
     pub omega: Option<Estimate>,
+    /// The value omega was held at, when not fitted.
+    #[serde(default)]
+    pub held_omega: Option<f64>,
     /// Constant offset, e-, when fitted.
     pub offset_e: Option<Estimate>,
     /// Names of the parameters, in the order of `correlation`.
@@ -156,12 +176,16 @@ pub struct MediumFit {
 }
 
 impl MediumFit {
-    /// The fitted medium (omega 1 unless fitted).
+    /// The fitted medium (omega as fitted or held; 1 if neither is known).
     pub fn medium(&self) -> Medium {
         Medium {
             beta_per_m: self.beta_per_m.value,
             g: self.g.value,
-            omega: self.omega.map_or(1.0, |o| o.value),
+            omega: self
+                .omega
+                .map(|o| o.value)
+                .or(self.held_omega)
+                .unwrap_or(1.0),
         }
     }
 }
@@ -182,13 +206,16 @@ struct Sample {
 /// + B`, both for omega = 1 (the scattered part is proportional to omega).
 fn pixel_parts(
     sheet: &Sheet,
-    light: &SpotLight,
+    frame: &SheetFrame,
     medium: &Medium,
-    origin: Vec3,
     s: &Sample,
     opts: &MediumFitOptions,
 ) -> (f64, f64) {
-    let unit = SpotLight { c0: 1.0, ..*light };
+    let origin = frame.camera.position();
+    let unit = SpotLight {
+        c0: frame.relative_intensity,
+        ..frame.light
+    };
     let n = Vec3::Z;
     let t = (-medium.beta_per_m * s.range_m).exp() / PI;
     let d = direct_irradiance(&unit, medium, s.point, n, true);
@@ -294,42 +321,33 @@ fn parts(
 ) -> Vec<(f64, f64)> {
     samples
         .par_iter()
-        .map(|s| {
-            let f = &frames[s.frame];
-            pixel_parts(sheet, &f.light, medium, f.camera.position(), s, opts)
-        })
+        .map(|s| pixel_parts(sheet, &frames[s.frame], medium, s, opts))
         .collect()
 }
 
-/// Regressors of the linear parameters: `[C0]`, or `[C0, C0 omega]`, plus
-/// the offset's column.
-fn design(p: &[(f64, f64)], opts: &MediumFitOptions) -> Vec<Vec<f64>> {
-    p.iter()
-        .map(|&(d, s)| {
-            let mut row = if opts.fit_omega {
-                vec![d, s]
-            } else {
-                vec![d + s]
-            };
-            if opts.fit_offset {
-                row.push(1.0);
-            }
-            row
-        })
-        .collect()
+/// The linear parameters solved for a trial (beta, g).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Linear {
+    c0: f64,
+    omega: f64,
+    offset_e: f64,
+    /// Omega fitted and at a bound of [0, 1].
+    at_bound: bool,
 }
 
-/// Weighted residuals after solving the linear parameters exactly.
-fn projected(
-    samples: &[Sample],
-    p: &[(f64, f64)],
-    opts: &MediumFitOptions,
-) -> Option<(Vec<f64>, Vec<f64>)> {
-    let x = design(p, opts);
+impl Linear {
+    fn model(&self, (d, s): (f64, f64)) -> f64 {
+        self.c0 * (d + self.omega * s) + self.offset_e
+    }
+}
+
+/// Weighted least squares of the image on `rows`; the weighted residuals
+/// and the solution.
+fn lstsq_rows(samples: &[Sample], rows: &[Vec<f64>]) -> Option<(Vec<f64>, Vec<f64>)> {
     let y: Vec<f64> = samples.iter().map(|s| s.y_e).collect();
     let w: Vec<f64> = samples.iter().map(|s| s.weight).collect();
-    let (lin, _) = weighted_lstsq(&x, &y, &w)?;
-    let r = x
+    let (lin, _) = weighted_lstsq(rows, &y, &w)?;
+    let r = rows
         .iter()
         .zip(samples)
         .map(|(row, s)| {
@@ -338,6 +356,94 @@ fn projected(
         })
         .collect();
     Some((r, lin))
+}
+
+/// C0 (and the offset) for omega held at `omega`.
+fn solve_held(
+    samples: &[Sample],
+    p: &[(f64, f64)],
+    omega: f64,
+    fit_offset: bool,
+) -> Option<(Vec<f64>, Linear)> {
+    let rows: Vec<Vec<f64>> = p
+        .iter()
+        .map(|&(d, s)| {
+            let mut row = vec![d + omega * s];
+            if fit_offset {
+                row.push(1.0);
+            }
+            row
+        })
+        .collect();
+    let (r, lin) = lstsq_rows(samples, &rows)?;
+    Some((
+        r,
+        Linear {
+            c0: lin[0],
+            omega,
+            offset_e: if fit_offset { lin[1] } else { 0.0 },
+            at_bound: false,
+        },
+    ))
+}
+
+/// Weighted residuals after solving the linear parameters exactly: C0 [,
+/// the offset] with omega held, or C0 and `C0 omega` [, the offset] with
+/// omega fitted inside [0, 1] (on a bound when the free solution is
+/// outside).
+fn projected(
+    samples: &[Sample],
+    p: &[(f64, f64)],
+    opts: &MediumFitOptions,
+) -> Option<(Vec<f64>, Linear)> {
+    match opts.omega {
+        OmegaFit::Held(w) => solve_held(samples, p, w, opts.fit_offset),
+        OmegaFit::Fitted => {
+            let rows: Vec<Vec<f64>> = p
+                .iter()
+                .map(|&(d, s)| {
+                    let mut row = vec![d, s];
+                    if opts.fit_offset {
+                        row.push(1.0);
+                    }
+                    row
+                })
+                .collect();
+            let (r, lin) = lstsq_rows(samples, &rows)?;
+            let omega = lin[1] / lin[0];
+            if lin[0] > 0.0 && (0.0..=1.0).contains(&omega) {
+                return Some((
+                    r,
+                    Linear {
+                        c0: lin[0],
+                        omega,
+                        offset_e: if opts.fit_offset { lin[2] } else { 0.0 },
+                        at_bound: false,
+                    },
+                ));
+            }
+            let cost = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
+            let lo = solve_held(samples, p, 0.0, opts.fit_offset);
+            let hi = solve_held(samples, p, 1.0, opts.fit_offset);
+            let (r, lin) = match (lo, hi) {
+                (Some(a), Some(b)) => {
+                    if cost(&a.0) < cost(&b.0) {
+                        a
+                    } else {
+                        b
+                    }
+                }
+                (a, b) => a.or(b)?,
+            };
+            Some((
+                r,
+                Linear {
+                    at_bound: true,
+                    ..lin
+                },
+            ))
+        }
+    }
 }
 
 const G_MAX: f64 = 0.95;
@@ -435,7 +541,7 @@ pub fn fit_medium(
         )));
     }
     let samples = select_samples(sheet, frames, opts)?;
-    let n_lin = 1 + usize::from(opts.fit_omega) + usize::from(opts.fit_offset);
+    let n_lin = 1 + usize::from(opts.omega == OmegaFit::Fitted) + usize::from(opts.fit_offset);
     let n_par = 2 + n_lin;
     if samples.len() < 4 * n_par {
         return Err(CalibrationError::NotEnoughData(format!(
@@ -454,58 +560,64 @@ pub fn fit_medium(
         let p = parts(sheet, frames, &samples, &Medium::new(beta, g), opts);
         let (_, lin) = projected(&samples, &p, opts)
             .ok_or_else(|| CalibrationError::Fit("singular linear sub-problem".into()))?;
-        let x = design(&p, opts);
-        for (s, row) in samples.iter_mut().zip(&x) {
-            let m: f64 = row.iter().zip(&lin).map(|(a, b)| a * b).sum();
+        for (s, &pi) in samples.iter_mut().zip(&p) {
             let n_avg = frames[s.frame].frames_averaged.max(1) as f64;
-            s.weight = n_avg / (m.max(0.0) + 2.0 * opts.read_noise_e.powi(2));
+            s.weight = n_avg / (lin.model(pi).max(0.0) + 2.0 * opts.read_noise_e.powi(2));
         }
         let (nb, ng, it) = levenberg_marquardt(sheet, frames, &samples, opts, beta, g)?;
         beta = nb;
         g = ng;
         iterations += it;
     }
-
-    // Linear parameters at the solution and the full Jacobian in the
-    // natural parameters (beta, g, C0 [, omega] [, offset]).
-    let medium = Medium::new(beta, g);
-    let p0 = parts(sheet, frames, &samples, &medium, opts);
+    let p0 = parts(sheet, frames, &samples, &Medium::new(beta, g), opts);
     let (_, lin) = projected(&samples, &p0, opts)
         .ok_or_else(|| CalibrationError::Fit("singular linear sub-problem at the end".into()))?;
-    let c0 = lin[0];
-    let omega = if opts.fit_omega { lin[1] / c0 } else { 1.0 };
-    let offset = if opts.fit_offset { lin[n_lin - 1] } else { 0.0 };
+    let mut fit = errors_at_solution(sheet, frames, &samples, opts, (beta, g), &p0, lin)?;
+    fit.iterations = iterations;
+    Ok(fit)
+}
+
+/// The fit's figures at the solution `(beta, g)` with its linear
+/// parameters `lin`: standard errors from the full Jacobian in the natural
+/// parameters (beta, g, C0 [, omega] [, offset]; omega only when fitted
+/// and inside its bounds), the residual, and the warnings.
+fn errors_at_solution(
+    sheet: &Sheet,
+    frames: &[SheetFrame],
+    samples: &[Sample],
+    opts: &MediumFitOptions,
+    (beta, g): (f64, f64),
+    p0: &[(f64, f64)],
+    lin: Linear,
+) -> Result<MediumFit, CalibrationError> {
+    let fitted_omega = opts.omega == OmegaFit::Fitted;
+    let free_omega = fitted_omega && !lin.at_bound;
     let hb = 1e-4 * beta.max(1e-2);
     let hg = if g + 1e-4 > G_MAX { -1e-4 } else { 1e-4 };
-    let pb = parts(sheet, frames, &samples, &Medium::new(beta + hb, g), opts);
-    let pg = parts(sheet, frames, &samples, &Medium::new(beta, g + hg), opts);
-    let model = |(d, s): (f64, f64)| c0 * (d + omega * s) + offset;
+    let pb = parts(sheet, frames, samples, &Medium::new(beta + hb, g), opts);
+    let pg = parts(sheet, frames, samples, &Medium::new(beta, g + hg), opts);
     let mut names = vec!["beta_per_m".to_string(), "g".into(), "c0".into()];
-    if opts.fit_omega {
+    if free_omega {
         names.push("omega".into());
     }
     if opts.fit_offset {
         names.push("offset_e".into());
     }
-    let jac: Vec<Vec<f64>> = (0..samples.len())
-        .map(|i| {
-            let m0 = model(p0[i]);
-            let mut row = vec![
-                (model(pb[i]) - m0) / hb,
-                (model(pg[i]) - m0) / hg,
-                p0[i].0 + omega * p0[i].1,
-            ];
-            if opts.fit_omega {
-                row.push(c0 * p0[i].1);
-            }
-            if opts.fit_offset {
-                row.push(1.0);
-            }
-            row
-        })
-        .collect();
+    let n_par = names.len();
     let mut jtwj = vec![0.0; n_par * n_par];
-    for (row, s) in jac.iter().zip(&samples) {
+    for (i, s) in samples.iter().enumerate() {
+        let m0 = lin.model(p0[i]);
+        let mut row = vec![
+            (lin.model(pb[i]) - m0) / hb,
+            (lin.model(pg[i]) - m0) / hg,
+            p0[i].0 + lin.omega * p0[i].1,
+        ];
+        if free_omega {
+            row.push(lin.c0 * p0[i].1);
+        }
+        if opts.fit_offset {
+            row.push(1.0);
+        }
         for a in 0..n_par {
             for b in 0..n_par {
                 jtwj[a * n_par + b] += s.weight * row[a] * row[b];
@@ -514,16 +626,15 @@ pub fn fit_medium(
     }
     let residuals: Vec<f64> = samples
         .iter()
-        .zip(&p0)
-        .map(|(s, &p)| s.y_e - model(p))
+        .zip(p0)
+        .map(|(s, &p)| s.y_e - lin.model(p))
         .collect();
     let chi2: f64 = residuals
         .iter()
-        .zip(&samples)
+        .zip(samples)
         .map(|(r, s)| r * r * s.weight)
         .sum();
-    let dof = (samples.len() - n_par) as f64;
-    let reduced_chi2 = chi2 / dof;
+    let reduced_chi2 = chi2 / (samples.len() - n_par) as f64;
     let cov = inverse_spd(&jtwj, n_par).ok_or_else(|| {
         CalibrationError::Fit(
             "the parameters are not determined by these frames (singular normal matrix); \
@@ -545,12 +656,53 @@ pub fn fit_medium(
     let residual_rms_e = (residuals.iter().map(|r| r * r).sum::<f64>() / n).sqrt();
     let residual_rms_relative = (residuals
         .iter()
-        .zip(&samples)
+        .zip(samples)
         .map(|(r, s)| (r / s.y_e).powi(2))
         .sum::<f64>()
         / n)
         .sqrt();
+    let warnings = fit_warnings(
+        opts,
+        (beta, g),
+        &se,
+        &lin,
+        reduced_chi2,
+        residual_rms_e,
+        residual_rms_relative,
+    );
+    let idx = |name: &str| names.iter().position(|n| n == name);
+    Ok(MediumFit {
+        beta_per_m: Estimate::new(beta, se[0]),
+        g: Estimate::new(g, se[1]),
+        c0: Estimate::new(lin.c0, se[2]),
+        omega: fitted_omega
+            .then(|| Estimate::new(lin.omega, idx("omega").map_or(f64::NAN, |k| se[k]))),
+        held_omega: match opts.omega {
+            OmegaFit::Held(w) => Some(w),
+            OmegaFit::Fitted => None,
+        },
+        offset_e: idx("offset_e").map(|k| Estimate::new(lin.offset_e, se[k])),
+        parameters: names,
+        correlation,
+        residual_rms_e,
+        residual_rms_relative,
+        reduced_chi2,
+        pixels_used: samples.len(),
+        iterations: 0,
+        warnings,
+    })
+}
 
+/// Reasons to distrust a fit.
+fn fit_warnings(
+    opts: &MediumFitOptions,
+    (beta, g): (f64, f64),
+    se: &[f64],
+    lin: &Linear,
+    reduced_chi2: f64,
+    residual_rms_e: f64,
+    residual_rms_relative: f64,
+) -> Vec<String> {
     let mut warnings = Vec::new();
     if reduced_chi2 > opts.warn_reduced_chi2 {
         warnings.push(format!(
@@ -568,6 +720,15 @@ pub fn fit_medium(
             "g ran into its bound ({g:.2}): not determined by these frames"
         ));
     }
+    if lin.at_bound {
+        warnings.push(format!(
+            "omega ran into its bound ({}): the frames want a scattered part the \
+             single-scattering model cannot give with omega in [0, 1] (multiple scattering, \
+             a wrong sheet albedo or a wrong C0 scale); its standard error is not defined. \
+             Hold omega at a known value (--omega) instead",
+            lin.omega
+        ));
+    }
     if se[0] > 0.1 * beta || se[1] > 0.1 {
         warnings.push(format!(
             "poorly determined: beta {:.3} ± {:.3} /m, g {:.3} ± {:.3}; add states with other \
@@ -575,22 +736,7 @@ pub fn fit_medium(
             beta, se[0], g, se[1]
         ));
     }
-    let idx = |name: &str| names.iter().position(|n| n == name);
-    Ok(MediumFit {
-        beta_per_m: Estimate::new(beta, se[0]),
-        g: Estimate::new(g, se[1]),
-        c0: Estimate::new(c0, se[2]),
-        omega: idx("omega").map(|k| Estimate::new(omega, se[k])),
-        offset_e: idx("offset_e").map(|k| Estimate::new(offset, se[k])),
-        parameters: names,
-        correlation,
-        residual_rms_e,
-        residual_rms_relative,
-        reduced_chi2,
-        pixels_used: samples.len(),
-        iterations,
-        warnings,
-    })
+    warnings
 }
 
 /// The model image of one frame for a fitted medium: `rho_s E + B +
@@ -630,7 +776,7 @@ pub fn model_image(
                 y_e: 0.0,
                 weight: 0.0,
             };
-            let (d, sc) = pixel_parts(sheet, &frame.light, &unit_medium, origin, &s, opts);
+            let (d, sc) = pixel_parts(sheet, frame, &unit_medium, &s, opts);
             (c0 * (d + medium.omega * sc) + offset) as f32
         })
         .collect()

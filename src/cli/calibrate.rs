@@ -7,7 +7,9 @@ use anyhow::{bail, Context, Result};
 
 use crate::calibrate::cone::fit_cone;
 use crate::calibrate::files::read_sensor_file;
-use crate::calibrate::medium::{fit_medium, model_image, MediumFitOptions};
+use crate::calibrate::medium::{
+    fit_medium, model_image, MediumFit, MediumFitOptions, OmegaFit, Sheet, SheetFrame,
+};
 use crate::calibrate::ptc::{photon_transfer, PtcOptions, SensorCalibration};
 use crate::calibrate::Estimate;
 use crate::config::RigConfig;
@@ -22,12 +24,25 @@ pub struct CalibrateArgs {
     /// Where to write the result (default: the path `rig.toml` names).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Medium fit: also fit the single-scattering albedo omega.
+    /// Medium fit: also fit the single-scattering albedo omega (bounded
+    /// to [0, 1]).
     #[arg(long)]
     pub fit_omega: bool,
+    /// Medium fit: hold omega at this value in [0, 1] [default: 1].
+    #[arg(long, conflicts_with = "fit_omega")]
+    pub omega: Option<f64>,
     /// Medium fit: also fit a constant offset (residual black level), e-.
     #[arg(long)]
     pub fit_offset: bool,
+    /// Medium fit: the white sheet's frames from disk, a frame-set manifest
+    /// with a [sheet] section, instead of the rig [default output: the
+    /// manifest's `medium`, else calibration/medium.toml].
+    #[arg(long, value_name = "MANIFEST")]
+    pub frames: Option<PathBuf>,
+    /// Medium fit: the sheet's albedo (instead of the manifest's or the
+    /// rig's).
+    #[arg(long)]
+    pub sheet_albedo: Option<f64>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -92,12 +107,56 @@ fn open_sheet_rig(config: &RigConfig) -> Result<Rig> {
     Ok(rig)
 }
 
+/// The white sheet's frames and what the fit needs to know of them.
+struct SheetInput {
+    sheet: Sheet,
+    frames: Vec<SheetFrame>,
+    read_noise_e: f64,
+    sensor_from_file: bool,
+    /// Exposure at which the fitted C0 holds (the frames' reference), s.
+    exposure_s: f64,
+    /// Where the frames came from: `("rig", file)` or `("frames", manifest)`.
+    source: (&'static str, String),
+    /// Where the result goes without --out.
+    default_out: PathBuf,
+    /// The simulated truth, to print beside the fit.
+    truth: Option<String>,
+}
+
 pub fn medium(a: CalibrateArgs) -> Result<()> {
-    let config = RigConfig::load(&a.rig)?;
+    let omega = match (a.fit_omega, a.omega) {
+        (true, _) => OmegaFit::Fitted,
+        (false, Some(w)) if (0.0..=1.0).contains(&w) => OmegaFit::Held(w),
+        (false, Some(w)) => bail!("--omega must be in [0, 1], got {w}"),
+        (false, None) => OmegaFit::Held(1.0),
+    };
+    let mut input = match &a.frames {
+        Some(manifest) => sheet_from_frames(manifest)?,
+        None => sheet_from_rig(&a.rig)?,
+    };
+    if let Some(albedo) = a.sheet_albedo {
+        if !(albedo > 0.0 && albedo <= 1.5) {
+            bail!("--sheet-albedo must be in (0, 1.5], got {albedo}");
+        }
+        input.sheet.albedo = albedo;
+    }
+    let opts = MediumFitOptions {
+        read_noise_e: input.read_noise_e,
+        omega,
+        fit_offset: a.fit_offset,
+        ..MediumFitOptions::default()
+    };
+    let out = a.out.clone().unwrap_or_else(|| input.default_out.clone());
+    fit_and_write(input, &opts, &out)
+}
+
+/// The sheet frames captured on the rig of `rig_file`.
+fn sheet_from_rig(rig_file: &Path) -> Result<SheetInput> {
+    let config = RigConfig::load(rig_file)?;
     let Some(sheet_cfg) = config.calibration.sheet.clone() else {
         bail!(
             "{}: no [calibration.sheet] (the white sheet and the states to view it from)",
-            a.rig.display()
+            rig_file.display()
         );
     };
     let sensor = match load_sensor(&config.calibration.sensor)? {
@@ -125,7 +184,7 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
     };
     let mut rig = open_sheet_rig(&config)?;
     let k_e = sensor.gain_e_per_dn / config.camera.gain;
-    let sat_dn = 0.98 * sensor.full_well_e / k_e;
+    let sat_dn = crate::fuse::SATURATION_FRACTION * sensor.full_well_e / k_e;
     let result = rig.capture_sheet_frames(&sheet_cfg, k_e, sat_dn, |i, n| {
         let st = sheet_cfg.states[i];
         eprintln!(
@@ -136,14 +195,91 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         )
     });
     let stop_errors = rig.safe_shutdown();
-    let mut frames = result?;
+    let frames = result?;
     for e in stop_errors {
         eprintln!("while stopping: {e}");
     }
-    let cone = fit_cone(&sheet_cfg.sheet, &frames, 6f64.to_radians());
+    Ok(SheetInput {
+        sheet: sheet_cfg.sheet,
+        frames,
+        read_noise_e: sensor.read_noise_e,
+        sensor_from_file: sensor.from_file,
+        exposure_s: config.camera.exposure_s,
+        source: ("rig", config.path.display().to_string()),
+        default_out: config.calibration.medium.clone(),
+        truth: config.sim.as_ref().map(|sim| {
+            format!(
+                "beta {} /m, g {}, omega {}, C0 {} at duty {}",
+                sim.medium.beta_per_m, sim.medium.g, sim.medium.omega, sim.c0, 1.0
+            )
+        }),
+    })
+}
+
+/// The sheet frames of the manifest `path` (with a [sheet] section). The
+/// fitted C0 holds at the first frame's exposure; the other frames' light
+/// is scaled by their exposure and `relative_power`.
+fn sheet_from_frames(path: &Path) -> Result<SheetInput> {
+    let set = crate::frames::FrameSet::load(path)?;
+    let Some(sheet) = set.sheet else {
+        bail!(
+            "{}: no [sheet]: the medium fit needs the sheet's centre_m, half_size_m and albedo",
+            path.display()
+        );
+    };
+    let images = set.read_all()?;
+    let t0 = set.frames[0].exposure_s;
+    let mut frames = Vec::with_capacity(images.len());
+    for (k, (spec, img)) in set.frames.iter().zip(images).enumerate() {
+        if spec.light.c0.is_some() {
+            bail!(
+                "{}: not used by the medium fit (it fits C0); give relative_power for a dimmer or brighter LED",
+                set.place(Some(k), "light.c0")
+            );
+        }
+        let half = spec.light.half_angle_rad.ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: missing: the medium fit needs the LED cone's half-angle (here or in [light]) to start from",
+                set.place(Some(k), "light.half_angle_deg")
+            )
+        })?;
+        frames.push(SheetFrame {
+            camera: set.camera(k),
+            light: crate::geometry::SpotLight::new(
+                spec.light.position_m,
+                spec.light.direction,
+                half,
+                1.0,
+            ),
+            image_e: img.image_e,
+            saturated: img.saturated,
+            frames_averaged: spec.frames_averaged,
+            relative_intensity: spec.exposure_s / t0 * spec.light.relative_power,
+        });
+    }
+    Ok(SheetInput {
+        sheet,
+        frames,
+        read_noise_e: set.read_noise_e,
+        sensor_from_file: set.sensor_file.is_some(),
+        exposure_s: t0,
+        source: ("frames", path.display().to_string()),
+        default_out: set
+            .medium_file
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("calibration/medium.toml")),
+        truth: None,
+    })
+}
+
+/// Fit the LED cone and the medium to the sheet frames; write `out`
+/// (medium.toml), `medium_residual.exr`, `medium_profile.csv` and `.png`
+/// beside it, and print the result.
+fn fit_and_write(mut input: SheetInput, opts: &MediumFitOptions, out: &Path) -> Result<()> {
+    let cone = fit_cone(&input.sheet, &input.frames, 6f64.to_radians());
     let half_angle = match &cone {
         Ok(c) => {
-            for f in &mut frames {
+            for f in &mut input.frames {
                 f.light.half_angle_rad = c.half_angle_rad.value;
             }
             Some(c.half_angle_rad)
@@ -153,27 +289,38 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
             None
         }
     };
-    let opts = MediumFitOptions {
-        read_noise_e: sensor.read_noise_e,
-        fit_omega: a.fit_omega,
-        fit_offset: a.fit_offset,
-        ..MediumFitOptions::default()
-    };
-    let fit = fit_medium(&sheet_cfg.sheet, &frames, &opts)?;
-    let out = a.out.unwrap_or_else(|| config.calibration.medium.clone());
+    let fit = fit_medium(&input.sheet, &input.frames, opts)?;
+    write_text(out, &medium_toml(&input, &fit, half_angle)?)?;
+    let dir = out.parent().unwrap_or(Path::new(".")).to_path_buf();
+    write_residual_and_profile(&dir, &input, &fit, opts)?;
+    print_fit(&input, &fit, half_angle);
+    println!("wrote {}", out.display());
+    Ok(())
+}
 
+/// The text of `medium.toml`.
+fn medium_toml(
+    input: &SheetInput,
+    fit: &MediumFit,
+    half_angle: Option<Estimate>,
+) -> Result<String> {
+    let medium_values = fit.medium();
     let mut medium = toml::map::Map::new();
     medium.insert(
         "beta_per_m".into(),
         toml::Value::Float(fit.beta_per_m.value),
     );
     medium.insert("g".into(), toml::Value::Float(fit.g.value));
-    medium.insert("omega".into(), toml::Value::Float(fit.medium().omega));
+    medium.insert("omega".into(), toml::Value::Float(medium_values.omega));
     medium.insert("c0".into(), toml::Value::Float(fit.c0.value));
+    medium.insert("exposure_s".into(), toml::Value::Float(input.exposure_s));
     let mut errors = toml::map::Map::new();
     errors.insert("beta_per_m".into(), est(&fit.beta_per_m));
     errors.insert("g".into(), est(&fit.g));
     errors.insert("c0".into(), est(&fit.c0));
+    if let Some(o) = &fit.omega {
+        errors.insert("omega".into(), est(o));
+    }
     let mut doc = toml::map::Map::new();
     doc.insert("medium".into(), toml::Value::Table(medium));
     doc.insert("standard_errors".into(), toml::Value::Table(errors));
@@ -189,7 +336,7 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         );
         doc.insert("cone".into(), toml::Value::Table(c));
     }
-    let fit_table = toml::Value::try_from(&fit).context("serialising the fit")?;
+    let fit_table = toml::Value::try_from(fit).context("serialising the fit")?;
     doc.insert("fit".into(), fit_table);
     let mut inputs = toml::map::Map::new();
     inputs.insert(
@@ -197,26 +344,41 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         toml::Value::String(crate::io::time::now_utc()),
     );
     inputs.insert(
-        "rig".into(),
-        toml::Value::String(config.path.display().to_string()),
+        input.source.0.into(),
+        toml::Value::String(input.source.1.clone()),
     );
-    inputs.insert("states".into(), toml::Value::Integer(frames.len() as i64));
+    inputs.insert(
+        "states".into(),
+        toml::Value::Integer(input.frames.len() as i64),
+    );
+    inputs.insert(
+        "sheet_albedo".into(),
+        toml::Value::Float(input.sheet.albedo),
+    );
     inputs.insert(
         "sensor_from_file".into(),
-        toml::Value::Boolean(sensor.from_file),
+        toml::Value::Boolean(input.sensor_from_file),
     );
     doc.insert("inputs".into(), toml::Value::Table(inputs));
-    let header = "# Medium fitted in situ on the white sheet by `nbuv calibrate medium`.\n";
-    write_text(&out, &format!("{header}{}", toml::to_string(&doc)?))?;
+    let header = "# Medium fitted in situ on the white sheet by `nbuv calibrate medium`.\n\
+                  # c0 holds at [medium].exposure_s and the calibration's LED power.\n";
+    Ok(format!("{header}{}", toml::to_string(&doc)?))
+}
 
-    // Residual image of the first state, and the profile through its spot.
-    let dir = out.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let model = model_image(&sheet_cfg.sheet, &frames[0], &fit, &opts);
+/// The residual image of the first frame and the profile through its spot.
+fn write_residual_and_profile(
+    dir: &Path,
+    input: &SheetInput,
+    fit: &MediumFit,
+    opts: &MediumFitOptions,
+) -> Result<()> {
+    let f0 = &input.frames[0];
+    let model = model_image(&input.sheet, f0, fit, opts);
     let (w, h) = (
-        frames[0].camera.intrinsics.width as usize,
-        frames[0].camera.intrinsics.height as usize,
+        f0.camera.intrinsics.width as usize,
+        f0.camera.intrinsics.height as usize,
     );
-    let resid: Vec<f32> = frames[0]
+    let resid: Vec<f32> = f0
         .image_e
         .iter()
         .zip(&model)
@@ -224,8 +386,7 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         .collect();
     crate::io::exr::write_exr_f32(dir.join("medium_residual.exr"), w, h, &resid)?;
     // the row through the spot: where the light's axis meets the sheet
-    let f0 = &frames[0];
-    let z = sheet_cfg.sheet.center_m[2];
+    let z = input.sheet.center_m[2];
     let t_axis = (z - f0.light.position.z) / f0.light.direction.z;
     let row = f0
         .camera
@@ -268,10 +429,13 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
             },
         ],
     )?;
+    Ok(())
+}
 
+fn print_fit(input: &SheetInput, fit: &MediumFit, half_angle: Option<Estimate>) {
     println!(
         "medium fitted on {} states, {} pixels:",
-        frames.len(),
+        input.frames.len(),
         fit.pixels_used
     );
     println!(
@@ -280,9 +444,14 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
     );
     println!("  g    = {:.4} ± {:.4}", fit.g.value, fit.g.std_error);
     println!(
-        "  C0   = {:.1} ± {:.1} e- m^2/sr",
-        fit.c0.value, fit.c0.std_error
+        "  C0   = {:.1} ± {:.1} e- m^2/sr (at {} s)",
+        fit.c0.value, fit.c0.std_error, input.exposure_s
     );
+    match (&fit.omega, fit.held_omega) {
+        (Some(o), _) => println!("  omega = {:.4} ± {:.4}", o.value, o.std_error),
+        (None, Some(w)) => println!("  omega = {w} (held)"),
+        (None, None) => {}
+    }
     if let Some(h) = half_angle {
         println!(
             "  cone half-angle = {:.3} ± {:.3} deg",
@@ -296,17 +465,12 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         100.0 * fit.residual_rms_relative,
         fit.reduced_chi2
     );
-    if let Some(sim) = &config.sim {
-        println!(
-            "  (simulated truth: beta {} /m, g {}, C0 {} at duty {})",
-            sim.medium.beta_per_m, sim.medium.g, sim.c0, 1.0
-        );
+    if let Some(t) = &input.truth {
+        println!("  (simulated truth: {t})");
     }
     for w in &fit.warnings {
         eprintln!("WARNING: {w}");
     }
-    println!("wrote {}", out.display());
-    Ok(())
 }
 
 pub fn sensor(a: CalibrateArgs) -> Result<()> {

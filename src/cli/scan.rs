@@ -3,20 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use serde::{Deserialize, Serialize};
 
-use crate::config::RigConfig;
+use super::shared::{read_run_record, run_config, RunRecord};
 use crate::scan::{scan, ScanSettings, Strategy};
-
-/// `run.json`: how the scan was started, so that `--resume` and `nbuv
-/// fuse` go on with the same camera size, views and strategies.
-#[derive(Debug, Serialize, Deserialize)]
-struct RunRecord {
-    rig: PathBuf,
-    width: Option<u32>,
-    views: Option<usize>,
-    strategy: String,
-}
 
 /// `runs/scan`, or the first of `runs/scan-2`, `-3`, ... that holds no scan.
 fn default_out() -> PathBuf {
@@ -54,28 +43,14 @@ pub struct ScanArgs {
     /// simulated camera only) [with --resume: the scan's own].
     #[arg(long)]
     pub width: Option<u32>,
+    /// Leave out of the fusion the pixels lit by the ambient term alone
+    /// (outside the beam, in cast shadows): none or ambient-only [default:
+    /// the rig file's scan.mask].
+    #[arg(long, value_parser = super::shared::parse_mask)]
+    pub mask: Option<crate::fuse::PixelMask>,
     /// Only redo the fusion from the recorded frames (see `nbuv fuse`).
     #[arg(skip)]
     pub fuse_only: bool,
-}
-
-#[derive(Debug, clap::Args)]
-pub struct FuseArgs {
-    /// The run directory of a complete scan.
-    pub run: PathBuf,
-    /// The rig file (its calibration files are used: new ones give a new
-    /// fusion of the same frames).
-    #[arg(long, default_value = "rig.toml")]
-    pub rig: PathBuf,
-    /// Strategies to fuse: nbuv, fixed, or both [default: the scan's].
-    #[arg(long, value_parser = ["nbuv", "fixed", "both"])]
-    pub strategy: Option<String>,
-    /// Views the scan took [default: the scan's, from its run.json].
-    #[arg(long)]
-    pub views: Option<usize>,
-    /// Camera width the scan used [default: the scan's, from its run.json].
-    #[arg(long)]
-    pub width: Option<u32>,
 }
 
 pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
@@ -85,20 +60,17 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
     };
     let record_path = out.join("run.json");
     if resume {
-        match std::fs::read_to_string(&record_path) {
-            Ok(text) => {
-                let r: RunRecord = serde_json::from_str(&text)
-                    .with_context(|| format!("{}: not a run record", record_path.display()))?;
-                a.width = a.width.or(r.width);
-                a.views = a.views.or(r.views);
-                a.strategy = a.strategy.or(Some(r.strategy));
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(e).with_context(|| format!("reading {}", record_path.display())),
+        if let Some(r) = read_run_record(&out)? {
+            a.width = a.width.or(r.width);
+            a.views = a.views.or(r.views);
+            a.strategy = a.strategy.or(Some(r.strategy));
         }
     }
     let strategy = a.strategy.clone().unwrap_or_else(|| "both".into());
-    let mut config = RigConfig::load(&a.rig)?;
+    let mut config = run_config(&a.rig, a.width)?;
+    if let (Some(m), Some(plan)) = (a.mask, config.scan.as_mut()) {
+        plan.mask = m;
+    }
     if !resume && !out.join("journal.jsonl").exists() {
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         let r = RunRecord {
@@ -109,15 +81,6 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
         };
         std::fs::write(&record_path, serde_json::to_string_pretty(&r)?)
             .with_context(|| format!("writing {}", record_path.display()))?;
-    }
-    if let Some(w) = a.width {
-        if !(32..=4096).contains(&w) {
-            anyhow::bail!("--width must be 32..=4096 pixels, got {w}");
-        }
-        let k = &config.camera.intrinsics;
-        let hfov = 2.0 * (0.5 * k.width as f64 / k.fx).atan();
-        config.camera.intrinsics = crate::geometry::Intrinsics::from_hfov(w, w * 3 / 4, hfov);
-        config.geometry.intrinsics = config.camera.intrinsics;
     }
     let strategies = match strategy.as_str() {
         "nbuv" => vec![Strategy::Nbuv],
@@ -160,11 +123,15 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
     let summary = match result {
         Ok(s) => s,
         Err(e) => {
-            eprintln!(
-                "the scan stopped; the journal in {} is flushed: continue with `nbuv scan --resume {}`",
-                out.display(),
-                out.display()
-            );
+            // only a scan that stopped on the rig is continued by resuming;
+            // a bad configuration or calibration file is not
+            if matches!(e, crate::scan::ScanError::Hardware(_)) && !a.fuse_only {
+                eprintln!(
+                    "the scan stopped; the journal in {} is flushed: continue with `nbuv scan --resume {}`",
+                    out.display(),
+                    out.display()
+                );
+            }
             return Err(e.into());
         }
     };

@@ -1,7 +1,14 @@
-//! What more than one command needs: the Ctrl-C flag.
+//! What more than one command needs: the Ctrl-C flag, the run record and
+//! the rig as a scan ran it, the pixel-mask option.
 
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::config::RigConfig;
 
 /// The Ctrl-C flag: set by the first Ctrl-C, which makes every wait of the
 /// plotter abort and stop safely (feed hold, then reset; LED off).
@@ -19,4 +26,47 @@ pub fn interrupt_flag() -> Arc<AtomicBool> {
         f
     })
     .clone()
+}
+
+/// `run.json`: how the scan was started, so that `--resume` and `nbuv
+/// fuse` go on with the same camera size, views and strategies.
+#[derive(Debug, Serialize, Deserialize)]
+pub(crate) struct RunRecord {
+    pub(crate) rig: PathBuf,
+    pub(crate) width: Option<u32>,
+    pub(crate) views: Option<usize>,
+    pub(crate) strategy: String,
+}
+
+/// The `run.json` of run directory `dir`, if there is one.
+pub(crate) fn read_run_record(dir: &Path) -> Result<Option<RunRecord>> {
+    let record_path = dir.join("run.json");
+    match std::fs::read_to_string(&record_path) {
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .with_context(|| format!("{}: not a run record", record_path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", record_path.display())),
+    }
+}
+
+/// The rig file `rig` as a scan runs it: with `--width`, the simulated
+/// camera at that width (height at 4:3, the same field of view).
+pub(crate) fn run_config(rig: &Path, width: Option<u32>) -> Result<RigConfig> {
+    let mut config = RigConfig::load(rig)?;
+    if let Some(w) = width {
+        if !(32..=4096).contains(&w) {
+            anyhow::bail!("--width must be 32..=4096 pixels, got {w}");
+        }
+        let k = &config.camera.intrinsics;
+        let hfov = 2.0 * (0.5 * k.width as f64 / k.fx).atan();
+        config.camera.intrinsics = crate::geometry::Intrinsics::from_hfov(w, w * 3 / 4, hfov);
+        config.geometry.intrinsics = config.camera.intrinsics;
+    }
+    Ok(config)
+}
+
+/// `--mask none|ambient-only`.
+pub fn parse_mask(s: &str) -> Result<crate::fuse::PixelMask, String> {
+    s.parse()
 }

@@ -19,6 +19,7 @@
 
 pub mod maps;
 pub mod ply_faces;
+pub mod run;
 pub mod textured_mesh;
 pub mod top_view;
 
@@ -61,6 +62,23 @@ pub fn write_fusion_outputs(
     write_face_ply(&ply, mesh, albedo_per_face, sigma_per_face)?;
     files.push(ply);
     Ok(files)
+}
+
+/// The albedo of `surface` on every texel of `atlas` (at the texel's
+/// point on its face), gutters filled from their charts: a ground-truth
+/// texture.
+pub fn surface_texels(
+    surface: &crate::geometry::Surface,
+    atlas: &crate::estimate::atlas::Atlas,
+) -> Vec<f32> {
+    let owned: Vec<f32> = (0..atlas.texel_count())
+        .map(|t| {
+            atlas
+                .texel_point(t)
+                .map_or(0.0, |(f, p)| surface.albedo.at(p, f) as f32)
+        })
+        .collect();
+    atlas.fill_gutters(&owned, 0.0)
 }
 
 /// Why writing a report file failed. Every variant names the file or the

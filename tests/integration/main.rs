@@ -7,6 +7,7 @@ mod sim_rig;
 
 mod calibrate_cli;
 mod calibrate_rig;
+mod frames;
 mod layers;
 mod scan;
 mod scan_cli;

@@ -205,6 +205,29 @@ fn saturated_frames_are_retaken_at_a_lower_exposure() {
 }
 
 #[test]
+fn the_scan_models_the_camera_turned_by_camera_up() {
+    // the camera turned by 90 degrees on its carriage: image top toward
+    // world +x. The model's E and B must be rendered the same way, or the
+    // frames are descattered against a rotated model.
+    let rmse = |up: nbuv::math::Vec3| {
+        let mut c = config();
+        c.geometry.camera_up = up;
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = settings(dir.path());
+        s.strategies = vec![Strategy::Fixed];
+        s.views = Some(2);
+        let summary = scan(&c, &s, None, |_, _, _, _| {}).expect("scan");
+        summary.strategies["fixed"].albedo_rmse.unwrap()
+    };
+    let (turned, upright) = (rmse(nbuv::math::Vec3::X), rmse(nbuv::math::Vec3::Y));
+    eprintln!("albedo RMSE: camera turned {turned}, upright {upright}");
+    assert!(
+        turned < 0.1 && turned < 1.5 * upright + 0.01,
+        "albedo RMSE {turned} with the camera turned, {upright} upright"
+    );
+}
+
+#[test]
 fn a_mesh_file_and_a_configured_path_drive_the_scan() {
     // the relief's mesh from a file (as on a real rig: no ground truth),
     // and a path of our own off the tank's centre line

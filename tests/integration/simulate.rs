@@ -107,6 +107,7 @@ fn over_a_hill_the_chosen_light_is_on_the_side_away_from_its_shadow() {
     let cam = View {
         camera_position_m: c,
         camera_forward: down,
+        camera_up: Vec3::Y,
         light: lights[0],
     }
     .camera(k);
@@ -132,6 +133,7 @@ fn over_a_hill_the_chosen_light_is_on_the_side_away_from_its_shadow() {
     let view = View {
         camera_position_m: c,
         camera_forward: down,
+        camera_up: Vec3::Y,
         light: l,
     };
     let mirror = View {
@@ -248,6 +250,7 @@ fn predictor_agrees_with_full_render() {
     let v0 = View {
         camera_position_m: scene.setup.camera_positions_m[0],
         camera_forward: down,
+        camera_up: Vec3::Y,
         light: cfg.light.at(
             scene.setup.camera_positions_m[0] + Vec3::new(0.12, 0.0, 0.0),
             down,
@@ -269,6 +272,7 @@ fn predictor_agrees_with_full_render() {
         &View {
             camera_position_m: c,
             camera_forward: down,
+            camera_up: Vec3::Y,
             light: lights[0],
         }
         .camera(k),
@@ -280,6 +284,7 @@ fn predictor_agrees_with_full_render() {
         let view = View {
             camera_position_m: c,
             camera_forward: down,
+            camera_up: Vec3::Y,
             light: *l,
         };
         let frame = render_view(&model, &view, &settings);

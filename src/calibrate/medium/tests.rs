@@ -42,6 +42,18 @@ fn lights(c0: f64) -> Vec<SpotLight> {
 }
 
 fn simulate(medium: Medium, c0: f64, seed: u64, told_camera_x: f64) -> Vec<SheetFrame> {
+    simulate_scaled(medium, c0, seed, told_camera_x, &[1.0; 4])
+}
+
+/// [`simulate`] with frame k's light at `scale[k]` times `c0` (a shorter
+/// exposure, a dimmer LED), the fit told so by `relative_intensity`.
+fn simulate_scaled(
+    medium: Medium,
+    c0: f64,
+    seed: u64,
+    told_camera_x: f64,
+    scale: &[f64; 4],
+) -> Vec<SheetFrame> {
     let sh = sheet();
     let mesh = crate::scenes::plane(Vec3::new(0.0, 0.0, SHEET_Z), 0.5, 0.5, 4, 4);
     let surface = Surface::new(mesh.clone(), Albedo::Uniform(sh.albedo));
@@ -57,6 +69,10 @@ fn simulate(medium: Medium, c0: f64, seed: u64, told_camera_x: f64) -> Vec<Sheet
         .iter()
         .enumerate()
         .map(|(k, l)| {
+            let l = &SpotLight {
+                c0: l.c0 * scale[k],
+                ..*l
+            };
             let f = render(&scene, &cam, l, &RenderSettings::default());
             let on = f.expose(&sensor, seed + 2 * k as u64);
             let off = sensor.expose(&vec![0.0; f.clean.len()], f.width, seed + 2 * k as u64 + 1);
@@ -71,6 +87,7 @@ fn simulate(medium: Medium, c0: f64, seed: u64, told_camera_x: f64) -> Vec<Sheet
                     .collect(),
                 saturated: on.saturated,
                 frames_averaged: 1,
+                relative_intensity: scale[k],
             }
         })
         .collect()
@@ -123,7 +140,7 @@ fn omega_and_offset_can_be_fitted_too() {
         }
     }
     let opts = MediumFitOptions {
-        fit_omega: true,
+        omega: OmegaFit::Fitted,
         fit_offset: true,
         ..MediumFitOptions::default()
     };
@@ -147,6 +164,63 @@ fn omega_and_offset_can_be_fitted_too() {
             assert!(c.abs() <= 1.0 + 1e-9 && (c - fit.correlation[b * 5 + a]).abs() < 1e-9);
         }
     }
+}
+
+#[test]
+fn omega_held_at_a_value_and_frames_at_other_exposures() {
+    // omega 0.9 held at the truth; one frame at half, one at 1.5 times
+    // the light (exposure or LED power), the fit told so
+    let truth = Medium {
+        beta_per_m: 3.0,
+        g: 0.7,
+        omega: 0.9,
+    };
+    let c0 = c0_for(3.0);
+    let frames = simulate_scaled(truth, c0, 21, 0.0, &[1.0, 0.5, 1.0, 1.5]);
+    let opts = MediumFitOptions {
+        omega: OmegaFit::Held(0.9),
+        ..MediumFitOptions::default()
+    };
+    let fit = fit_medium(&sheet(), &frames, &opts).unwrap();
+    let msg = format!("{fit:?}");
+    assert!(fit.warnings.is_empty(), "{msg}");
+    assert!((fit.beta_per_m.value / 3.0 - 1.0).abs() < 0.02, "{msg}");
+    assert!((fit.g.value - 0.7).abs() < 0.03, "{msg}");
+    assert!((fit.c0.value / c0 - 1.0).abs() < 0.02, "{msg}");
+    assert_eq!(fit.medium().omega, 0.9);
+    assert!(fit.omega.is_none() && fit.parameters.len() == 3, "{msg}");
+    // held at 1 instead, the same frames fit worse
+    let at_one = fit_medium(&sheet(), &frames, &MediumFitOptions::default()).unwrap();
+    assert!(at_one.reduced_chi2 > fit.reduced_chi2, "{at_one:?}");
+}
+
+#[test]
+fn a_fitted_omega_stays_in_its_bounds() {
+    // frames with 2.5 times the scattered light single scattering with
+    // omega = 1 gives (as multiple scattering adds): unbounded, omega
+    // came out far above 1 and medium.toml could not be used
+    let excess = Medium {
+        beta_per_m: 3.0,
+        g: 0.7,
+        omega: 2.5,
+    };
+    let frames = simulate(excess, c0_for(3.0), 31, 0.0);
+    let opts = MediumFitOptions {
+        omega: OmegaFit::Fitted,
+        ..MediumFitOptions::default()
+    };
+    let fit = fit_medium(&sheet(), &frames, &opts).unwrap();
+    let omega = fit.omega.unwrap();
+    assert_eq!(omega.value, 1.0, "{fit:?}");
+    assert!(omega.std_error.is_nan(), "{fit:?}");
+    assert!(
+        fit.warnings
+            .iter()
+            .any(|w| w.contains("omega ran into its bound")),
+        "{fit:?}"
+    );
+    assert!(fit.medium().validate().is_ok());
+    assert!(!fit.parameters.contains(&"omega".to_string()));
 }
 
 #[test]
@@ -199,12 +273,14 @@ fn model_image_reproduces_the_noise_free_render() {
         image_e: vec![0.0; f.clean.len()],
         saturated: vec![false; f.clean.len()],
         frames_averaged: 1,
+        relative_intensity: 1.0,
     };
     let fit = MediumFit {
         beta_per_m: Estimate::new(3.0, 0.0),
         g: Estimate::new(0.7, 0.0),
         c0: Estimate::new(c0, 0.0),
         omega: None,
+        held_omega: None,
         offset_e: None,
         parameters: vec![],
         correlation: vec![],

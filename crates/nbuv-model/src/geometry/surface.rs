@@ -55,7 +55,7 @@ impl Surface {
         Surface { mesh, albedo }
     }
 
-    /// Mean albedo of face `f`, by a 4-point rule over the triangle
+    /// Mean albedo of face `f`, by a 16-point rule over the triangle
     /// (exact for linear albedo; a good estimate for textures finer than a
     /// face is the mean of the texels, which the estimator works with).
     pub fn face_mean_albedo(&self, f: usize) -> f64 {
@@ -64,32 +64,33 @@ impl Surface {
             Albedo::PerFace(v) => v[f],
             Albedo::Procedural { f: func, .. } => {
                 let [a, b, c] = self.mesh.triangle(f);
-                // 16-point subdivision of the triangle into 16 congruent parts,
-                // centroid of each.
-                let n = 4;
-                let mut s = 0.0;
-                let mut count = 0;
-                for i in 0..n {
-                    for j in 0..(n - i) {
-                        let (fi, fj) = (i as f64, j as f64);
-                        let nn = n as f64;
-                        // upward triangle centroid
-                        let u = (fi + 1.0 / 3.0) / nn;
-                        let v = (fj + 1.0 / 3.0) / nn;
-                        s += func(a + (b - a) * u + (c - a) * v);
-                        count += 1;
-                        if i + j + 1 < n {
-                            let u = (fi + 2.0 / 3.0) / nn;
-                            let v = (fj + 2.0 / 3.0) / nn;
-                            s += func(a + (b - a) * u + (c - a) * v);
-                            count += 1;
-                        }
-                    }
-                }
-                s / count as f64
+                mean_over_triangle(|u, v| func(a + (b - a) * u + (c - a) * v))
             }
         }
     }
+}
+
+/// The mean of `f(u, v)` over the triangle `u, v >= 0, u + v <= 1`
+/// (`point = a + (b - a) u + (c - a) v`), by its subdivision into 16
+/// congruent triangles, each at its centroid (exact for linear `f`).
+pub fn mean_over_triangle(f: impl Fn(f64, f64) -> f64) -> f64 {
+    let n = 4;
+    let nn = n as f64;
+    let mut s = 0.0;
+    let mut count = 0;
+    for i in 0..n {
+        for j in 0..(n - i) {
+            let (fi, fj) = (i as f64, j as f64);
+            // upward triangle centroid
+            s += f((fi + 1.0 / 3.0) / nn, (fj + 1.0 / 3.0) / nn);
+            count += 1;
+            if i + j + 1 < n {
+                s += f((fi + 2.0 / 3.0) / nn, (fj + 2.0 / 3.0) / nn);
+                count += 1;
+            }
+        }
+    }
+    s / count as f64
 }
 
 #[cfg(test)]

@@ -1,12 +1,14 @@
 //! Writers (and readers, for tests and later use) of image and array files:
 //! single- and multi-channel 32-bit float OpenEXR, NumPy `.npy` arrays and
-//! 8/16-bit PNG, plus a tone-mapped 8-bit preview of float data.
+//! 8/16-bit PNG, plus a tone-mapped 8-bit preview of float data; grey
+//! frames of any of these types and 16-bit TIFF ([`image`]).
 //!
 //! Every image is row-major with row 0 at the top; `data[y * width + x]` is
 //! the sample at column `x`, row `y`.
 
 pub mod exr;
 pub mod frame;
+pub mod image;
 pub mod npy;
 pub mod plot;
 pub mod png;
@@ -15,7 +17,8 @@ pub mod time;
 use std::path::{Path, PathBuf};
 
 pub use self::exr::{read_exr_f32, read_exr_layers, write_exr_f32, write_exr_layers};
-pub use self::npy::{read_npy, write_npy, NpyElement};
+pub use self::image::{read_gray_image, write_tiff_gray16, GrayImage};
+pub use self::npy::{read_npy, read_npy_as_f32, write_npy, NpyElement};
 pub use self::png::{
     preview_gray8, read_png, write_png_gray16, write_png_gray8, write_png_rgb8, PngImage,
 };
@@ -50,6 +53,12 @@ pub enum OutputError {
         path: PathBuf,
         #[source]
         source: ::png::DecodingError,
+    },
+    #[error("{}: cannot decode the image: {source}", .path.display())]
+    Image {
+        path: PathBuf,
+        #[source]
+        source: ::image::ImageError,
     },
     #[error(
         "{}: {what} has {len} samples, but a {width} x {height} image{per_pixel} needs {expected}",

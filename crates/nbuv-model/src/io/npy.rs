@@ -177,6 +177,44 @@ pub fn read_npy<T: NpyElement>(
     parse_npy(path, &bytes)
 }
 
+/// A `.npy` 2D array of any of the element types a camera or a renderer
+/// writes (`<f4`, `<f8`, `<u2`, `|u1`), as f32: `(width, height, data,
+/// integer_max)` with `integer_max` the largest value of an integer type
+/// (65535 for uint16; `None` for floats). f64 values are rounded to f32.
+pub fn read_npy_as_f32(
+    path: impl AsRef<Path>,
+) -> Result<(usize, usize, Vec<f32>, Option<f32>), OutputError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|e| OutputError::io(path, "read the file", e))?;
+    // the header dict runs from byte 10 (12 in version 2) to its newline
+    let header = bytes.get(10..).and_then(|h| {
+        let end = h.iter().position(|&b| b == b'\n')?;
+        std::str::from_utf8(&h[..end]).ok()
+    });
+    let descr = header
+        .and_then(|h| dict_value(h, "descr"))
+        .map(|d| d.trim_matches(|c| c == '\'' || c == '"').to_string())
+        .unwrap_or_default();
+    match descr.as_str() {
+        "<f4" => parse_npy::<f32>(path, &bytes).map(|(w, h, d)| (w, h, d, None)),
+        "<f8" => parse_npy::<f64>(path, &bytes)
+            .map(|(w, h, d)| (w, h, d.into_iter().map(|v| v as f32).collect(), None)),
+        "<u2" => parse_npy::<u16>(path, &bytes)
+            .map(|(w, h, d)| (w, h, d.into_iter().map(f32::from).collect(), Some(65535.0))),
+        "|u1" => parse_npy::<u8>(path, &bytes)
+            .map(|(w, h, d)| (w, h, d.into_iter().map(f32::from).collect(), Some(255.0))),
+        // not a .npy file, or no descr: the strict reader says which
+        "" => parse_npy::<f32>(path, &bytes).map(|(w, h, d)| (w, h, d, None)),
+        other => Err(OutputError::invalid(
+            path,
+            format!(
+                "element type {other:?} is not supported: save the frame as float32 ('<f4'), \
+                 float64 ('<f8'), uint16 ('<u2') or uint8 ('|u1'), little endian"
+            ),
+        )),
+    }
+}
+
 /// The text of the value of `key` in a Python dict literal such as numpy's
 /// header (values here contain no nested dicts; tuples are kept whole).
 fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {

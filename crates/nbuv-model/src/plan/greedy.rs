@@ -214,6 +214,7 @@ mod tests {
         let cam = View {
             camera_position_m: c,
             camera_forward: -Vec3::Z,
+            camera_up: Vec3::Y,
             light: lights[0],
         }
         .camera(k);
@@ -251,6 +252,7 @@ mod tests {
         let cam2 = View {
             camera_position_m: c2,
             camera_forward: -Vec3::Z,
+            camera_up: Vec3::Y,
             light: lights[0],
         }
         .camera(k);

@@ -15,15 +15,18 @@ pub struct View {
     pub camera_position_m: Vec3,
     /// Unit optical axis (world).
     pub camera_forward: Vec3,
+    /// World direction of the image top (made orthogonal to the axis; if
+    /// parallel to it, world +y, then +x, is used).
+    pub camera_up: Vec3,
     /// The light (position, aim, cone, intensity).
     pub light: SpotLight,
 }
 
 impl View {
     /// The camera pose: looking along `camera_forward`, image top toward
-    /// world +y (or +x when looking along y).
+    /// `camera_up`.
     pub fn camera_pose(&self) -> Pose {
-        Pose::looking(self.camera_position_m, self.camera_forward, Vec3::Y)
+        Pose::looking(self.camera_position_m, self.camera_forward, self.camera_up)
     }
 
     /// The camera with intrinsics `k`.

@@ -121,6 +121,7 @@ fn from_vars(x: &[f64], template: LightTemplate) -> View {
     View {
         camera_position_m: Vec3::new(x[0], x[1], x[2]),
         camera_forward: direction_from_tilts(x[3], x[4]),
+        camera_up: Vec3::Y,
         light: template.at(
             Vec3::new(x[5], x[6], x[7]),
             direction_from_tilts(x[8], x[9]),

@@ -742,6 +742,7 @@ mod tests {
         let cam = View {
             camera_position_m: c,
             camera_forward: -Vec3::Z,
+            camera_up: Vec3::Y,
             light,
         }
         .camera(k);
@@ -786,6 +787,7 @@ mod tests {
         let cam = View {
             camera_position_m: c,
             camera_forward: -Vec3::Z,
+            camera_up: Vec3::Y,
             light: SpotLight::new(c, -Vec3::Z, 0.5, 1.0),
         }
         .camera(k);

@@ -390,6 +390,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
     let v0 = View {
         camera_position_m: cams[0],
         camera_forward: down,
+        camera_up: Vec3::Y,
         light: fixed_light(
             &bvh,
             cams[0],
@@ -419,6 +420,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
         let view = View {
             camera_position_m: c,
             camera_forward: down,
+            camera_up: Vec3::Y,
             light: fixed_light(&bvh, c, setup.fixed_baseline_m, setup.light_aim, cfg.light),
         };
         trivial.push(view);
@@ -439,6 +441,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
         let camera = View {
             camera_position_m: c,
             camera_forward: down,
+            camera_up: Vec3::Y,
             light: lights[0],
         }
         .camera(k);
@@ -499,6 +502,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
             let view = View {
                 camera_position_m: c,
                 camera_forward: down,
+                camera_up: Vec3::Y,
                 light: lights[choice.index],
             };
             let (f, d, q) = shoot(&view, t)?;

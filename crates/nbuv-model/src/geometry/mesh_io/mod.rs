@@ -10,15 +10,16 @@
 //! wrapped in [`MeshError::Located`] with the face's place in the file.
 //!
 //! Polygons with more than three vertices are fan-triangulated
-//! (`v0 v1 v2`, `v0 v2 v3`, ...). Normals, texture coordinates, colours and
-//! any other attributes are ignored.
+//! (`v0 v1 v2`, `v0 v2 v3`, ...). Normals, colours and any other attributes
+//! are ignored; texture coordinates are kept by [`load_mesh_with_uvs`]
+//! (OBJ `vt`, PLY per-vertex `u v` or per-face `texcoord`).
 
 mod obj;
 mod ply;
 mod stl;
 
-pub use obj::{parse_obj, write_obj};
-pub use ply::{parse_ply, write_ply_ascii, write_ply_binary};
+pub use obj::{parse_obj, parse_obj_with_uvs, write_obj};
+pub use ply::{parse_ply, parse_ply_with_uvs, write_ply_ascii, write_ply_binary};
 pub use stl::{parse_stl, write_stl_binary};
 
 use crate::geometry::mesh::{Mesh, MeshError};
@@ -62,6 +63,29 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, MeshError> {
         Format::Obj => parse_obj(&String::from_utf8_lossy(&bytes), &name),
         Format::Ply => parse_ply(&bytes, &name),
         Format::Stl => parse_stl(&bytes, &name),
+    }
+}
+
+/// Texture coordinates of a mesh, one `[u, v]` per triangle corner (index
+/// like [`Mesh::faces`], corners in the face's order), in OBJ's convention:
+/// `u` to the right from the image's left edge, `v` up from its bottom edge,
+/// both 0..1 over the image.
+pub type FaceUvs = Vec<[[f64; 2]; 3]>;
+
+/// [`load_mesh`], also returning the mesh's texture coordinates when every
+/// face has them (OBJ `vt` with `i/t` face references; PLY per-face
+/// `texcoord` lists or per-vertex `u v`); STL has none.
+pub fn load_mesh_with_uvs(path: &Path) -> Result<(Mesh, Option<FaceUvs>), MeshError> {
+    let name = path.display().to_string();
+    let format = format_of(path, &name)?;
+    let bytes = std::fs::read(path).map_err(|error| MeshError::Io {
+        source_name: name.clone(),
+        error,
+    })?;
+    match format {
+        Format::Obj => parse_obj_with_uvs(&String::from_utf8_lossy(&bytes), &name),
+        Format::Ply => parse_ply_with_uvs(&bytes, &name),
+        Format::Stl => parse_stl(&bytes, &name).map(|m| (m, None)),
     }
 }
 

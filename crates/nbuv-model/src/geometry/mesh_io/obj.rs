@@ -1,6 +1,6 @@
 //! Wavefront OBJ: `v` and `f` statements; everything else is ignored.
 
-use super::{build_mesh, fan};
+use super::{build_mesh, fan, FaceUvs};
 use crate::geometry::mesh::{Mesh, MeshError};
 use crate::math::Vec3;
 use std::io::Write;
@@ -14,16 +14,32 @@ use std::io::Write;
 /// line), blank lines and all other statements (`vt`, `vn`, `o`, `g`, `s`,
 /// `usemtl`, `mtllib`, `l`, ...) are ignored. Errors give the 1-based line.
 pub fn parse_obj(text: &str, source_name: &str) -> Result<Mesh, MeshError> {
+    parse_obj_with_uvs(text, source_name).map(|(m, _)| m)
+}
+
+/// [`parse_obj`], also keeping the texture coordinates: `vt u [v [w]]`
+/// statements and the `t` of `i/t` and `i/t/n` face references. The UVs
+/// come back per triangle corner ([`FaceUvs`]) when every face corner has
+/// one, `None` when none or only some do.
+pub fn parse_obj_with_uvs(
+    text: &str,
+    source_name: &str,
+) -> Result<(Mesh, Option<FaceUvs>), MeshError> {
     let err = |line: usize, message: String| MeshError::Parse {
         source_name: source_name.to_string(),
         line,
         message,
     };
     let mut vertices: Vec<Vec3> = Vec::new();
+    let mut tex: Vec<[f64; 2]> = Vec::new();
     let mut faces: Vec<[i64; 3]> = Vec::new();
+    let mut face_tex: Vec<[i64; 3]> = Vec::new();
     // Line of each triangle, for error messages.
     let mut lines: Vec<usize> = Vec::new();
+    let mut scratch: Vec<usize> = Vec::new();
     let mut polygon: Vec<i64> = Vec::new();
+    let mut polygon_tex: Vec<i64> = Vec::new();
+    let mut all_textured = true;
 
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
@@ -33,38 +49,19 @@ pub fn parse_obj(text: &str, source_name: &str) -> Result<Mesh, MeshError> {
             continue;
         };
         match keyword {
-            "v" => {
-                let mut xyz = [0.0; 3];
-                let mut n = 0;
-                for tok in tokens {
-                    let value: f64 = tok.parse().map_err(|_| {
-                        err(line, format!("vertex coordinate {tok:?} is not a number"))
-                    })?;
-                    if n < 3 {
-                        if !value.is_finite() {
-                            return Err(err(
-                                line,
-                                format!("vertex coordinate {tok:?} is not finite"),
-                            ));
-                        }
-                        xyz[n] = value;
-                    }
-                    n += 1;
-                }
-                if !(3..=7).contains(&n) {
-                    return Err(err(
-                        line,
-                        format!(
-                            "a vertex needs x y z (and at most 4 more numbers), found {n} numbers"
-                        ),
-                    ));
-                }
-                vertices.push(Vec3::from_array(xyz));
-            }
+            "v" => vertices.push(parse_vertex(tokens).map_err(|m| err(line, m))?),
+            "vt" => tex.push(parse_uv(tokens).map_err(|m| err(line, m))?),
             "f" => {
                 polygon.clear();
+                polygon_tex.clear();
                 for tok in tokens {
-                    polygon.push(parse_ref(tok, vertices.len()).map_err(|m| err(line, m))?);
+                    let (v, t) =
+                        parse_ref(tok, vertices.len(), tex.len()).map_err(|m| err(line, m))?;
+                    polygon.push(v);
+                    match t {
+                        Some(t) => polygon_tex.push(t),
+                        None => all_textured = false,
+                    }
                 }
                 if polygon.len() < 3 {
                     return Err(err(
@@ -73,6 +70,9 @@ pub fn parse_obj(text: &str, source_name: &str) -> Result<Mesh, MeshError> {
                     ));
                 }
                 fan(&polygon, &mut faces, &mut lines, line);
+                if polygon_tex.len() == polygon.len() {
+                    fan(&polygon_tex, &mut face_tex, &mut scratch, line);
+                }
             }
             _ => {}
         }
@@ -91,17 +91,86 @@ pub fn parse_obj(text: &str, source_name: &str) -> Result<Mesh, MeshError> {
             ));
         }
     }
-    build_mesh(vertices, faces, source_name, |t| {
+    let uvs = if all_textured && !faces.is_empty() {
+        let nt = tex.len() as i64;
+        let mut out = Vec::with_capacity(face_tex.len());
+        for (corners, &line) in face_tex.iter().zip(&lines) {
+            if let Some(&bad) = corners.iter().find(|&&t| t >= nt) {
+                return Err(err(
+                    line,
+                    format!(
+                        "texture coordinate index {} is out of range: the file has {nt} vt lines",
+                        bad + 1
+                    ),
+                ));
+            }
+            out.push(corners.map(|t| tex[t as usize]));
+        }
+        Some(out)
+    } else {
+        None
+    };
+    let mesh = build_mesh(vertices, faces, source_name, |t| {
         format!("line {}", lines[t])
-    })
+    })?;
+    Ok((mesh, uvs))
+}
+
+/// The numbers of a `v` statement: x y z and at most 4 more.
+fn parse_vertex<'a>(tokens: impl Iterator<Item = &'a str>) -> Result<Vec3, String> {
+    let mut xyz = [0.0; 3];
+    let mut n = 0;
+    for tok in tokens {
+        let value: f64 = tok
+            .parse()
+            .map_err(|_| format!("vertex coordinate {tok:?} is not a number"))?;
+        if n < 3 {
+            if !value.is_finite() {
+                return Err(format!("vertex coordinate {tok:?} is not finite"));
+            }
+            xyz[n] = value;
+        }
+        n += 1;
+    }
+    if !(3..=7).contains(&n) {
+        return Err(format!(
+            "a vertex needs x y z (and at most 4 more numbers), found {n} numbers"
+        ));
+    }
+    Ok(Vec3::from_array(xyz))
+}
+
+/// The numbers of a `vt` statement: u [v [w]] (v defaults to 0).
+fn parse_uv<'a>(tokens: impl Iterator<Item = &'a str>) -> Result<[f64; 2], String> {
+    let mut uv = [0.0; 2];
+    let mut n = 0;
+    for tok in tokens {
+        let value: f64 = tok
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| format!("texture coordinate {tok:?} is not a finite number"))?;
+        if n < 2 {
+            uv[n] = value;
+        }
+        n += 1;
+    }
+    if !(1..=3).contains(&n) {
+        return Err(format!(
+            "a texture coordinate needs u [v [w]], found {n} numbers"
+        ));
+    }
+    Ok(uv)
 }
 
 /// One face vertex reference `i`, `i/t`, `i//n` or `i/t/n`, returned as a
-/// 0-based vertex index (which may still exceed the vertex count).
-fn parse_ref(tok: &str, defined: usize) -> Result<i64, String> {
+/// 0-based vertex index (which may still exceed the vertex count) and the
+/// 0-based texture coordinate index if there is one.
+fn parse_ref(tok: &str, defined: usize, defined_tex: usize) -> Result<(i64, Option<i64>), String> {
     let mut parts = tok.split('/');
     let first = parts.next().unwrap_or("");
     let mut rest = 0;
+    let mut tex = None;
     for p in parts {
         rest += 1;
         if rest > 2 || (!p.is_empty() && p.parse::<i64>().is_err()) {
@@ -109,20 +178,38 @@ fn parse_ref(tok: &str, defined: usize) -> Result<i64, String> {
                 "face vertex {tok:?} is not of the form i, i/t, i//n or i/t/n"
             ));
         }
+        if rest == 1 && !p.is_empty() {
+            tex = Some(p);
+        }
     }
     let idx: i64 = first
         .parse()
         .map_err(|_| format!("face vertex index {first:?} (in {tok:?}) is not an integer"))?;
+    let v = resolve_index(idx, defined, tok, "vertex")?;
+    let t = match tex {
+        None => None,
+        Some(t) => Some(resolve_index(
+            t.parse().unwrap_or(0),
+            defined_tex,
+            tok,
+            "texture coordinate",
+        )?),
+    };
+    Ok((v, t))
+}
+
+/// A 1-based or negative (relative) OBJ index as a 0-based one.
+fn resolve_index(idx: i64, defined: usize, tok: &str, what: &str) -> Result<i64, String> {
     match idx {
         0 => Err(format!(
-            "face vertex index 0 (in {tok:?}) is invalid: OBJ indices start at 1"
+            "face {what} index 0 (in {tok:?}) is invalid: OBJ indices start at 1"
         )),
         i if i > 0 => Ok(i - 1),
         i => {
             let resolved = defined as i64 + i;
             if resolved < 0 {
                 Err(format!(
-                    "relative face vertex index {i} refers before the first vertex ({defined} defined so far)"
+                    "relative face {what} index {i} refers before the first one ({defined} defined so far)"
                 ))
             } else {
                 Ok(resolved)
@@ -278,6 +365,40 @@ l 1 2
         let e = parse_obj("# nothing\nv 0 0 0\n", "empty.obj").unwrap_err();
         assert!(matches!(e, MeshError::Empty { .. }));
         assert!(e.to_string().contains("empty.obj"));
+    }
+
+    #[test]
+    fn texture_coordinates_are_kept_per_corner() {
+        let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n\
+                    vt 0 0\nvt 0.5 0\nvt 0.5 0.25 0\nvt 0 0.25\n\
+                    f 1/1 2/2/1 3/3 4/-1\n";
+        let (m, uv) = parse_obj_with_uvs(text, "t.obj").unwrap();
+        assert_eq!(m.faces(), &[[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(
+            uv.unwrap(),
+            vec![
+                [[0.0, 0.0], [0.5, 0.0], [0.5, 0.25]],
+                [[0.0, 0.0], [0.5, 0.25], [0.0, 0.25]]
+            ]
+        );
+        // a face without texture coordinates: none for the mesh
+        let (_, uv) = parse_obj_with_uvs(&format!("{text}f 1 2 3\n"), "t.obj").unwrap();
+        assert!(uv.is_none());
+        // an index past the vt lines is an error with its line
+        let e = parse_obj_with_uvs(
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/7\n",
+            "t.obj",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("t.obj:5") && e.contains("texture coordinate index 7"),
+            "{e}"
+        );
+        let e = parse_obj_with_uvs("vt 0 nan\n", "t.obj")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t.obj:1") && e.contains("\"nan\""), "{e}");
     }
 
     #[test]

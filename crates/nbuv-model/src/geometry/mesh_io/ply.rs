@@ -1,7 +1,7 @@
 //! PLY (Stanford polygon file): ASCII, binary little endian and binary big
 //! endian, version 1.0.
 
-use super::{build_mesh, fan, unrepresentable};
+use super::{build_mesh, fan, unrepresentable, FaceUvs};
 use crate::geometry::mesh::{Mesh, MeshError};
 use crate::math::Vec3;
 use std::io::Write;
@@ -249,12 +249,22 @@ fn parse_header(bytes: &[u8], source_name: &str) -> Result<Header, MeshError> {
 /// What an element is to the mesh.
 #[derive(Debug, Clone, Copy)]
 enum Role {
-    /// Property indices of x, y and z.
-    Vertex([usize; 3]),
-    /// Property index of the vertex index list.
-    Face(usize),
+    /// Property indices of x, y and z, and of the texture coordinates u v
+    /// if the vertices have them.
+    Vertex([usize; 3], Option<[usize; 2]>),
+    /// Property index of the vertex index list, and of the per-corner
+    /// texture coordinate list (`texcoord`, MeshLab's) if there is one.
+    Face(usize, Option<usize>),
     Other,
 }
+
+/// Names of per-vertex texture coordinates that PLY writers use.
+const VERTEX_UV_NAMES: [[&str; 2]; 4] = [
+    ["u", "v"],
+    ["s", "t"],
+    ["texture_u", "texture_v"],
+    ["texture_s", "texture_t"],
+];
 
 fn role_of(el: &Element, source_name: &str) -> Result<Role, MeshError> {
     let err = |message: String| MeshError::Parse {
@@ -276,7 +286,15 @@ fn role_of(el: &Element, source_name: &str) -> Result<Role, MeshError> {
                 }
                 xyz[k] = i;
             }
-            Ok(Role::Vertex(xyz))
+            let scalar = |name: &str| {
+                el.props
+                    .iter()
+                    .position(|p| p.name == name && matches!(p.kind, Kind::Scalar(_)))
+            };
+            let uv = VERTEX_UV_NAMES
+                .iter()
+                .find_map(|[u, v]| Some([scalar(u)?, scalar(v)?]));
+            Ok(Role::Vertex(xyz, uv))
         }
         "face" => {
             let Some(i) = el
@@ -288,8 +306,12 @@ fn role_of(el: &Element, source_name: &str) -> Result<Role, MeshError> {
                     "element \"face\" has no vertex_indices (or vertex_index) property".to_string(),
                 ));
             };
+            let texcoord = el
+                .props
+                .iter()
+                .position(|p| p.name == "texcoord" && matches!(p.kind, Kind::List { .. }));
             match el.props[i].kind {
-                Kind::List { item, .. } if item.is_int() => Ok(Role::Face(i)),
+                Kind::List { item, .. } if item.is_int() => Ok(Role::Face(i, texcoord)),
                 Kind::List { .. } => Err(err(format!(
                     "face property {} must have an integer item type",
                     el.props[i].name
@@ -541,7 +563,12 @@ impl Body for BinaryBody<'_> {
 /// The mesh data read from the body.
 struct Parsed {
     vertices: Vec<Vec3>,
+    /// Per-vertex texture coordinates, if the vertices have them.
+    vertex_uvs: Option<Vec<[f64; 2]>>,
     faces: Vec<[i64; 3]>,
+    /// Per-triangle-corner texture coordinates from the faces' `texcoord`
+    /// lists, if every face has one of the right length.
+    corner_uvs: Option<FaceUvs>,
     /// Where each triangle's polygon is: its line (ASCII) or its index in
     /// the face element (binary).
     origins: Vec<usize>,
@@ -554,9 +581,15 @@ fn read_body(
     source_name: &str,
 ) -> Result<Parsed, MeshError> {
     let mut vertices = Vec::new();
+    let mut vertex_uvs: Vec<[f64; 2]> = Vec::new();
+    let mut has_vertex_uvs = false;
     let mut faces = Vec::new();
+    let mut corner_uvs: FaceUvs = Vec::new();
+    let mut corners_complete = true;
+    let mut has_texcoords = false;
     let mut origins = Vec::new();
     let mut polygon: Vec<i64> = Vec::new();
+    let mut texcoords: Vec<f64> = Vec::new();
     let roles = elements
         .iter()
         .map(|el| role_of(el, source_name))
@@ -565,20 +598,31 @@ fn read_body(
         if el.props.is_empty() || body.begin_element(el, !matches!(role, Role::Other))? {
             continue;
         }
-        if let Role::Vertex(_) = role {
-            vertices.reserve(el.count.min(1 << 16) as usize);
+        match role {
+            Role::Vertex(_, uv) => {
+                vertices.reserve(el.count.min(1 << 16) as usize);
+                has_vertex_uvs = uv.is_some();
+            }
+            Role::Face(_, t) => has_texcoords = t.is_some(),
+            Role::Other => {}
         }
         for index in 0..el.count {
             body.start_item(el, index)?;
             let mut xyz = [0.0; 3];
+            let mut uv = [0.0; 2];
             polygon.clear();
+            texcoords.clear();
             for (pi, p) in el.props.iter().enumerate() {
                 match p.kind {
                     Kind::Scalar(ty) => {
                         let v = body.value(ty, &p.name)?;
-                        if let Role::Vertex(axes) = role {
+                        if let Role::Vertex(axes, uv_props) = role {
                             if let Some(k) = axes.iter().position(|&a| a == pi) {
                                 xyz[k] = v.as_f64();
+                            }
+                            if let Some(k) = uv_props.and_then(|u| u.iter().position(|&a| a == pi))
+                            {
+                                uv[k] = v.as_f64();
                             }
                         }
                     }
@@ -594,7 +638,11 @@ fn read_body(
                                 )))
                             }
                         };
-                        if matches!(role, Role::Face(f) if f == pi) {
+                        if matches!(role, Role::Face(_, Some(t)) if t == pi) {
+                            for _ in 0..n {
+                                texcoords.push(body.value(item, &p.name)?.as_f64());
+                            }
+                        } else if matches!(role, Role::Face(f, _) if f == pi) {
                             for _ in 0..n {
                                 if let Num::Int(i) = body.value(item, &p.name)? {
                                     polygon.push(i);
@@ -612,7 +660,7 @@ fn read_body(
                 }
             }
             match role {
-                Role::Vertex(_) => {
+                Role::Vertex(..) => {
                     if let Some(k) = xyz.iter().position(|c| !c.is_finite()) {
                         return Err(body.error(format!(
                             "vertex {} coordinate {} is not finite ({})",
@@ -621,9 +669,27 @@ fn read_body(
                             xyz[k]
                         )));
                     }
+                    if uv.iter().any(|c| !c.is_finite()) {
+                        return Err(body.error(format!(
+                            "vertex {} texture coordinate is not finite ({uv:?})",
+                            vertices.len()
+                        )));
+                    }
                     vertices.push(Vec3::from_array(xyz));
+                    vertex_uvs.push(uv);
                 }
-                Role::Face(_) => fan(&polygon, &mut faces, &mut origins, body.origin(index)),
+                Role::Face(..) => {
+                    fan(&polygon, &mut faces, &mut origins, body.origin(index));
+                    if texcoords.len() == 2 * polygon.len()
+                        && texcoords.iter().all(|c| c.is_finite())
+                    {
+                        let at = |k: usize| [texcoords[2 * k], texcoords[2 * k + 1]];
+                        corner_uvs
+                            .extend((1..polygon.len() - 1).map(|k| [at(0), at(k), at(k + 1)]));
+                    } else {
+                        corners_complete = false;
+                    }
+                }
                 Role::Other => {}
             }
             body.end_item()?;
@@ -631,6 +697,8 @@ fn read_body(
     }
     Ok(Parsed {
         vertices,
+        vertex_uvs: has_vertex_uvs.then_some(vertex_uvs),
+        corner_uvs: (has_texcoords && corners_complete).then_some(corner_uvs),
         faces,
         origins,
     })
@@ -646,6 +714,18 @@ fn read_body(
 /// bytes after the last element are ignored; in ASCII files only blank lines
 /// may follow it.
 pub fn parse_ply(bytes: &[u8], source_name: &str) -> Result<Mesh, MeshError> {
+    parse_ply_with_uvs(bytes, source_name).map(|(m, _)| m)
+}
+
+/// [`parse_ply`], also keeping the texture coordinates: the faces'
+/// `texcoord` lists (u v per corner, as MeshLab writes them) if every face
+/// has one, else the vertices' `u v` (or `s t`, `texture_u texture_v`,
+/// `texture_s texture_t`) properties, per triangle corner; `None` without
+/// either.
+pub fn parse_ply_with_uvs(
+    bytes: &[u8],
+    source_name: &str,
+) -> Result<(Mesh, Option<FaceUvs>), MeshError> {
     let header = parse_header(bytes, source_name)?;
     if !header.elements.iter().any(|e| e.name == "vertex") {
         return Err(MeshError::Parse {
@@ -655,7 +735,7 @@ pub fn parse_ply(bytes: &[u8], source_name: &str) -> Result<Mesh, MeshError> {
         });
     }
     let body_bytes = bytes.get(header.body_start..).unwrap_or(&[]);
-    match header.encoding {
+    let (p, located): (Parsed, fn(usize) -> String) = match header.encoding {
         Encoding::Ascii => {
             let text = String::from_utf8_lossy(body_bytes);
             let mut body = AsciiBody {
@@ -668,9 +748,7 @@ pub fn parse_ply(bytes: &[u8], source_name: &str) -> Result<Mesh, MeshError> {
             };
             let p = read_body(&mut body, &header.elements, source_name)?;
             body.finish()?;
-            build_mesh(p.vertices, p.faces, source_name, |t| {
-                format!("line {}", p.origins[t])
-            })
+            (p, |o| format!("line {o}"))
         }
         Encoding::Binary { big_endian } => {
             let mut body = BinaryBody {
@@ -681,11 +759,24 @@ pub fn parse_ply(bytes: &[u8], source_name: &str) -> Result<Mesh, MeshError> {
                 context: String::new(),
             };
             let p = read_body(&mut body, &header.elements, source_name)?;
-            build_mesh(p.vertices, p.faces, source_name, |t| {
-                format!("face {} of the PLY face element", p.origins[t])
-            })
+            (p, |o| format!("face {o} of the PLY face element"))
         }
-    }
+    };
+    let uvs = match (&p.corner_uvs, &p.vertex_uvs) {
+        (Some(c), _) => Some(c.clone()),
+        (None, Some(v)) => p
+            .faces
+            .iter()
+            .map(|f| {
+                let at = |i: i64| usize::try_from(i).ok().and_then(|i| v.get(i).copied());
+                Some([at(f[0])?, at(f[1])?, at(f[2])?])
+            })
+            .collect::<Option<FaceUvs>>(),
+        (None, None) => None,
+    };
+    let origins = p.origins;
+    let mesh = build_mesh(p.vertices, p.faces, source_name, |t| located(origins[t]))?;
+    Ok((mesh, uvs))
 }
 
 fn write_header(mesh: &Mesh, w: &mut impl Write, format: &str) -> std::io::Result<()> {
@@ -1124,5 +1215,39 @@ end_header
         bytes.push(0xff); // count -1
         let e = parse_ply(&bytes, "n.ply").unwrap_err();
         assert!(e.to_string().contains("negative length"), "{e}");
+    }
+
+    #[test]
+    fn texture_coordinates_per_vertex_and_per_face_corner() {
+        let per_vertex = "ply\nformat ascii 1.0\nelement vertex 4\n\
+            property float x\nproperty float y\nproperty float z\n\
+            property float s\nproperty float t\n\
+            element face 1\nproperty list uchar int vertex_indices\nend_header\n\
+            0 0 0 0 0\n1 0 0 1 0\n1 1 0 1 0.5\n0 1 0 0 0.5\n4 0 1 2 3\n";
+        let (m, uv) = parse_ply_with_uvs(per_vertex.as_bytes(), "v.ply").unwrap();
+        assert_eq!(m.faces(), &[[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(
+            uv.unwrap(),
+            vec![
+                [[0.0, 0.0], [1.0, 0.0], [1.0, 0.5]],
+                [[0.0, 0.0], [1.0, 0.5], [0.0, 0.5]]
+            ]
+        );
+        let per_face = "ply\nformat ascii 1.0\nelement vertex 3\n\
+            property float x\nproperty float y\nproperty float z\n\
+            element face 1\nproperty list uchar int vertex_indices\n\
+            property list uchar float texcoord\nend_header\n\
+            0 0 0\n1 0 0\n0 1 0\n3 0 1 2 6 0.1 0.2 0.3 0.4 0.5 0.6\n";
+        let (_, uv) = parse_ply_with_uvs(per_face.as_bytes(), "f.ply").unwrap();
+        let uv = uv.unwrap();
+        assert!((uv[0][2][1] - 0.6).abs() < 1e-6 && (uv[0][1][0] - 0.3).abs() < 1e-6);
+        // neither: none
+        let plain = "ply\nformat ascii 1.0\nelement vertex 4\n\
+            property float x\nproperty float y\nproperty float z\n\
+            element face 1\nproperty list uchar int vertex_indices\nend_header\n\
+            0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n";
+        let (m, uv) = parse_ply_with_uvs(plain.as_bytes(), "p.ply").unwrap();
+        assert_eq!(m.face_count(), 2);
+        assert!(uv.is_none());
     }
 }
