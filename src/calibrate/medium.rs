@@ -240,6 +240,14 @@ fn pixel_parts(
     (sheet.albedo * d * t, sheet.albedo * a * t + b)
 }
 
+/// Noise variance of a lit-minus-dark pixel holding `signal_e`, e-^2:
+/// photon noise plus the read noise of both frames, at least 1 e-^2 (a
+/// count is never known better), so that frames without read noise (a
+/// renderer's) or with empty pixels get no infinite weight.
+fn pixel_variance_e2(signal_e: f64, read_noise_e: f64) -> f64 {
+    (signal_e.max(0.0) + 2.0 * read_noise_e * read_noise_e).max(1.0)
+}
+
 /// Pick the usable pixels of every frame.
 fn select_samples(
     sheet: &Sheet,
@@ -282,7 +290,7 @@ fn select_samples(
                 if cos_axis > cos_lo && cos_axis < cos_hi {
                     continue;
                 }
-                let var = (y.max(0.0) + 2.0 * opts.read_noise_e.powi(2)) / n_avg;
+                let var = pixel_variance_e2(y, opts.read_noise_e) / n_avg;
                 if y < opts.min_snr * var.sqrt() {
                     continue;
                 }
@@ -562,7 +570,7 @@ pub fn fit_medium(
             .ok_or_else(|| CalibrationError::Fit("singular linear sub-problem".into()))?;
         for (s, &pi) in samples.iter_mut().zip(&p) {
             let n_avg = frames[s.frame].frames_averaged.max(1) as f64;
-            s.weight = n_avg / (lin.model(pi).max(0.0) + 2.0 * opts.read_noise_e.powi(2));
+            s.weight = n_avg / pixel_variance_e2(lin.model(pi), opts.read_noise_e);
         }
         let (nb, ng, it) = levenberg_marquardt(sheet, frames, &samples, opts, beta, g)?;
         beta = nb;

@@ -87,8 +87,7 @@ pub fn fuse_frames_cmd(a: FuseArgs) -> Result<()> {
         );
     }
     println!(
-        "{} of {} views fused over {} faces seen; outputs in {}: report.html, summary.json, textured mesh, PLY, maps",
-        summary.strategies.values().map(|s| s.views.len()).sum::<usize>(),
+        "{} views fused, {} faces seen; outputs in {}: report.html, summary.json, textured mesh, PLY, maps",
         summary.strategies.values().map(|s| s.views.len()).sum::<usize>(),
         summary.scanned_faces,
         out.display()

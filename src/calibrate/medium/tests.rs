@@ -195,6 +195,50 @@ fn omega_held_at_a_value_and_frames_at_other_exposures() {
 }
 
 #[test]
+fn noise_free_frames_with_empty_pixels_fit() {
+    // a renderer's frames: no read noise, no photon noise, and pixels that
+    // hold exactly 0 (here a dead column); they must not get infinite weight
+    let truth = Medium::new(3.0, 0.7);
+    let c0 = c0_for(3.0);
+    let sh = sheet();
+    let mesh = crate::scenes::plane(Vec3::new(0.0, 0.0, SHEET_Z), 0.5, 0.5, 4, 4);
+    let surface = Surface::new(mesh.clone(), Albedo::Uniform(sh.albedo));
+    let bvh = Bvh::new(&mesh);
+    let scene = Scene {
+        surface: &surface,
+        bvh: &bvh,
+        medium: truth,
+    };
+    let cam = camera_at(0.0);
+    let frames: Vec<SheetFrame> = lights(c0)
+        .iter()
+        .map(|l| {
+            let f = render(&scene, &cam, l, &RenderSettings::default());
+            let mut image_e: Vec<f32> = f.clean.iter().map(|&v| v as f32).collect();
+            for row in 0..f.height {
+                image_e[row * f.width + 17] = 0.0;
+            }
+            SheetFrame {
+                camera: cam.clone(),
+                light: *l,
+                saturated: vec![false; image_e.len()],
+                image_e,
+                frames_averaged: 1,
+                relative_intensity: 1.0,
+            }
+        })
+        .collect();
+    let opts = MediumFitOptions {
+        read_noise_e: 0.0,
+        ..MediumFitOptions::default()
+    };
+    let fit = fit_medium(&sh, &frames, &opts).unwrap();
+    assert!((fit.beta_per_m.value / 3.0 - 1.0).abs() < 0.01, "{fit:?}");
+    assert!((fit.g.value - 0.7).abs() < 0.01, "{fit:?}");
+    assert!((fit.c0.value / c0 - 1.0).abs() < 0.01, "{fit:?}");
+}
+
+#[test]
 fn a_fitted_omega_stays_in_its_bounds() {
     // frames with 2.5 times the scattered light single scattering with
     // omega = 1 gives (as multiple scattering adds): unbounded, omega
