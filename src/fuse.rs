@@ -213,25 +213,7 @@ impl Fusion {
             let n = view.frames_averaged as f32;
             d.variance.iter_mut().for_each(|v| *v /= n);
         }
-        let masked = |x: &[f32], f: fn(f32) -> f32| -> Vec<f32> {
-            x.iter()
-                .zip(&d.valid)
-                .map(|(&v, &ok)| if ok { f(v) } else { f32::NAN })
-                .collect()
-        };
-        let stem = view.stem;
-        crate::io::exr::write_exr_f32(
-            out.join(format!("{stem}_rho_hat.exr")),
-            w,
-            h,
-            &masked(&d.rho_hat, |v| v),
-        )?;
-        crate::io::exr::write_exr_f32(
-            out.join(format!("{stem}_sigma.exr")),
-            w,
-            h,
-            &masked(&d.variance, f32::sqrt),
-        )?;
+        write_view_maps(&out.join(view.stem), &d)?;
         let q = ViewQuality::from_frame(
             &predicted.face_id,
             &d,
@@ -271,6 +253,35 @@ impl Fusion {
         files.push(npy);
         Ok(files)
     }
+}
+
+/// A descattered view's `STEM_rho_hat.exr` and `STEM_sigma.exr` (NaN
+/// where masked).
+fn write_view_maps(stem: &Path, d: &crate::estimate::Descattered) -> Result<(), FuseError> {
+    let masked = |x: &[f32], f: fn(f32) -> f32| -> Vec<f32> {
+        x.iter()
+            .zip(&d.valid)
+            .map(|(&v, &ok)| if ok { f(v) } else { f32::NAN })
+            .collect()
+    };
+    let with = |suffix: &str| {
+        let mut p = stem.as_os_str().to_owned();
+        p.push(suffix);
+        PathBuf::from(p)
+    };
+    crate::io::exr::write_exr_f32(
+        with("_rho_hat.exr"),
+        d.width,
+        d.height,
+        &masked(&d.rho_hat, |v| v),
+    )?;
+    crate::io::exr::write_exr_f32(
+        with("_sigma.exr"),
+        d.width,
+        d.height,
+        &masked(&d.variance, f32::sqrt),
+    )?;
+    Ok(())
 }
 
 /// The faces some strategy saw: more information than the prior.

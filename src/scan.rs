@@ -442,6 +442,32 @@ pub(crate) fn entry_relative_power(config: &RigConfig, entry: &JournalEntry) -> 
     entry.led_duty / config.light.duty
 }
 
+/// A lit frame, retaken at half the exposure (up to [`RETAKES_MAX`] times)
+/// while more than [`SATURATED_FRACTION_MAX`] of its pixels reach `sat_dn`;
+/// the camera's noise seeded from `base` per take.
+fn capture_unsaturated(
+    r: &mut Rig,
+    exposure_s: f64,
+    sat_dn: f64,
+    base: u64,
+) -> Result<crate::hw::CapturedFrame, ScanError> {
+    let mut exposure = exposure_s;
+    r.camera.set_exposure_s(exposure)?;
+    let mut retake = 0;
+    loop {
+        r.camera.reseed(base + 100 * retake as u64);
+        let lit = r.capture_lit()?;
+        let n_sat = lit.data.iter().filter(|&&v| v as f64 >= sat_dn).count();
+        if (n_sat as f64) <= SATURATED_FRACTION_MAX * lit.data.len() as f64 || retake >= RETAKES_MAX
+        {
+            return Ok(lit);
+        }
+        retake += 1;
+        exposure *= 0.5;
+        r.camera.set_exposure_s(exposure)?;
+    }
+}
+
 /// Capturing new views on the rig (opened on first use).
 struct Capture<'a, 'r> {
     config: &'a RigConfig,
@@ -501,23 +527,7 @@ impl Capture<'_, '_> {
             .wrapping_mul(1_000_003)
             .wrapping_add((si * 1000 + t) as u64 * 2);
         let sat_dn = SATURATION_FRACTION * self.inp.sensor.full_well_e / self.inp.e_per_dn;
-        // lower the exposure and retake while pixels saturate
-        let mut exposure = config.camera.exposure_s;
-        r.camera.set_exposure_s(exposure)?;
-        let mut retake = 0;
-        let lit = loop {
-            r.camera.reseed(base + 100 * retake as u64);
-            let lit = r.capture_lit()?;
-            let n_sat = lit.data.iter().filter(|&&v| v as f64 >= sat_dn).count();
-            if (n_sat as f64) <= SATURATED_FRACTION_MAX * lit.data.len() as f64
-                || retake >= RETAKES_MAX
-            {
-                break lit;
-            }
-            retake += 1;
-            exposure *= 0.5;
-            r.camera.set_exposure_s(exposure)?;
-        };
+        let lit = capture_unsaturated(r, config.camera.exposure_s, sat_dn, base)?;
         r.camera.reseed(base + 1);
         let dark = r.capture_dark()?;
         r.camera.set_exposure_s(config.camera.exposure_s)?;
