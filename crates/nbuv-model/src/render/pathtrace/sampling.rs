@@ -1,0 +1,267 @@
+//! Random directions and distances: free flight in the medium,
+//! Henyey–Greenstein and cosine (Lambertian) directions, and the glow
+//! distribution around the direction to the light, with the densities the
+//! path weights need.
+
+use std::f64::consts::PI;
+
+use rand::Rng;
+
+use crate::math::Vec3;
+use crate::optics::hg_phase;
+
+/// Half-angle of the glow distribution around the direction to the light,
+/// radians: directions within it are drawn with the angle `delta` to the
+/// light uniform in `[0, GLOW_HALF_ANGLE_RAD]`.
+pub const GLOW_HALF_ANGLE_RAD: f64 = PI / 2.0;
+
+/// A uniform number in (0, 1] (safe under a logarithm).
+#[inline]
+pub fn unit_open(rng: &mut impl Rng) -> f64 {
+    1.0 - rng.gen::<f64>()
+}
+
+/// A free-flight distance with density `beta exp(-beta t)`, metres
+/// (infinite in clear water).
+#[inline]
+pub fn free_flight(beta_per_m: f64, rng: &mut impl Rng) -> f64 {
+    free_flight_at(beta_per_m, rng.gen())
+}
+
+/// [`free_flight`] from the uniform number `u` in [0, 1).
+#[inline]
+pub fn free_flight_at(beta_per_m: f64, u: f64) -> f64 {
+    if beta_per_m > 0.0 {
+        -(1.0 - u).ln() / beta_per_m
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The unit vector at polar angle `acos(cos)` and azimuth `phi` about unit
+/// axis `w`.
+#[inline]
+pub fn around(w: Vec3, cos: f64, phi: f64) -> Vec3 {
+    let (e1, e2) = w.orthonormal_basis();
+    let sin = (1.0 - cos * cos).max(0.0).sqrt();
+    let (s, c) = phi.sin_cos();
+    w * cos + (e1 * c + e2 * s) * sin
+}
+
+/// A direction from the Henyey–Greenstein phase function about the unit
+/// direction `w` (the cosine to `w` has density `2 pi P_HG(g, cos)`), from
+/// two uniform numbers.
+#[inline]
+pub fn sample_hg(g: f64, w: Vec3, [u, v]: [f64; 2]) -> Vec3 {
+    let cos = if g.abs() < 1e-4 {
+        1.0 - 2.0 * u
+    } else {
+        let s = (1.0 - g * g) / (1.0 - g + 2.0 * g * u);
+        ((1.0 + g * g - s * s) / (2.0 * g)).clamp(-1.0, 1.0)
+    };
+    around(w, cos, 2.0 * PI * v)
+}
+
+/// A cosine-distributed direction about the unit normal `n` (density
+/// `cos / pi`), from two uniform numbers.
+#[inline]
+pub fn sample_cosine(n: Vec3, [u, v]: [f64; 2]) -> Vec3 {
+    around(n, u.sqrt(), 2.0 * PI * v)
+}
+
+/// A direction from the glow distribution about the unit direction to the
+/// light `w_l`: angle `delta` to it uniform in `[0, GLOW_HALF_ANGLE_RAD]`,
+/// azimuth uniform (see [`glow_pdf`]); from two uniform numbers.
+#[inline]
+pub fn sample_glow(w_l: Vec3, [u, v]: [f64; 2]) -> Vec3 {
+    let delta = GLOW_HALF_ANGLE_RAD * u;
+    around(w_l, delta.cos(), 2.0 * PI * v)
+}
+
+/// Density (per steradian) of [`sample_glow`] at unit direction `w`:
+/// `1 / (2 pi delta_max sin delta)` inside the glow cone, 0 outside.
+#[inline]
+pub fn glow_pdf(w_l: Vec3, w: Vec3) -> f64 {
+    let cos = w.dot(w_l);
+    let sin = w.cross(w_l).norm();
+    let delta = sin.atan2(cos);
+    if delta >= GLOW_HALF_ANGLE_RAD || sin <= 0.0 {
+        // (sin = 0: the direction straight at the light, density infinite;
+        // drawn with probability 0)
+        return if sin <= 0.0 && cos > 0.0 {
+            f64::INFINITY
+        } else {
+            0.0
+        };
+    }
+    1.0 / (2.0 * PI * GLOW_HALF_ANGLE_RAD * sin)
+}
+
+/// How a vertex scatters and how its new directions are drawn: the
+/// scattering law `f` (Henyey–Greenstein about the incoming travel
+/// direction in the water; `rho cos / pi` on a Lambertian surface) mixed
+/// with the glow about the direction to the light, share `glow`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScatterLaw {
+    pub kind: LawKind,
+    /// Unit direction from the vertex to the light.
+    pub w_l: Vec3,
+    /// Share of directions drawn from the glow, in [0, 1).
+    pub glow: f64,
+}
+
+/// The scattering law of a vertex.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LawKind {
+    /// Water: HG with anisotropy `g` about the travel direction `w_in`.
+    Medium { g: f64, w_in: Vec3 },
+    /// A Lambertian surface: unit normal `n`, albedo `rho`.
+    Surface { n: Vec3, rho: f64 },
+}
+
+/// A direction drawn at a vertex, with the law's value there and the
+/// density it was drawn with (per steradian).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scattered {
+    pub dir: Vec3,
+    pub f: f64,
+    pub pdf: f64,
+}
+
+impl Scattered {
+    /// `f / pdf`, 0 where the law vanishes.
+    #[inline]
+    pub fn weight(&self) -> f64 {
+        if self.f > 0.0 && self.pdf > 0.0 && self.pdf.is_finite() {
+            self.f / self.pdf
+        } else {
+            0.0
+        }
+    }
+}
+
+impl ScatterLaw {
+    /// The law's value `f(dir)` and the mixture's density at unit `dir`.
+    #[inline]
+    pub fn eval(&self, dir: Vec3) -> (f64, f64) {
+        let (f, law_pdf) = match self.kind {
+            LawKind::Medium { g, w_in } => {
+                let p = hg_phase(g, w_in.dot(dir));
+                (p, p)
+            }
+            LawKind::Surface { n, rho } => {
+                let c = n.dot(dir).max(0.0) / PI;
+                (rho * c, c)
+            }
+        };
+        let glow = if self.glow > 0.0 {
+            self.glow * glow_pdf(self.w_l, dir)
+        } else {
+            0.0
+        };
+        (f, (1.0 - self.glow) * law_pdf + glow)
+    }
+
+    /// Draw a new direction.
+    #[inline]
+    pub fn sample(&self, rng: &mut impl Rng) -> Scattered {
+        self.sample_at(rng.gen())
+    }
+
+    /// Draw a new direction from three uniform numbers (the first picks
+    /// glow or law, the others place the direction).
+    #[inline]
+    pub fn sample_at(&self, [pick, u, v]: [f64; 3]) -> Scattered {
+        let dir = if pick < self.glow {
+            sample_glow(self.w_l, [u, v])
+        } else {
+            match self.kind {
+                LawKind::Medium { g, w_in } => sample_hg(g, w_in, [u, v]),
+                LawKind::Surface { n, .. } => sample_cosine(n, [u, v]),
+            }
+        };
+        let (f, pdf) = self.eval(dir);
+        Scattered { dir, f, pdf }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// The mean of `weight * h(dir)` over the mixture equals the law's
+    /// integral of `h` (importance sampling is unbiased): for `h = 1` the
+    /// law's normalisation, for `h = cos to an axis` its mean cosine.
+    #[test]
+    fn mixture_weights_integrate_the_scattering_laws() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let w_in = Vec3::new(0.0, 0.6, -0.8);
+        let w_l = Vec3::new(0.3, -0.2, 0.9).normalized();
+        let g = 0.7;
+        let n = 400_000;
+        let (mut s0, mut s1) = (0.0, 0.0);
+        let law = ScatterLaw {
+            kind: LawKind::Medium { g, w_in },
+            w_l,
+            glow: 0.5,
+        };
+        for _ in 0..n {
+            let s = law.sample(&mut rng);
+            s0 += s.weight();
+            s1 += s.weight() * s.dir.dot(w_in);
+        }
+        let (m0, m1) = (s0 / n as f64, s1 / n as f64);
+        assert!((m0 - 1.0).abs() < 0.01, "HG normalisation {m0}");
+        assert!((m1 - g).abs() < 0.01, "HG mean cosine {m1}");
+
+        let nrm = Vec3::Z;
+        let (mut s0, mut s1) = (0.0, 0.0);
+        let law = ScatterLaw {
+            kind: LawKind::Surface { n: nrm, rho: 0.8 },
+            w_l,
+            glow: 0.5,
+        };
+        for _ in 0..n {
+            let s = law.sample(&mut rng);
+            s0 += s.weight() / 0.8;
+            s1 += s.weight() / 0.8 * s.dir.dot(nrm);
+        }
+        // int cos/pi dw = 1 over the hemisphere, int cos^2/pi dw = 2/3
+        let (m0, m1) = (s0 / n as f64, s1 / n as f64);
+        assert!((m0 - 1.0).abs() < 0.01, "Lambert normalisation {m0}");
+        assert!((m1 - 2.0 / 3.0).abs() < 0.01, "Lambert mean cosine {m1}");
+    }
+
+    #[test]
+    fn glow_density_integrates_to_one_and_matches_its_samples() {
+        let w_l = Vec3::new(0.2, 0.1, -0.97).normalized();
+        // Integrate the density over the sphere in delta, phi.
+        let m = 2000;
+        let mut total = 0.0;
+        for k in 0..m {
+            let delta = PI * (k as f64 + 0.5) / m as f64;
+            let dir = around(w_l, delta.cos(), 0.3);
+            total += glow_pdf(w_l, dir) * 2.0 * PI * delta.sin() * PI / m as f64;
+        }
+        assert!((total - 1.0).abs() < 2e-3, "{total}");
+        // Samples: delta uniform on [0, pi/2] has mean pi/4.
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let n = 100_000;
+        let mean: f64 = (0..n)
+            .map(|_| sample_glow(w_l, rng.gen()).dot(w_l).clamp(-1.0, 1.0).acos())
+            .sum::<f64>()
+            / n as f64;
+        assert!((mean - PI / 4.0).abs() < 0.01, "{mean}");
+    }
+
+    #[test]
+    fn free_flight_has_mean_one_over_beta() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let n = 200_000;
+        let mean: f64 = (0..n).map(|_| free_flight(4.0, &mut rng)).sum::<f64>() / n as f64;
+        assert!((mean - 0.25).abs() < 0.003, "{mean}");
+        assert_eq!(free_flight(0.0, &mut rng), f64::INFINITY);
+    }
+}
