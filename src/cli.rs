@@ -31,7 +31,8 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Render one view of a scene with the image-formation model: D, A, B,
-    /// E, noise-free and noisy I, face ids and depth.
+    /// E, noise-free and noisy I, face ids and depth (`--physics full`: the
+    /// path tracer, every order of scattering).
     Render(render::RenderArgs),
     /// Operate the rig by hand.
     Rig {

@@ -16,7 +16,7 @@ use crate::calibrate::medium::Sheet;
 use crate::fuse::PixelMask;
 use crate::geometry::{Intrinsics, SpotLight};
 use crate::hw::envelope::Envelope;
-use crate::hw::sim::SimRigGeometry;
+use crate::hw::sim::{SimPhysics, SimRigGeometry};
 use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
 
@@ -193,6 +193,10 @@ struct RawSim {
     sensor: Sensor,
     #[serde(default = "one_u64")]
     seed: u64,
+    /// "model" (default) or "full" (the path tracer).
+    physics: Option<String>,
+    /// Path tracer samples per pixel (with `physics = "full"`).
+    spp: Option<usize>,
 }
 
 fn default_mesh_albedo() -> f64 {
@@ -415,6 +419,8 @@ pub struct SimConfig {
     pub c0: f64,
     pub sensor: Sensor,
     pub seed: u64,
+    /// What the simulated camera renders with.
+    pub physics: SimPhysics,
 }
 
 /// A validated `rig.toml`.
@@ -771,6 +777,8 @@ impl RigConfig {
                     c0: finite_pos("sim.c0", s.c0)?,
                     sensor: s.sensor,
                     seed: s.seed,
+                    physics: sim_physics(s.physics.as_deref(), s.spp, s.seed)
+                        .map_err(|(f, m)| field(f, m))?,
                 })
             }
         };
@@ -893,9 +901,83 @@ impl RigConfig {
     }
 }
 
+/// Path tracer samples per pixel of the simulated camera when `[sim] spp`
+/// is not given.
+pub const DEFAULT_SIM_SPP: usize = 64;
+
+/// `[sim] physics` and `spp`, checked; the error names the field.
+fn sim_physics(
+    physics: Option<&str>,
+    spp: Option<usize>,
+    seed: u64,
+) -> Result<SimPhysics, (&'static str, String)> {
+    use crate::render::pathtrace::{PathTraceSettings, Physics};
+    let kind: Physics = physics
+        .unwrap_or("model")
+        .parse()
+        .map_err(|m| ("sim.physics", m))?;
+    match kind {
+        Physics::Model => match spp {
+            Some(_) => Err((
+                "sim.spp",
+                "applies to the path tracer: set physics = \"full\" or drop spp".into(),
+            )),
+            None => Ok(SimPhysics::Model),
+        },
+        Physics::Full => {
+            let spp = spp.unwrap_or(DEFAULT_SIM_SPP);
+            if !(2..=65_536).contains(&spp) {
+                return Err(("sim.spp", format!("must be in 2..=65536, got {spp}")));
+            }
+            let passes = PathTraceSettings::default_passes(spp).ok_or((
+                "sim.spp",
+                format!("{spp} has no divisor from 2 to 16 to split it into passes (use e.g. a multiple of 16)"),
+            ))?;
+            let settings = PathTraceSettings {
+                spp,
+                passes,
+                seed,
+                ..PathTraceSettings::default()
+            };
+            settings
+                .validate()
+                .map_err(|e| ("sim.spp", e.to_string()))?;
+            Ok(SimPhysics::Full(settings))
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sim_physics_is_checked_by_field() {
+        let rig = repo_rig();
+        let c = RigConfig::parse(&rig, Path::new("rig.toml")).unwrap();
+        assert_eq!(c.sim.unwrap().physics, SimPhysics::Model);
+        let with = |extra: &str| rig.replacen("\nseed = 1\n", &format!("\nseed = 1\n{extra}\n"), 1);
+        let c =
+            RigConfig::parse(&with("physics = \"full\"\nspp = 32"), Path::new("rig.toml")).unwrap();
+        match c.sim.unwrap().physics {
+            SimPhysics::Full(s) => assert_eq!((s.spp, s.passes, s.seed), (32, 16, 1)),
+            other => panic!("{other:?}"),
+        }
+        for (extra, name, what) in [
+            ("physics = \"fuul\"", "sim.physics", "unknown physics"),
+            ("physics = \"full\"\nspp = 0", "sim.spp", "2..=65536"),
+            ("physics = \"full\"\nspp = 17", "sim.spp", "divisor"),
+            ("spp = 64", "sim.spp", "physics = \"full\""),
+        ] {
+            let e = RigConfig::parse(&with(extra), Path::new("r.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("r.toml") && e.contains(name) && e.contains(what),
+                "{e}"
+            );
+        }
+    }
 
     fn repo_rig() -> String {
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/rig.toml")).unwrap()

@@ -284,7 +284,8 @@ impl Rig {
                     pose,
                     duty,
                     sim.seed,
-                )?;
+                )?
+                .with_physics(sim.physics);
                 cam.set_exposure_s(config.camera.exposure_s)?;
                 cam.set_gain(config.camera.gain)?;
                 Box::new(cam)

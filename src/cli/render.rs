@@ -1,4 +1,5 @@
-//! `nbuv render`: one view of a scene file with the image-formation model.
+//! `nbuv render`: one view of a scene file with the image-formation model
+//! (or, with `--physics full`, the path tracer: [`full`]).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -10,6 +11,8 @@ use crate::geometry::Bvh;
 use crate::io::frame::write_frame;
 use crate::render::{render, Scene};
 use crate::scene_file::SceneSpec;
+
+mod full;
 
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
@@ -28,11 +31,35 @@ pub struct RenderArgs {
     /// Evaluate every pixel exactly with exact shadow rays (slow reference).
     #[arg(long)]
     pub brute_force: bool,
+    /// Which physics: `model` (the single-scattering image model, fast) or
+    /// `full` (the path tracer: every order of scattering, with standard
+    /// errors and the single-scatter part).
+    #[arg(long, default_value = "model")]
+    pub physics: crate::render::pathtrace::Physics,
+    /// Path tracer: samples per pixel (default 256).
+    #[arg(long)]
+    pub spp: Option<usize>,
+    /// Path tracer: independent passes for the standard error (default:
+    /// the largest divisor of spp from 2 to 16).
+    #[arg(long)]
+    pub passes: Option<usize>,
+    /// Path tracer: `center` (the ray through the pixel centre, as the
+    /// model) or `box` (the mean over the pixel's square).
+    #[arg(long, default_value = "center")]
+    pub pixel_filter: crate::render::pathtrace::PixelFilter,
 }
 
 pub fn render_cmd(a: RenderArgs) -> Result<()> {
     let t0 = Instant::now();
     let mut spec = SceneSpec::load(&a.scene)?;
+    if a.physics == crate::render::pathtrace::Physics::Full {
+        return full::render_full_cmd(&a, &a.scene, spec);
+    }
+    if a.spp.is_some() || a.passes.is_some() || a.pixel_filter != Default::default() {
+        anyhow::bail!(
+            "--spp, --passes and --pixel-filter apply to the path tracer (--physics full)"
+        );
+    }
     if a.brute_force {
         spec.settings = crate::render::RenderSettings::reference();
     }

@@ -3,6 +3,7 @@
 mod util;
 
 mod render_cli;
+mod render_full_cli;
 mod sim_rig;
 
 mod calibrate_cli;

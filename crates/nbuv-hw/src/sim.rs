@@ -6,7 +6,9 @@
 //! scales the noise-free image by the light's duty and the exposure time,
 //! and adds photon and read noise with [`nbuv_model::render::Frame::expose`].
 //! [`SimLight`] keeps a duty the camera reads. Both go through the same
-//! traits as the real devices.
+//! traits as the real devices. With [`SimPhysics::Full`] (`[sim] physics =
+//! "full"`) the camera renders with the path tracer instead
+//! ([`nbuv_model::render::pathtrace`]: every order of scattering).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -16,7 +18,40 @@ use super::{check_duty, Camera, CapturedFrame, ErrorKind, HwError, Light, RigPos
 use nbuv_model::geometry::{Bvh, Camera as PinholeCamera, Intrinsics, Pose, SpotLight, Surface};
 use nbuv_model::math::Vec3;
 use nbuv_model::optics::{Medium, Sensor};
-use nbuv_model::render::{render, Frame, RenderSettings, Scene};
+use nbuv_model::render::pathtrace::{render_full, PathTraceSettings};
+use nbuv_model::render::{render, RenderSettings, Scene};
+
+/// What the simulated camera renders its frames with.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum SimPhysics {
+    /// The single-scattering image model (fast; the default).
+    #[default]
+    Model,
+    /// The path tracer with these settings (every order of scattering).
+    /// Each pose is traced with its own seed, derived from the settings'
+    /// seed and the carriage positions, so that a pose always gives the
+    /// same frame and different poses independent noise.
+    Full(PathTraceSettings),
+}
+
+/// A noise-free frame of the simulated camera, e-.
+#[derive(Debug, Clone)]
+struct CleanFrame {
+    width: usize,
+    clean: Vec<f64>,
+}
+
+/// A seed for pose `pos` from `seed` (SplitMix64 over the positions' bits).
+fn pose_seed(seed: u64, pos: &RigPosition) -> u64 {
+    let mut h = seed;
+    for v in pos.camera_xy_mm.iter().chain(&pos.light_xy_mm) {
+        h = (h ^ v.to_bits()).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        h ^= h >> 31;
+    }
+    h
+}
 
 /// Where the carriages are; the simulated rig reports the emulator's
 /// position here. Closures `FnMut() -> Result<RigPosition, HwError>` are
@@ -140,7 +175,8 @@ pub struct SimCamera<P: PoseSource> {
     exposure_s: f64,
     gain: f64,
     seed: u64,
-    cache: Option<(RigPosition, Frame)>,
+    physics: SimPhysics,
+    cache: Option<(RigPosition, CleanFrame)>,
 }
 
 impl<P: PoseSource> std::fmt::Debug for SimCamera<P> {
@@ -193,13 +229,21 @@ impl<P: PoseSource> SimCamera<P> {
             duty,
             gain: 1.0,
             seed,
+            physics: SimPhysics::Model,
             cache: None,
         })
     }
 
+    /// Render with `physics` (default [`SimPhysics::Model`]).
+    pub fn with_physics(mut self, physics: SimPhysics) -> Self {
+        self.physics = physics;
+        self.cache = None;
+        self
+    }
+
     /// The noise-free render (at full duty, reference exposure) for `pos`,
     /// cached while the carriages stay put.
-    fn frame_at(&mut self, pos: RigPosition) -> &Frame {
+    fn frame_at(&mut self, pos: RigPosition) -> Result<&CleanFrame, HwError> {
         if self.cache.as_ref().is_none_or(|c| c.0 != pos) {
             let scene = Scene {
                 surface: &self.surface,
@@ -208,10 +252,31 @@ impl<P: PoseSource> SimCamera<P> {
             };
             let cam = self.geometry.camera_at(pos.camera_xy_mm);
             let light = self.geometry.light_at(pos.light_xy_mm);
-            let f = render(&scene, &cam, &light, &self.settings);
+            let f = match self.physics {
+                SimPhysics::Model => {
+                    let f = render(&scene, &cam, &light, &self.settings);
+                    CleanFrame {
+                        width: f.width,
+                        clean: f.clean,
+                    }
+                }
+                SimPhysics::Full(s) => {
+                    let s = PathTraceSettings {
+                        seed: pose_seed(s.seed, &pos),
+                        ..s
+                    };
+                    let f = render_full(&scene, &cam, &light, &s).map_err(|e| {
+                        HwError::config(format!("simulated camera, path tracer: {e}"))
+                    })?;
+                    CleanFrame {
+                        width: f.width,
+                        clean: f.image,
+                    }
+                }
+            };
             self.cache = Some((pos, f));
         }
-        &self.cache.as_ref().expect("cache filled above").1
+        Ok(&self.cache.as_ref().expect("cache filled above").1)
     }
 }
 
@@ -226,13 +291,12 @@ impl<P: PoseSource> Camera for SimCamera<P> {
         let mut sensor = self.sensor;
         sensor.gain_e_per_dn /= self.gain;
         let black = sensor.black_level_dn as f32;
-        let mut scaled = self.frame_at(pos).clone();
-        for v in &mut scaled.clean {
-            *v *= k;
-        }
-        let mut sum = vec![0.0f64; scaled.clean.len()];
+        let frame = self.frame_at(pos)?;
+        let width = frame.width;
+        let scaled: Vec<f64> = frame.clean.iter().map(|v| v * k).collect();
+        let mut sum = vec![0.0f64; scaled.len()];
         for _ in 0..n_average {
-            let e = scaled.expose(&sensor, self.seed);
+            let e = sensor.expose(&scaled, width, self.seed);
             self.seed = self.seed.wrapping_add(1);
             for (s, d) in sum.iter_mut().zip(&e.dn) {
                 *s += *d as f64;
@@ -240,8 +304,8 @@ impl<P: PoseSource> Camera for SimCamera<P> {
         }
         let inv = 1.0 / n_average as f64;
         Ok(CapturedFrame {
-            width: scaled.width,
-            height: scaled.height,
+            width,
+            height: scaled.len() / width.max(1),
             data: sum.iter().map(|s| (s * inv) as f32 - black).collect(),
             exposure_s: self.exposure_s,
             gain: self.gain,
@@ -380,6 +444,40 @@ mod tests {
         let s16 = spread(&mut cam, 16);
         let ratio = s1 / s16;
         assert!((ratio - 4.0).abs() < 1.0, "noise ratio {ratio}");
+    }
+
+    /// `physics = "full"`: the frames are path traced (every order of
+    /// scattering: brighter than the single-scattering model in this turbid
+    /// water), the same pose gives the same frame, and the noise seeds
+    /// still advance per capture.
+    #[test]
+    fn full_physics_path_traces_the_frames() {
+        let duty = SharedDuty::new();
+        duty.set(1.0);
+        let at = RigPosition {
+            camera_xy_mm: [0.0, 0.0],
+            light_xy_mm: [0.0, 0.0],
+        };
+        let mut model = camera(move || Ok(at), duty.clone());
+        let settings = PathTraceSettings {
+            spp: 16,
+            passes: 4,
+            ..PathTraceSettings::default()
+        };
+        let mut full =
+            camera(move || Ok(at), duty.clone()).with_physics(SimPhysics::Full(settings));
+        let m = mean(&model.capture(8).unwrap().data);
+        let f = mean(&full.capture(8).unwrap().data);
+        assert!(f > 1.3 * m, "full {f} vs model {m}");
+        let a = full.frame_at(at).unwrap().clean.clone();
+        full.cache = None;
+        let b = full.frame_at(at).unwrap().clean.clone();
+        assert_eq!(a, b);
+        let moved = RigPosition {
+            camera_xy_mm: [1.0, 0.0],
+            ..at
+        };
+        assert_ne!(pose_seed(1, &at), pose_seed(1, &moved));
     }
 
     #[test]

@@ -10,6 +10,7 @@ pub mod exr;
 pub mod frame;
 pub mod image;
 pub mod npy;
+pub mod pathtraced;
 pub mod plot;
 pub mod png;
 pub mod time;
