@@ -210,7 +210,7 @@ impl PathTraceSettings {
                 ),
             );
         }
-        if self.spp % self.passes != 0 {
+        if !self.spp.is_multiple_of(self.passes) {
             return bad(
                 "spp",
                 format!(
@@ -234,7 +234,7 @@ impl PathTraceSettings {
     /// Passes for `spp` samples per pixel: the largest divisor of `spp`
     /// from 2 to 16, `None` if it has none (a prime above 16, or 1).
     pub fn default_passes(spp: usize) -> Option<usize> {
-        (2..=16.min(spp)).rev().find(|p| spp % p == 0)
+        (2..=16.min(spp)).rev().find(|p| spp.is_multiple_of(*p))
     }
 }
 
