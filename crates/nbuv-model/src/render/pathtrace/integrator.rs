@@ -70,7 +70,7 @@ pub struct Tracer<'a> {
 /// direction was drawn with (for the weights of the segment's next-event
 /// estimates against the light-side connections).
 #[derive(Debug, Clone, Copy)]
-struct From {
+struct Leaving {
     dir_pdf: f64,
 }
 
@@ -116,7 +116,7 @@ impl<'a> Tracer<'a> {
         let mut out = RadianceSample::default();
         let (mut o, mut d) = (origin, dir);
         let mut weight = 1.0;
-        let mut from: Option<From> = None;
+        let mut from: Option<Leaving> = None;
         // scattering events on the path so far
         let mut events = 0usize;
         loop {
@@ -192,7 +192,7 @@ impl<'a> Tracer<'a> {
             if weight <= 0.0 {
                 break;
             }
-            from = Some(From { dir_pdf: s.pdf });
+            from = Some(Leaving { dir_pdf: s.pdf });
             (o, d) = (x, s.dir);
         }
         out

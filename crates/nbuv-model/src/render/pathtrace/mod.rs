@@ -60,7 +60,11 @@
 //! the glow density cancels that peak, which would otherwise give the
 //! second and later orders (log-)infinite variance. The path weight is the
 //! scattering law over the mixture density, so the estimator stays
-//! unbiased for any mixture fraction. Russian roulette ends paths after
+//! unbiased for any mixture fraction. At every scattering vertex a beam
+//! point and a lit surface point are also drawn from the light and joined
+//! to the vertex ([`connect`]); those light paths can be made by the
+//! vertex's own next-event estimates too, so both carry balance-heuristic
+//! weights. Russian roulette ends paths after
 //! [`PathTraceSettings::roulette_start`] scattering events.
 //!
 //! Surfaces are one-sided Lambertian: a ray that meets a face from behind
