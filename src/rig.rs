@@ -151,9 +151,11 @@ impl Rig {
             Wiring::Two => (2, 3, AxisMap::two_controllers()),
         };
         let mut emulators = Vec::new();
+        let mut machine_time_scale = 1.0;
         let ports: Vec<PortSpec> = match &config.plotter.backend {
             PlotterBackend::Sim { time_scale } => {
                 let ts = opts.time_scale.unwrap_or(*time_scale);
+                machine_time_scale = ts;
                 let mut ports = Vec::new();
                 for b in 0..n_boards {
                     let cfg = EmulatorConfig {
@@ -199,6 +201,7 @@ impl Rig {
             interrupt: opts.interrupt.clone(),
             // an emulator at many times real time still answers at wall-clock pace
             progress_timeout: Duration::from_secs(10),
+            machine_time_scale,
             ..GrblOptions::default()
         };
         let grbl = GrblPlotter::open(&ports, axes, config.plotter.envelope, options)?;

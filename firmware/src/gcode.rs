@@ -34,10 +34,29 @@ pub mod status {
     pub const UNDEFINED_FEED_RATE: u8 = 22;
     /// Command value not an integer (`error:23`).
     pub const COMMAND_VALUE_NOT_INTEGER: u8 = 23;
+    /// Two commands that both use the axis words (`error:24`, e.g. `G0 G1 X1`, `G92 G0 X1`).
+    pub const AXIS_COMMAND_CONFLICT: u8 = 24;
     /// A word repeated in the block (`error:25`).
     pub const WORD_REPEATED: u8 = 25;
+    /// A command that needs axis words has none (`error:26`).
+    pub const NO_AXIS_WORDS: u8 = 26;
     /// A required value word is missing (`error:28`).
     pub const VALUE_WORD_MISSING: u8 = 28;
+    /// `G10 P` names a coordinate system that does not exist (`error:29`).
+    pub const UNSUPPORTED_COORD_SYS: u8 = 29;
+}
+
+/// Non-modal commands that use the axis words (modal group 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NonModal {
+    /// `G10`: set coordinate data (`L2`: the offset itself, `L20`: so the
+    /// current position has the given work coordinates).
+    SetCoordData,
+    /// `G92`: set the G92 offset so the current position has the given
+    /// work coordinates.
+    SetOffset,
+    /// `G92.1`: clear the G92 offset.
+    ResetOffset,
 }
 
 /// Motion mode (modal group 1).
@@ -65,8 +84,12 @@ pub struct GcLine {
     pub motion: Option<MotionMode>,
     /// G4 dwell.
     pub dwell: bool,
-    /// G53 machine coordinates (no work offsets exist, so a no-op).
+    /// G53 machine coordinates (work offsets ignored for this line).
     pub machine_coords: bool,
+    /// G10 / G92 / G92.1.
+    pub non_modal: Option<NonModal>,
+    /// L word (G10's mode).
+    pub l: Option<f32>,
     /// G90 (`Some(false)`) / G91 (`Some(true)`).
     pub incremental: Option<bool>,
     /// G20 (`Some(true)`) / G21 (`Some(false)`).
@@ -140,6 +163,7 @@ pub fn parse_line(line: &[u8], jog: bool) -> Result<GcLine, u8> {
     let mut g = GcLine::default();
     let mut groups: u16 = 0;
     let mut words: u32 = 0;
+    let mut axis_cmd = false;
     let mut i = 0;
     let mut group = |bit: u16| -> Result<(), u8> {
         if groups & (1 << bit) != 0 {
@@ -159,13 +183,19 @@ pub fn parse_line(line: &[u8], jog: bool) -> Result<GcLine, u8> {
         match letter {
             b'G' | b'M' => {
                 let int = libm::truncf(value);
-                if libm::fabsf(value - int) > 1e-4 {
+                // GRBL's mantissa: hundredths of the fractional part (G92.1 -> 10).
+                let mantissa = libm::roundf((value - int) * 100.0) as i32;
+                let n = int as i32;
+                if mantissa != 0 && !(letter == b'G' && n == 92 && mantissa == 10 && !jog) {
                     return Err(COMMAND_VALUE_NOT_INTEGER);
                 }
-                let n = int as i32;
                 if letter == b'G' {
                     match n {
                         0 | 1 if !jog => {
+                            if axis_cmd {
+                                return Err(AXIS_COMMAND_CONFLICT);
+                            }
+                            axis_cmd = true;
                             group(1)?;
                             g.motion = Some(if n == 0 {
                                 MotionMode::Rapid
@@ -176,6 +206,18 @@ pub fn parse_line(line: &[u8], jog: bool) -> Result<GcLine, u8> {
                         4 if !jog => {
                             group(0)?;
                             g.dwell = true;
+                        }
+                        10 | 92 if !jog => {
+                            if axis_cmd {
+                                return Err(AXIS_COMMAND_CONFLICT);
+                            }
+                            axis_cmd = true;
+                            group(0)?;
+                            g.non_modal = Some(match (n, mantissa) {
+                                (10, _) => NonModal::SetCoordData,
+                                (_, 0) => NonModal::SetOffset,
+                                _ => NonModal::ResetOffset,
+                            });
                         }
                         53 => {
                             group(0)?;
@@ -220,6 +262,7 @@ pub fn parse_line(line: &[u8], jog: bool) -> Result<GcLine, u8> {
                     b'P' => 2,
                     b'T' => 3,
                     b'N' => 4,
+                    b'L' => 5,
                     b'X' => 10,
                     b'Y' => 11,
                     b'Z' => 12,
@@ -228,7 +271,7 @@ pub fn parse_line(line: &[u8], jog: bool) -> Result<GcLine, u8> {
                     _ if jog => return Err(INVALID_JOG_COMMAND),
                     _ => return Err(UNSUPPORTED_COMMAND),
                 };
-                if jog && (1..=3).contains(&bit) {
+                if jog && (1..=5).contains(&bit) {
                     return Err(INVALID_JOG_COMMAND);
                 }
                 if words & (1 << bit) != 0 {
@@ -243,6 +286,7 @@ pub fn parse_line(line: &[u8], jog: bool) -> Result<GcLine, u8> {
                     1 => g.s = Some(value),
                     2 => g.p = Some(value),
                     3 | 4 => {}
+                    5 => g.l = Some(value),
                     _ => g.axes[(bit - 10) as usize] = Some(value),
                 }
             }
@@ -284,7 +328,18 @@ mod tests {
         assert_eq!(parse_line(b"X1.2.3", false), Err(EXPECTED_COMMAND_LETTER));
         assert_eq!(parse_line(b"G2X1", false), Err(UNSUPPORTED_COMMAND));
         assert_eq!(parse_line(b"Q1", false), Err(UNSUPPORTED_COMMAND));
-        assert_eq!(parse_line(b"G0G1X1", false), Err(MODAL_GROUP_VIOLATION));
+        // GRBL checks axis-command conflicts before modal groups.
+        assert_eq!(parse_line(b"G0G1X1", false), Err(AXIS_COMMAND_CONFLICT));
+        assert_eq!(parse_line(b"G92G0X1", false), Err(AXIS_COMMAND_CONFLICT));
+        assert_eq!(parse_line(b"G4G53P1", false), Err(MODAL_GROUP_VIOLATION));
+        assert_eq!(parse_line(b"G92.2", false), Err(COMMAND_VALUE_NOT_INTEGER));
+        let g = parse_line(b"G92.1", false).unwrap();
+        assert_eq!(g.non_modal, Some(NonModal::ResetOffset));
+        let g = parse_line(b"G10L20P1X0Y0", false).unwrap();
+        assert_eq!(
+            (g.non_modal, g.l),
+            (Some(NonModal::SetCoordData), Some(20.0))
+        );
         assert_eq!(parse_line(b"X1X2", false), Err(WORD_REPEATED));
         assert_eq!(parse_line(b"F-1", false), Err(NEGATIVE_VALUE));
         assert_eq!(parse_line(b"G1.5", false), Err(COMMAND_VALUE_NOT_INTEGER));

@@ -25,4 +25,6 @@ pub mod motion;
 pub mod profile;
 
 pub use machine::{Firmware, Pins, State, BANNER};
-pub use profile::{AxisProfile, RigProfile, DEFAULT_AXES, DEFAULT_PROFILE, N_AXIS};
+pub use profile::{
+    AxisProfile, RigProfile, DEFAULT_AXES, DEFAULT_PROFILE, N_AXIS, STOCK_GRBL_1_1H_PROFILE,
+};

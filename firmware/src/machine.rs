@@ -14,7 +14,7 @@ use embedded_hal::digital::{InputPin, OutputPin};
 use embedded_hal::pwm::SetDutyCycle;
 
 use crate::buf::{write_fixed, ByteQueue};
-use crate::gcode::{self, status, GcLine, MotionMode, SpindleCmd};
+use crate::gcode::{self, status, GcLine, MotionMode, NonModal, SpindleCmd};
 use crate::motion::{Block, Planner, Trapezoid, PLANNER_BLOCKS};
 use crate::profile::{RigProfile, AXIS_LETTERS, N_AXIS};
 
@@ -196,11 +196,14 @@ struct Parser {
     feed_mm_per_min: f32,
     spindle_on: bool,
     s: f32,
+    /// G92 offset, mm (volatile: cleared by every reset, as GRBL 1.1h's `gc_init`).
+    g92_mm: [f32; N_AXIS],
 }
 
 impl Parser {
     fn new(position_mm: [f32; N_AXIS]) -> Self {
         Self {
+            g92_mm: [0.0; N_AXIS],
             position_mm,
             motion: MotionMode::Rapid,
             incremental: false,
@@ -223,6 +226,8 @@ pub struct Firmware<S, D, L, P> {
     sys_steps: [i32; N_AXIS],
     pl_steps: [i32; N_AXIS],
     parser: Parser,
+    /// G54 work offset, mm (GRBL keeps it in EEPROM: survives resets).
+    g54_mm: [f32; N_AXIS],
     planner: Planner,
     exec: Option<Exec>,
     chain_us: Option<u64>,
@@ -284,6 +289,7 @@ where
             sys_steps: [0; N_AXIS],
             pl_steps: [0; N_AXIS],
             parser: Parser::new([0.0; N_AXIS]),
+            g54_mm: [0.0; N_AXIS],
             planner: Planner::default(),
             exec: None,
             chain_us: None,
@@ -387,6 +393,14 @@ where
             *v = self.sys_steps[i] as f32 / self.settings.axes[i].steps_per_mm;
         }
         p
+    }
+    /// Work coordinate offset (G54 + G92), mm: WPos = MPos - WCO.
+    pub fn wco_mm(&self) -> [f32; N_AXIS] {
+        let mut w = [0.0; N_AXIS];
+        for i in 0..N_AXIS {
+            w[i] = self.g54_mm[i] + self.parser.g92_mm[i];
+        }
+        w
     }
     /// Machine position, steps.
     pub fn position_steps(&self) -> [i32; N_AXIS] {
@@ -506,7 +520,9 @@ where
             // Stock GRBL 1.1h spins in its critical-event loop: `?` goes unanswered.
             self.req_status = false;
         }
-        if self.req_status && self.tx.free() >= 200 {
+        // GRBL 1.1h's homing cycle does not service `?`: the request stays
+        // pending and is answered after the cycle's `ok` (or its alarm).
+        if self.req_status && self.state != State::Home && self.tx.free() >= 200 {
             self.req_status = false;
             self.status_report(now);
         }
@@ -555,7 +571,13 @@ where
     fn status_report(&mut self, now: u64) {
         let st = self.state.as_str();
         let _ = write!(self.tx, "<{}|", st);
-        let pos = self.mpos_mm();
+        let mut pos = self.mpos_mm();
+        let wco = self.wco_mm();
+        if self.settings.status_report_mask & 1 == 0 {
+            for i in 0..N_AXIS {
+                pos[i] -= wco[i];
+            }
+        }
         let _ = self
             .tx
             .write_str(if self.settings.status_report_mask & 1 != 0 {
@@ -602,7 +624,7 @@ where
                 self.ovr_counter = 1;
             }
             let _ = self.tx.write_str("|WCO:");
-            self.write_axes(&[0.0; N_AXIS]);
+            self.write_axes(&wco);
         }
         if self.ovr_counter > 0 {
             self.ovr_counter -= 1;
@@ -665,6 +687,7 @@ where
         self.req_hold = false;
         self.req_resume = false;
         self.req_jog_cancel = false;
+        self.req_status = false; // GRBL clears sys_rt_exec_state on reset
         self.wco_counter = 0;
         self.ovr_counter = 0;
         self.set_led(false, 0.0);
@@ -770,6 +793,8 @@ where
     }
 
     fn set_led(&mut self, on: bool, s: f32) {
+        // GRBL's spindle_set_state: the next report carries Ov and A: at once.
+        self.ovr_counter = 0;
         let st = &self.settings;
         let (duty, report) = if !on || s <= 0.0 {
             (0.0, 0.0)
@@ -1251,7 +1276,7 @@ where
         if let Some(m) = g.motion {
             p.motion = m;
         }
-        let motion_cmd = g.motion.is_some() || g.has_axis_words();
+        let motion_cmd = g.non_modal.is_none() && (g.motion.is_some() || g.has_axis_words());
         if motion_cmd && p.motion == MotionMode::Linear && p.feed_mm_per_min <= 0.0 {
             return Err(status::UNDEFINED_FEED_RATE);
         }
@@ -1268,18 +1293,10 @@ where
         p.spindle_on = new_on;
         p.s = new_s;
         let mut motion = None;
-        if g.has_axis_words() {
-            let mut target = p.position_mm;
-            for i in 0..N_AXIS {
-                if let Some(v) = g.axes[i] {
-                    let v = self.to_mm(v, p.inches);
-                    target[i] = if p.incremental && !g.machine_coords {
-                        p.position_mm[i] + v
-                    } else {
-                        v
-                    };
-                }
-            }
+        if let Some(nm) = g.non_modal {
+            self.offset_command(nm, &g, &mut p)?;
+        } else if g.has_axis_words() {
+            let target = self.target_mm(&g, &p.position_mm, p.inches, p.incremental, &p.g92_mm);
             motion = Some(MotionCmd {
                 target_mm: target,
                 feed_mm_per_min: match p.motion {
@@ -1303,6 +1320,80 @@ where
             motion,
             stage,
         })
+    }
+
+    /// The machine target of a line's axis words: incremental from
+    /// `position`, absolute in work coordinates (G54 + G92) unless G53.
+    fn target_mm(
+        &self,
+        g: &GcLine,
+        position: &[f32; N_AXIS],
+        inches: bool,
+        incremental: bool,
+        g92_mm: &[f32; N_AXIS],
+    ) -> [f32; N_AXIS] {
+        let mut target = *position;
+        for i in 0..N_AXIS {
+            if let Some(v) = g.axes[i] {
+                let v = self.to_mm(v, inches);
+                target[i] = if g.machine_coords {
+                    v
+                } else if incremental {
+                    position[i] + v
+                } else {
+                    v + self.g54_mm[i] + g92_mm[i]
+                };
+            }
+        }
+        target
+    }
+
+    /// `G10 L2/L20 P0/P1` (G54 only) and `G92` / `G92.1`, as GRBL 1.1h
+    /// computes them from the parser's position.
+    fn offset_command(&mut self, nm: NonModal, g: &GcLine, p: &mut Parser) -> Result<(), u8> {
+        if nm != NonModal::ResetOffset && !g.has_axis_words() {
+            return Err(status::NO_AXIS_WORDS);
+        }
+        let given = |i: usize| g.axes[i].map(|v| self.to_mm(v, p.inches));
+        match nm {
+            NonModal::SetCoordData => {
+                let (Some(l), Some(pw)) = (g.l, g.p) else {
+                    return Err(status::VALUE_WORD_MISSING);
+                };
+                if libm::truncf(pw) != pw || pw > 6.0 {
+                    return Err(status::UNSUPPORTED_COORD_SYS);
+                }
+                if pw > 1.0 {
+                    return Err(status::UNSUPPORTED_COMMAND); // only G54 exists here
+                }
+                let l20 = match l as i32 {
+                    2 => false,
+                    20 => true,
+                    _ => return Err(status::UNSUPPORTED_COMMAND),
+                };
+                let mut g54 = self.g54_mm;
+                for (i, o) in g54.iter_mut().enumerate() {
+                    if let Some(v) = given(i) {
+                        *o = if l20 {
+                            p.position_mm[i] - p.g92_mm[i] - v
+                        } else {
+                            v
+                        };
+                    }
+                }
+                self.g54_mm = g54;
+            }
+            NonModal::SetOffset => {
+                for i in 0..N_AXIS {
+                    if let Some(v) = given(i) {
+                        p.g92_mm[i] = p.position_mm[i] - self.g54_mm[i] - v;
+                    }
+                }
+            }
+            NonModal::ResetOffset => p.g92_mm = [0.0; N_AXIS],
+        }
+        self.wco_counter = 0; // GRBL reports the new WCO at once
+        Ok(())
     }
 
     fn beyond_soft_limits(&self, target: &[f32; N_AXIS]) -> bool {
@@ -1421,7 +1512,7 @@ where
                 }
                 self.jog_line(&line[3..], now)
             }
-            b'$' | b'G' | b'C' | b'X' | b'#' if line.len() == 2 => match line[1] {
+            b'$' | b'G' | b'C' | b'X' if line.len() == 2 => match line[1] {
                 b'$' => {
                     if matches!(self.state, State::Run | State::Hold0 | State::Hold1) {
                         return Some(status::IDLE_ERROR);
@@ -1453,7 +1544,8 @@ where
                         if p.incremental { "G91" } else { "G90" },
                         if p.spindle_on { "M3" } else { "M5" },
                     );
-                    let f = if p.inches {
+                    // GRBL prints the feed in mm/min unless $13=1 (not G20).
+                    let f = if self.settings.report_inches {
                         p.feed_mm_per_min / 25.4
                     } else {
                         p.feed_mm_per_min
@@ -1469,20 +1561,6 @@ where
                         self.out_line(MSG_UNLOCKED);
                         self.state = State::Idle;
                     }
-                    Some(0)
-                }
-                b'#' => {
-                    for name in [
-                        "G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92",
-                    ] {
-                        let _ = write!(self.tx, "[{}:", name);
-                        self.write_axes(&[0.0; N_AXIS]);
-                        let _ = self.tx.write_str("]\r\n");
-                    }
-                    self.out_line("[TLO:0.000]");
-                    let _ = self.tx.write_str("[PRB:");
-                    self.write_axes(&[0.0; N_AXIS]);
-                    let _ = self.tx.write_str(":0]\r\n");
                     Some(0)
                 }
                 b'C' => {
@@ -1502,8 +1580,15 @@ where
                 }
                 _ => Some(status::INVALID_STATEMENT),
             },
-            b'$' | b'G' | b'C' | b'X' | b'#' => Some(status::INVALID_STATEMENT),
+            b'$' | b'G' | b'C' | b'X' => Some(status::INVALID_STATEMENT),
             _ if !idle_or_alarm => Some(status::IDLE_ERROR),
+            b'#' if line.len() == 2 => {
+                self.report_offsets();
+                Some(0)
+            }
+            // `$RST=...` and `$SLP` are not implemented (the stock answer
+            // measured in the differential test is error:3).
+            b'#' | b'R' | b'S' => Some(status::INVALID_STATEMENT),
             b'H' => {
                 if line.len() != 2 {
                     return Some(status::INVALID_STATEMENT);
@@ -1542,6 +1627,32 @@ where
             }
             _ => Some(self.setting_line(&line[1..])),
         }
+    }
+
+    /// `$#`: the work offsets (G54, G92; the others are zero here).
+    fn report_offsets(&mut self) {
+        let zero = [0.0; N_AXIS];
+        let g54 = self.g54_mm;
+        let g92 = self.parser.g92_mm;
+        for (name, v) in [
+            ("G54", &g54),
+            ("G55", &zero),
+            ("G56", &zero),
+            ("G57", &zero),
+            ("G58", &zero),
+            ("G59", &zero),
+            ("G28", &zero),
+            ("G30", &zero),
+            ("G92", &g92),
+        ] {
+            let _ = write!(self.tx, "[{}:", name);
+            self.write_axes(v);
+            let _ = self.tx.write_str("]\r\n");
+        }
+        self.out_line("[TLO:0.000]");
+        let _ = self.tx.write_str("[PRB:");
+        self.write_axes(&zero);
+        let _ = self.tx.write_str(":0]\r\n");
     }
 
     /// `$N=value`.
@@ -1599,17 +1710,9 @@ where
         };
         let inches = g.inches.unwrap_or(self.parser.inches);
         let incremental = g.incremental.unwrap_or(self.parser.incremental);
-        let mut target = self.parser.position_mm;
-        for i in 0..N_AXIS {
-            if let Some(v) = g.axes[i] {
-                let v = self.to_mm(v, inches);
-                target[i] = if incremental && !g.machine_coords {
-                    self.parser.position_mm[i] + v
-                } else {
-                    v
-                };
-            }
-        }
+        let pos = self.parser.position_mm;
+        let g92 = self.parser.g92_mm;
+        let target = self.target_mm(&g, &pos, inches, incremental, &g92);
         if self.settings.soft_limits && self.beyond_soft_limits(&target) {
             return Some(status::TRAVEL_EXCEEDED);
         }

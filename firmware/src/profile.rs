@@ -137,6 +137,43 @@ pub const DEFAULT_PROFILE: RigProfile = RigProfile {
     axes: DEFAULT_AXES,
 };
 
+const STOCK_AXIS: AxisProfile = AxisProfile {
+    steps_per_mm: 250.0,
+    max_rate_mm_per_min: 500.0,
+    accel_mm_per_s2: 10.0,
+    max_travel_mm: 200.0,
+};
+
+/// A fresh stock GRBL 1.1h board (`defaults.h`, `DEFAULTS_GENERIC`, what
+/// `$RST=$` restores): homing, soft and hard limits off, 250 steps/mm,
+/// 500 mm/min, 10 mm/s², 200 mm travel on every axis. The rig refuses it
+/// until `nbuv rig settings --write` has written [`DEFAULT_PROFILE`].
+pub const STOCK_GRBL_1_1H_PROFILE: RigProfile = RigProfile {
+    step_pulse_us: 10,
+    step_idle_delay_ms: 25,
+    step_invert_mask: 0,
+    dir_invert_mask: 0,
+    step_enable_invert: false,
+    limit_invert: false,
+    probe_invert: false,
+    status_report_mask: 1,
+    junction_deviation_mm: 0.010,
+    arc_tolerance_mm: 0.002,
+    report_inches: false,
+    soft_limits: false,
+    hard_limits: false,
+    homing: false,
+    homing_dir_mask: 0,
+    homing_feed_mm_per_min: 25.0,
+    homing_seek_mm_per_min: 500.0,
+    homing_debounce_ms: 250,
+    homing_pulloff_mm: 1.0,
+    spindle_max: 1000.0,
+    spindle_min: 0.0,
+    laser_mode: false,
+    axes: [STOCK_AXIS; N_AXIS],
+};
+
 impl Default for RigProfile {
     fn default() -> Self {
         DEFAULT_PROFILE

@@ -116,7 +116,8 @@ fn line_cleaning_and_replies() {
     assert_eq!(b.cmd("#5", 0.1), "error:1\r\n");
     assert_eq!(b.cmd("G2 X1", 0.1), "error:20\r\n");
     assert_eq!(b.cmd("G1 X-1", 0.1), "error:22\r\n");
-    assert_eq!(b.cmd("G0 G1 X-1", 0.1), "error:21\r\n");
+    // GRBL checks for two axis commands before the modal group: error:24.
+    assert_eq!(b.cmd("G0 G1 X-1", 0.1), "error:24\r\n");
     assert_eq!(b.cmd("G4", 0.1), "error:28\r\n");
     // Every line gets exactly one reply.
     b.send("G90\nG21\n\nG91\n");
@@ -488,7 +489,8 @@ fn homing_errors() {
     b.out();
     b.send("$H\n");
     b.run_s(0.5);
-    assert_eq!(b.status().split('|').next(), Some("<Home"));
+    // GRBL 1.1h does not answer `?` during the homing cycle.
+    assert_eq!(b.status(), "");
     b.send("\x18");
     assert_eq!(b.out(), format!("ALARM:6\r\nok\r\n{BANNER_TEXT}{UNLOCK}"));
 }
@@ -924,4 +926,121 @@ fn offsets_startup_lines_and_help_texts() {
         b.cmd("$", 0.1),
         "[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]\r\nok\r\n"
     );
+}
+
+/// GRBL 1.1h is silent during `$H`: a `?` sent mid-cycle is answered only
+/// after the cycle's `ok`.
+#[test]
+fn homing_is_silent_until_ok() {
+    let mut b = Bench::new(DEFAULT_PROFILE);
+    b.out();
+    b.dt_us = 5000;
+    b.send("$H\n");
+    let mut text = String::new();
+    for _ in 0..20 {
+        b.send("?");
+        b.run_s(0.5);
+        text.push_str(&b.out());
+    }
+    assert_eq!(text, "", "nothing during the first 10 s of homing");
+    let end = b.t_us + 120_000_000;
+    while !text.contains("ok\r\n") && b.t_us < end {
+        b.run_s(0.01);
+        text.push_str(&b.out());
+    }
+    let ok_at = text.find("ok\r\n").expect("homing ends with ok");
+    let report_at = text
+        .find("<Idle|")
+        .expect("the pending ? is answered after ok");
+    assert!(ok_at < report_at, "{text:?}");
+}
+
+/// Work offsets as GRBL 1.1h: G10 L20 / L2 set G54 (kept through a reset),
+/// G92 / G92.1 (cleared by a reset), WCO in the next report, WPos with $10=0.
+#[test]
+fn work_offsets_g10_g92() {
+    let mut b = Bench::free();
+    b.out();
+    b.dt_us = 5000;
+    assert_eq!(b.cmd("G0 X-10 Y-20", 10.0), "ok\r\n");
+    assert_eq!(b.cmd("G4 P0", 10.0), "ok\r\n");
+    assert_eq!(b.cmd("G10 L20 P1 X0 Y0 Z0", 0.1), "ok\r\n");
+    let st = b.status();
+    assert!(
+        st.contains("|WCO:-10.000,-20.000,0.000,0.000,0.000"),
+        "{st}"
+    );
+    // Absolute targets are now work coordinates: X5 is machine -5.
+    assert_eq!(b.cmd("G0 X5", 10.0), "ok\r\n");
+    assert_eq!(b.cmd("G4 P0", 10.0), "ok\r\n");
+    assert!(b.status().starts_with("<Idle|MPos:-5.000,-20.000,"));
+    // G53 ignores the offsets.
+    assert_eq!(b.cmd("G53 G0 X-10", 10.0), "ok\r\n");
+    assert_eq!(b.cmd("G4 P0", 10.0), "ok\r\n");
+    // G92: the current point (machine -10, -20) gets work X1 Y2.
+    assert_eq!(b.cmd("G92 X1 Y2", 0.1), "ok\r\n");
+    let off = b.cmd("$#", 0.1);
+    assert!(
+        off.contains("[G54:-10.000,-20.000,0.000,0.000,0.000]"),
+        "{off}"
+    );
+    assert!(
+        off.contains("[G92:-1.000,-2.000,0.000,0.000,0.000]"),
+        "{off}"
+    );
+    let st = b.status();
+    assert!(st.contains("|WCO:-11.000,-22.000,"), "{st}");
+    // WPos report with $10=0.
+    assert_eq!(b.cmd("$10=0", 0.1), "ok\r\n");
+    for _ in 0..12 {
+        b.status();
+    }
+    assert!(b.status().starts_with("<Idle|WPos:1.000,2.000,"));
+    assert_eq!(b.cmd("$10=1", 0.1), "ok\r\n");
+    // G10 L2 sets the offset itself.
+    assert_eq!(b.cmd("G10 L2 P1 X-3", 0.1), "ok\r\n");
+    assert!(b.cmd("$#", 0.1).contains("[G54:-3.000,-20.000,"));
+    // Errors: no axis words, missing L/P, unsupported L, bad P.
+    assert_eq!(b.cmd("G92", 0.1), "error:26\r\n");
+    assert_eq!(b.cmd("G10 P1 X0", 0.1), "error:28\r\n");
+    assert_eq!(b.cmd("G10 L3 P1 X0", 0.1), "error:20\r\n");
+    assert_eq!(b.cmd("G10 L2 P7 X0", 0.1), "error:29\r\n");
+    assert_eq!(b.cmd("G92 G0 X1", 0.1), "error:24\r\n");
+    // A soft reset clears G92 (GRBL 1.1h gc_init), keeps G54 (EEPROM).
+    b.send("\x18");
+    b.run_s(0.01);
+    b.out();
+    let off = b.cmd("$#", 0.1);
+    assert!(off.contains("[G54:-3.000,-20.000,"), "{off}");
+    assert!(off.contains("[G92:0.000,0.000,0.000,0.000,0.000]"), "{off}");
+    assert_eq!(b.cmd("G92.1", 0.1), "ok\r\n");
+}
+
+/// Differences from the differential test against GRBL 1.1h, now fixed.
+#[test]
+fn stock_answers_from_the_differential_test() {
+    let mut b = Bench::free();
+    b.out();
+    b.dt_us = 5000;
+    // $G: the feed in mm/min even in G20 ($13=0).
+    assert_eq!(b.cmd("G20 G1 F10", 0.1), "ok\r\n");
+    let gc = b.cmd("$G", 0.1);
+    assert!(gc.contains(" G20 ") && gc.contains(" F254 "), "{gc}");
+    assert_eq!(b.cmd("G21", 0.1), "ok\r\n");
+    // $RST and $SLP: error:3.
+    assert_eq!(b.cmd("$RST=#", 0.1), "error:3\r\n");
+    assert_eq!(b.cmd("$SLP", 0.1), "error:3\r\n");
+    // M3: the next report carries the accessory state.
+    for _ in 0..3 {
+        b.status();
+    }
+    assert_eq!(b.cmd("M3 S500", 1.0), "ok\r\n");
+    let st = b.status();
+    assert!(st.contains("|A:S"), "{st}");
+    assert_eq!(b.cmd("M5", 1.0), "ok\r\n");
+    // $# while moving: error:8.
+    b.send("G0 X-50\n");
+    b.run_s(0.1);
+    b.out();
+    assert_eq!(b.cmd("$#", 0.1), "error:8\r\n");
 }

@@ -18,6 +18,10 @@ pub struct EmulateArgs {
     /// Axes X Y Z [A [B]]: 5 (default), or 3 for a stock 3-axis GRBL board.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u8).range(3..=5))]
     pub axes: u8,
+    /// Settings at power-up: "rig" (the rig profile) or "stock" (a fresh
+    /// GRBL 1.1h board: homing and limits off, 250 steps/mm, 200 mm travel).
+    #[arg(long, default_value = "rig", value_parser = ["rig", "stock"])]
+    pub profile: String,
 }
 
 pub fn emulate_cmd(a: EmulateArgs) -> Result<()> {
@@ -27,6 +31,11 @@ pub fn emulate_cmd(a: EmulateArgs) -> Result<()> {
             link: Some(a.link.clone()),
             time_scale: a.time_scale,
             start_homed: a.start_homed,
+            profile: if a.profile == "stock" {
+                nbuv_firmware::STOCK_GRBL_1_1H_PROFILE
+            } else {
+                nbuv_firmware::DEFAULT_PROFILE
+            },
             ..EmulatorConfig::default()
         },
         a.axes as usize,

@@ -144,6 +144,10 @@ pub struct Snapshot {
     pub emulated_s: f64,
     /// False after a disconnect fault or stop.
     pub connected: bool,
+    /// Feed-hold bytes (`!`) received since spawn.
+    pub holds_received: u32,
+    /// Soft-reset bytes (0x18) received since spawn.
+    pub resets_received: u32,
 }
 
 /// Why the emulator could not start.
@@ -317,7 +321,7 @@ impl Emulator {
             tx_backlog.extend_from_slice(b"\r\n");
         }
         let shared = Arc::new(Shared {
-            snapshot: Mutex::new(snapshot_of(&fw, &rig, 0, 0, 0.0, true)),
+            snapshot: Mutex::new(snapshot_of(&fw, &rig, 0, 0, 0.0, true, [0, 0])),
             injected: Mutex::new(Vec::new()),
             has_injected: AtomicBool::new(false),
             stop: AtomicBool::new(false),
@@ -335,6 +339,7 @@ impl Emulator {
                 .map(|f| (f, Instant::now()))
                 .collect(),
             lines: 0,
+            holds_resets: [0, 0],
             bytes: 0,
             tx_backlog,
             rx_backlog: Vec::new(),
@@ -388,6 +393,7 @@ fn snapshot_of(
     bytes: u64,
     emulated_s: f64,
     connected: bool,
+    holds_resets: [u32; 2],
 ) -> Snapshot {
     Snapshot {
         mpos_mm: core::array::from_fn(|i| {
@@ -401,6 +407,8 @@ fn snapshot_of(
         bytes_received: bytes,
         emulated_s,
         connected,
+        holds_received: holds_resets[0],
+        resets_received: holds_resets[1],
     }
 }
 
@@ -488,6 +496,7 @@ struct Runner {
     time_scale: f64,
     faults: Vec<(Fault, Instant)>,
     lines: u32,
+    holds_resets: [u32; 2],
     bytes: u64,
     tx_backlog: Vec<u8>,
     rx_backlog: Vec<u8>,
@@ -565,6 +574,7 @@ impl Runner {
             self.bytes,
             sim_us * 1e-6,
             connected && self.master.is_some(),
+            self.holds_resets,
         );
         if let Ok(mut g) = self.shared.snapshot.lock() {
             *g = s;
@@ -662,6 +672,11 @@ impl Runner {
                 continue;
             }
             let b = if garble { raw ^ 0x08 } else { raw };
+            match b {
+                b'!' => self.holds_resets[0] += 1,
+                0x18 => self.holds_resets[1] += 1,
+                _ => {}
+            }
             if b != b'\n' && b != b'\r' {
                 self.fw.receive_byte(b);
                 continue;

@@ -2,7 +2,7 @@
 //! Ctrl-C, so that any GRBL sender (UGS, cncjs, pyserial) can talk to it.
 //!
 //! ```text
-//! nbuv-emulator [--link PATH] [--time-scale F] [--start-homed] [--axes 3|4|5]
+//! nbuv-emulator [--link PATH] [--time-scale F] [--start-homed] [--axes 3|4|5] [--profile rig|stock]
 //! ```
 
 use std::path::PathBuf;
@@ -14,7 +14,8 @@ const USAGE: &str =
   --link PATH      create a symlink PATH to the pseudo-terminal (e.g. /tmp/ttyNBUV)\n\
   --time-scale F   emulated seconds per real second (default 1)\n\
   --start-homed    start as if $H had completed\n\
-  --axes N         axes X Y Z [A [B]] (default 5; 3 = a stock 3-axis GRBL board)";
+  --axes N         axes X Y Z [A [B]] (default 5; 3 = a stock 3-axis GRBL board)\n\
+  --profile P      settings at power-up: rig (default) or stock (a fresh GRBL 1.1h board)";
 
 fn parse_args(args: &[String]) -> Result<(EmulatorConfig, usize), String> {
     let mut cfg = EmulatorConfig::default();
@@ -35,6 +36,15 @@ fn parse_args(args: &[String]) -> Result<(EmulatorConfig, usize), String> {
                 i += 1;
             }
             "--start-homed" => cfg.start_homed = true,
+            "--profile" => {
+                let v = args.get(i + 1).ok_or("--profile needs rig or stock")?;
+                cfg.profile = match v.as_str() {
+                    "rig" => nbuv_firmware::DEFAULT_PROFILE,
+                    "stock" => nbuv_firmware::STOCK_GRBL_1_1H_PROFILE,
+                    _ => return Err(format!("--profile: '{v}' is not rig or stock")),
+                };
+                i += 1;
+            }
             "--axes" => {
                 let v = args.get(i + 1).ok_or("--axes needs 3, 4 or 5")?;
                 axes = match v.parse() {

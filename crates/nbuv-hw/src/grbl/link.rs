@@ -36,9 +36,23 @@ pub(crate) enum Wait {
     /// Motion (or anything that waits for motion): poll status, use the
     /// progress watchdog, and treat an `Alarm` status as a fault.
     Motion,
-    /// Homing: like motion, but the controller may report `Alarm` before
-    /// the cycle starts.
-    Homing,
+    /// `$H`: GRBL 1.1h sends nothing during the cycle, not even status
+    /// reports, until its `ok` (or an alarm): no polls, no progress
+    /// watchdog, only this deadline (from the board's homing settings).
+    Homing {
+        /// Longest the cycle may take before the board counts as dead.
+        deadline: Duration,
+    },
+}
+
+/// The line a link waits on.
+struct Outstanding {
+    line: String,
+    wait: Wait,
+    start: Instant,
+    last_progress: Instant,
+    last_seen: Option<(GrblState, Option<Vec<f64>>)>,
+    out: Vec<Reply>,
 }
 
 /// Outcome of a safe stop of one controller.
@@ -72,6 +86,9 @@ pub(crate) struct Link {
     pub last_alarm: Option<u16>,
     pub messages: Vec<String>,
     pub timing: Timing,
+    outstanding: Option<Outstanding>,
+    /// During a safe stop: replies to lines sent before it are ignored.
+    stopping: bool,
 }
 
 impl Link {
@@ -100,6 +117,8 @@ impl Link {
             last_alarm: None,
             messages: Vec::new(),
             timing,
+            outstanding: None,
+            stopping: false,
         }
     }
 
@@ -240,7 +259,7 @@ impl Link {
                 ))
             }
             Reply::Status(s) => {
-                if s.state == GrblState::Alarm && wait == Wait::Motion {
+                if s.state == GrblState::Alarm && wait == Wait::Motion && !self.stopping {
                     self.last_status = Some(s);
                     return Err(self.err(
                         ErrorKind::Alarm,
@@ -281,73 +300,151 @@ impl Link {
     /// Send one line and wait for its `ok`. Other output (settings, `[VER]`
     /// ...) arriving meanwhile is returned.
     pub fn command(&mut self, line: &str, wait: Wait) -> Result<Vec<Reply>, HwError> {
+        self.start(line, wait)?;
+        loop {
+            if let Some(out) = self.step(Duration::from_millis(5))? {
+                return Ok(out);
+            }
+        }
+    }
+
+    /// Whether a line waits for its reply.
+    pub fn has_outstanding(&self) -> bool {
+        self.outstanding.is_some()
+    }
+
+    /// Send one line; its reply is collected by [`Link::step`].
+    pub fn start(&mut self, line: &str, wait: Wait) -> Result<(), HwError> {
         self.check_interrupt()?;
-        let mut out = Vec::new();
         let mut bytes = line.as_bytes().to_vec();
         bytes.push(b'\n');
         self.write(&bytes)?;
-        let start = Instant::now();
-        let mut last_progress = start;
-        let mut last_seen: Option<(GrblState, Option<Vec<f64>>)> = None;
-        loop {
-            self.check_interrupt()?;
-            let now = Instant::now();
-            match wait {
-                Wait::Query => {
-                    if now.duration_since(start) > self.timing.reply_timeout {
-                        return Err(self.err(
-                            ErrorKind::Timeout,
-                            format!(
-                                "no reply to {line:?} within {:.1} s",
-                                self.timing.reply_timeout.as_secs_f64()
-                            ),
-                        ));
-                    }
+        let now = Instant::now();
+        self.outstanding = Some(Outstanding {
+            line: line.to_string(),
+            wait,
+            start: now,
+            last_progress: now,
+            last_seen: None,
+            out: Vec::new(),
+        });
+        Ok(())
+    }
+
+    /// One round of waiting (reading up to `read_wait`) for the
+    /// outstanding line: `Some(output)` once its `ok` arrived.
+    pub fn step(&mut self, read_wait: Duration) -> Result<Option<Vec<Reply>>, HwError> {
+        let r = self.step_inner(read_wait);
+        if r.is_err() {
+            self.outstanding = None;
+        }
+        r
+    }
+
+    fn check_deadlines(&mut self, o: (&str, Wait, Instant, Instant)) -> Result<(), HwError> {
+        let (line, wait, start, last_progress) = o;
+        let now = Instant::now();
+        match wait {
+            Wait::Query if now.duration_since(start) > self.timing.reply_timeout => Err(self.err(
+                ErrorKind::Timeout,
+                format!(
+                    "no reply to {line:?} within {:.1} s",
+                    self.timing.reply_timeout.as_secs_f64()
+                ),
+            )),
+            Wait::Query => Ok(()),
+            Wait::Motion => {
+                self.service_poll()?;
+                if now.duration_since(last_progress) > self.timing.progress_timeout {
+                    return Err(self.err(
+                        ErrorKind::Timeout,
+                        format!(
+                            "no progress for {:.1} s while waiting for {line:?} (motor stalled or controller hung?)",
+                            self.timing.progress_timeout.as_secs_f64()
+                        ),
+                    ));
                 }
-                Wait::Motion | Wait::Homing => {
-                    self.service_poll()?;
-                    if now.duration_since(last_progress) > self.timing.progress_timeout {
-                        return Err(self.err(
-                            ErrorKind::Timeout,
-                            format!(
-                                "no progress for {:.1} s while waiting for {line:?} (motor stalled or controller hung?)",
-                                self.timing.progress_timeout.as_secs_f64()
-                            ),
-                        ));
-                    }
+                Ok(())
+            }
+            Wait::Homing { deadline } if now.duration_since(start) > deadline => Err(self.err(
+                ErrorKind::Timeout,
+                format!(
+                    "no reply to {line:?} within {:.1} s (the longest homing cycle its $24, $25, $26, $27 and $130.. allow, plus a margin): the controller is dead, or a carriage never reached its switch",
+                    deadline.as_secs_f64()
+                ),
+            )),
+            Wait::Homing { .. } => Ok(()),
+        }
+    }
+
+    fn step_inner(&mut self, read_wait: Duration) -> Result<Option<Vec<Reply>>, HwError> {
+        self.check_interrupt()?;
+        let Some(o) = self.outstanding.as_ref() else {
+            return Ok(Some(Vec::new()));
+        };
+        let (line, wait) = (o.line.clone(), o.wait);
+        self.check_deadlines((&line, wait, o.start, o.last_progress))?;
+        if self.queue.is_empty() {
+            self.pump(read_wait)?;
+        }
+        while let Some(r) = self.queue.pop_front() {
+            match r {
+                Reply::Ok => {
+                    let o = self.outstanding.take();
+                    self.last_ack = Some(line);
+                    return Ok(Some(o.map(|o| o.out).unwrap_or_default()));
                 }
-            }
-            if self.queue.is_empty() {
-                self.pump(Duration::from_millis(5))?;
-            }
-            while let Some(r) = self.queue.pop_front() {
-                match r {
-                    Reply::Ok => {
-                        self.last_ack = Some(line.to_string());
-                        return Ok(out);
-                    }
-                    Reply::Error(n) => {
-                        return Err(self.err(
-                            ErrorKind::Protocol,
-                            format!("{} in reply to {line:?}", describe_error(n)),
-                        ))
-                    }
-                    other => {
-                        if let Some(r) = self.absorb_push(other, wait)? {
-                            if let Reply::Status(s) = &r {
-                                let seen = (s.state, s.machine_position_mm(self.wco_mm.as_deref()));
-                                if last_seen.as_ref() != Some(&seen) {
-                                    last_progress = Instant::now();
-                                    last_seen = Some(seen);
-                                }
-                            } else {
-                                out.push(r);
-                            }
+                Reply::Error(n) => {
+                    return Err(self.err(
+                        ErrorKind::Protocol,
+                        format!("{} in reply to {line:?}", describe_error(n)),
+                    ))
+                }
+                other => {
+                    let Some(r) = self.absorb_push(other, wait)? else {
+                        continue;
+                    };
+                    let Some(o) = self.outstanding.as_mut() else {
+                        continue;
+                    };
+                    if let Reply::Status(s) = &r {
+                        let seen = (s.state, s.machine_position_mm(self.wco_mm.as_deref()));
+                        if o.last_seen.as_ref() != Some(&seen) {
+                            o.last_progress = Instant::now();
+                            o.last_seen = Some(seen);
                         }
+                    } else {
+                        o.out.push(r);
                     }
                 }
             }
         }
+        Ok(None)
+    }
+
+    /// Watch a controller with no line outstanding while another one is
+    /// waited on: poll its status (rate-limited) and read what it sends;
+    /// an alarm, a banner, a stale status or a vanished port is an error.
+    /// With `motion`, an `Alarm` state is an error too.
+    pub fn watch(&mut self, motion: bool, read_wait: Duration) -> Result<(), HwError> {
+        self.check_interrupt()?;
+        self.service_poll()?;
+        self.pump(read_wait)?;
+        let wait = if motion { Wait::Motion } else { Wait::Query };
+        while let Some(r) = self.queue.pop_front() {
+            match r {
+                Reply::Ok | Reply::Error(_) => {
+                    return Err(self.err(
+                        ErrorKind::Protocol,
+                        "an unexpected reply arrived while no line was outstanding",
+                    ))
+                }
+                other => {
+                    self.absorb_push(other, wait)?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// A status report requested after this call started (respecting the
@@ -360,6 +457,8 @@ impl Link {
             self.pump(Duration::from_millis(5))?;
             while let Some(r) = self.queue.pop_front() {
                 match r {
+                    // A line sent before a safe stop may still be answered.
+                    Reply::Ok | Reply::Error(_) if self.stopping => {}
                     Reply::Ok | Reply::Error(_) => {
                         return Err(self.err(
                             ErrorKind::Protocol,
@@ -423,13 +522,29 @@ impl Link {
     /// Feed hold, wait (bounded) for the hold to complete, then soft reset
     /// and wait for the banner. Reports whether the position was kept.
     pub fn safe_stop(&mut self) -> Result<StopOutcome, HwError> {
-        self.write(b"!")?;
+        // A board in its homing cycle answers nothing and ignores a feed
+        // hold: reset at once (the position is lost either way).
+        let homing = matches!(
+            self.outstanding.as_ref().map(|o| o.wait),
+            Some(Wait::Homing { .. })
+        );
+        self.outstanding = None;
+        self.stopping = true;
+        let r = self.safe_stop_inner(homing);
+        self.stopping = false;
+        r
+    }
+
+    fn safe_stop_inner(&mut self, homing: bool) -> Result<StopOutcome, HwError> {
+        if !homing {
+            self.write(b"!")?;
+        }
         let start = Instant::now();
         let mut held = false;
         self.last_alarm = None;
         let saved_interrupt = self.timing.interrupt.take();
         let result = (|| {
-            while start.elapsed() < self.timing.hold_timeout {
+            while !homing && start.elapsed() < self.timing.hold_timeout {
                 let s = match self.fresh_status() {
                     Ok(s) => s,
                     Err(e) if matches!(e.kind(), ErrorKind::Alarm | ErrorKind::Reset) => continue,

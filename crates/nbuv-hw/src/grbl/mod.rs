@@ -9,6 +9,7 @@
 
 pub mod codes;
 pub mod fake;
+pub mod homing;
 mod link;
 mod plotter;
 pub mod protocol;

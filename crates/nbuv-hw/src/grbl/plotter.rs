@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::codes::setting_name;
+use super::homing::homing_deadline;
 use super::link::{Link, Timing, Wait};
 use super::protocol::{GrblState, Reply};
 use super::transport::{SerialTransport, Transport};
@@ -241,6 +242,10 @@ pub struct GrblOptions {
     /// Set by a Ctrl-C handler: every wait aborts with
     /// [`ErrorKind::Interrupted`] and the plotter does a safe stop.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// Machine seconds per wall-clock second of the boards: 1 for real
+    /// boards, the emulator's time scale for emulated ones. Divides the
+    /// homing deadline computed from each board's settings.
+    pub machine_time_scale: f64,
 }
 
 impl Default for GrblOptions {
@@ -256,6 +261,7 @@ impl Default for GrblOptions {
             position_tolerance_mm: 0.01,
             light: None,
             interrupt: None,
+            machine_time_scale: 1.0,
         }
     }
 }
@@ -351,7 +357,17 @@ impl Controller {
             _ => false,
         };
         let mut notes = Vec::new();
-        for l in self.links.iter_mut().filter(|l| l.alive) {
+        // After an earlier fault every board was stopped already: a second
+        // error (e.g. a status query of a dead board) stops nothing again.
+        let already_stopped = self.fault.is_some();
+        if already_stopped {
+            kept &= self.fault.as_ref().is_some_and(|f| f.position_kept);
+        }
+        for l in self
+            .links
+            .iter_mut()
+            .filter(|l| l.alive && !already_stopped)
+        {
             match l.safe_stop() {
                 Ok(o) => kept &= o.position_kept,
                 Err(se) => {
@@ -503,11 +519,16 @@ impl Controller {
                 return Err(self.link_err(e));
             }
         }
-        // `G4 P0` is answered only when the planner is empty: all motion done.
+        // `G4 P0` is answered only when the planner is empty: all motion
+        // done. Every board is watched while any is waited on, so a fault
+        // on one is seen within its status period, not after the other's move.
         for (c, _) in &lines {
-            if let Err(e) = self.links[*c].command("G4 P0", Wait::Motion) {
+            if let Err(e) = self.links[*c].start("G4 P0", Wait::Motion) {
                 return Err(self.link_err(e));
             }
+        }
+        if let Err(e) = self.wait_all() {
+            return Err(self.link_err(e));
         }
         // And the controller must then report Idle.
         let deadline = std::time::Instant::now() + self.options.progress_timeout;
@@ -537,6 +558,21 @@ impl Controller {
         }
     }
 
+    /// Step every link with a line outstanding and watch the others until
+    /// no line is outstanding.
+    fn wait_all(&mut self) -> Result<(), HwError> {
+        while self.links.iter().any(|l| l.has_outstanding()) {
+            for l in &mut self.links {
+                if l.has_outstanding() {
+                    l.step(Duration::from_millis(2))?;
+                } else {
+                    l.watch(true, Duration::ZERO)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn home(&mut self) -> Result<(), HwError> {
         if self.links.iter().any(|l| !l.alive) {
             return Err(HwError::disconnected(
@@ -550,9 +586,26 @@ impl Controller {
             let _ = l.drain();
             l.last_alarm = None;
         }
+        // One board after the other, in port order (controller 0 first),
+        // so two carriages never seek their switches at the same time;
+        // the boards not homing are watched meanwhile.
         for i in 0..self.links.len() {
-            if let Err(e) = self.links[i].command("$H", Wait::Homing) {
+            let deadline =
+                homing_deadline(&self.links[i].settings, self.options.machine_time_scale);
+            if let Err(e) = self.links[i].start("$H", Wait::Homing { deadline }) {
                 return Err(self.link_err(e));
+            }
+            loop {
+                match self.links[i].step(Duration::from_millis(5)) {
+                    Ok(Some(_)) => break,
+                    Ok(None) => {}
+                    Err(e) => return Err(self.link_err(e)),
+                }
+                for j in (0..self.links.len()).filter(|&j| j != i) {
+                    if let Err(e) = self.links[j].watch(false, Duration::ZERO) {
+                        return Err(self.link_err(e));
+                    }
+                }
             }
         }
         let (_, states) = self.read_position()?;

@@ -26,6 +26,7 @@ fn fast_options() -> GrblOptions {
             s_max: None,
         }),
         interrupt: None,
+        machine_time_scale: 1.0,
     }
 }
 
