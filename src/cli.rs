@@ -5,6 +5,7 @@
 
 mod calibrate;
 mod emulate;
+pub mod exit;
 mod export;
 mod fuse;
 mod render;

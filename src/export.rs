@@ -13,7 +13,7 @@ use crate::config::RigConfig;
 use crate::estimate::atlas::Atlas;
 use crate::plan::model::r_min_from_nadir;
 use crate::plan::View;
-use crate::scan::{entry_relative_power, inputs, read_journal, Inputs, JournalEntry, ScanError};
+use crate::scan::{entry_relative_power, inputs, journal_limits, Inputs, JournalEntry, ScanError};
 
 /// Texel density of the exported truth texture, texels/m^2 (lowered if
 /// the atlas would exceed 4096 x 4096).
@@ -30,7 +30,18 @@ pub fn export_run(config: &RigConfig, run: &Path, out: &Path) -> Result<Vec<Path
         ScanError::Config(format!("{}: no [scan] section", config.path.display()))
     })?;
     let inp = inputs(config, plan)?;
-    let entries = read_journal(&run.join("journal.jsonl"));
+    let journal_path = run.join("journal.jsonl");
+    let replay = crate::journal::read(&journal_path, &journal_limits(config))?;
+    for w in replay.warnings(&journal_path, None) {
+        eprintln!("warning: {w}");
+    }
+    // the first record of each view (as a resumed scan uses it)
+    let entries: Vec<JournalEntry> = replay
+        .entries
+        .iter()
+        .filter(|e| std::ptr::eq(replay.find(&e.strategy, e.view).expect("itself"), *e))
+        .cloned()
+        .collect();
     if entries.is_empty() {
         return Err(ScanError::Config(format!(
             "{}: no journalled view: not a recorded scan",

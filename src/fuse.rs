@@ -316,6 +316,21 @@ pub struct StrategySummary {
 }
 
 impl StrategySummary {
+    /// The first figure of merit that is not finite, with its value: a
+    /// figure computed from nonsense, never to be reported.
+    pub fn non_finite(&self) -> Option<(&'static str, f64)> {
+        [
+            ("total_uncertainty", Some(self.total_uncertainty)),
+            ("entropy", Some(self.entropy)),
+            ("albedo_rmse", self.albedo_rmse),
+            ("albedo_bias", self.albedo_bias),
+            ("z_mean", self.z_mean),
+            ("z_std", self.z_std),
+        ]
+        .into_iter()
+        .find_map(|(name, v)| v.filter(|v| !v.is_finite()).map(|v| (name, v)))
+    }
+
     /// The figures of `fusion` over the `scanned` faces, against `truth`
     /// (per-face albedo) if known.
     pub fn new(

@@ -19,6 +19,7 @@ pub mod config;
 pub mod export;
 pub mod frames;
 pub mod fuse;
+pub mod journal;
 pub mod report;
 pub mod rig;
 pub mod scan;

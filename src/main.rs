@@ -8,11 +8,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            // a scan says why it stopped in its exit code (see ScanError)
-            match e.downcast_ref::<nbuv::scan::ScanError>() {
-                Some(s) => ExitCode::from(s.exit_code()),
-                None => ExitCode::FAILURE,
-            }
+            ExitCode::from(nbuv::cli::exit::exit_code(&e))
         }
     }
 }

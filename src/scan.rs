@@ -13,12 +13,10 @@
 //! This module joins the hardware and the estimation/planning sides; they
 //! do not know each other.
 
-use std::fs::OpenOptions;
-use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::calibrate::files::{read_medium_file, read_sensor_file};
 use crate::config::{RigConfig, ScanConfig, ScanSurface};
@@ -27,6 +25,8 @@ pub use crate::fuse::StrategySummary;
 use crate::fuse::{scanned_faces, FuseError, FuseSetup, Fusion, ViewFrame, SATURATION_FRACTION};
 use crate::geometry::{Albedo, Bvh, SpotLight, Surface};
 use crate::hw::{HwError, Plotter};
+pub use crate::journal::JournalEntry;
+use crate::journal::{EntryLimits, Journal, JournalError};
 use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
 use crate::plan::candidates::{rings, LightTemplate, TravelEnvelope};
@@ -51,18 +51,28 @@ pub enum ScanError {
     /// Estimation or planning rejected its input.
     #[error("{0}")]
     Compute(String),
+    /// The journal could not be read or written, or holds an impossible
+    /// view.
+    #[error("journal: {0}")]
+    Journal(#[from] JournalError),
+    /// The run finished but has nothing to report: no face was seen, or a
+    /// figure of merit is not finite.
+    #[error("no result: {0}")]
+    NoResult(String),
 }
 
 impl ScanError {
     /// Process exit code: 2 configuration, 3 hardware fault, 4 run
-    /// directory, 5 computation, 130 interrupted (Ctrl-C).
+    /// directory (and its journal), 5 computation, 6 no result, 130
+    /// interrupted (Ctrl-C).
     pub fn exit_code(&self) -> u8 {
         match self {
             ScanError::Hardware(e) if e.kind() == crate::hw::ErrorKind::Interrupted => 130,
             ScanError::Hardware(_) => 3,
             ScanError::Config(_) => 2,
-            ScanError::Io(_) => 4,
+            ScanError::Io(_) | ScanError::Journal(_) => 4,
             ScanError::Compute(_) => 5,
+            ScanError::NoResult(_) => 6,
         }
     }
 }
@@ -130,28 +140,6 @@ pub struct ScanSettings {
 const SATURATED_FRACTION_MAX: f64 = 0.002;
 /// Retakes at most.
 const RETAKES_MAX: usize = 4;
-
-/// One journal line: a captured view, written before it is fused.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct JournalEntry {
-    pub strategy: String,
-    pub view: usize,
-    pub camera_mm_commanded: [f64; 2],
-    pub light_mm_commanded: [f64; 2],
-    pub camera_mm_reported: [f64; 2],
-    pub light_mm_reported: [f64; 2],
-    pub led_duty: f64,
-    pub exposure_s: f64,
-    pub gain: f64,
-    pub frames_averaged: usize,
-    pub lit_file: String,
-    pub dark_file: String,
-    /// Candidate light positions (mm) and their predicted gains (NBUV).
-    pub candidates_mm: Vec<[f64; 2]>,
-    pub gains: Vec<f64>,
-    pub predicted_gain: Option<f64>,
-    pub time: String,
-}
 
 /// The whole run.
 #[derive(Debug, Clone, Serialize)]
@@ -235,16 +223,17 @@ pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, Sc
     })
 }
 
-/// The journal's entries (none if there is no journal). A line torn by a
-/// power cut is the only one that can be partial, the last: reading stops
-/// at the first line that does not parse.
-pub(crate) fn read_journal(journal_path: &Path) -> Vec<JournalEntry> {
-    match std::fs::File::open(journal_path) {
-        Ok(f) => std::io::BufReader::new(f)
-            .lines()
-            .map_while(|l| l.ok().and_then(|l| serde_json::from_str(&l).ok()))
-            .collect(),
-        Err(_) => Vec::new(),
+/// Margin around the travel envelope within which a journalled position
+/// is believed (a reported position may overshoot a bound by a step).
+const JOURNAL_MARGIN_MM: f64 = 5.0;
+
+/// What the journal's entries are checked against: the rig's envelope
+/// with [`JOURNAL_MARGIN_MM`].
+pub(crate) fn journal_limits(config: &RigConfig) -> EntryLimits {
+    let env = config.plotter.envelope;
+    EntryLimits {
+        min_mm: env.min_mm.map(|v| v - JOURNAL_MARGIN_MM),
+        max_mm: env.max_mm.map(|v| v + JOURNAL_MARGIN_MM),
     }
 }
 
@@ -297,8 +286,27 @@ fn scan_with(
             out.display()
         )));
     }
-    std::fs::create_dir_all(out.join("frames")).map_err(|e| io_err(out, e))?;
-    let recorded = read_journal(&journal_path);
+    let limits = journal_limits(config);
+    let (mut journal, recorded) = if settings.fuse_only {
+        if !journal_path.is_file() {
+            return Err(ScanError::Io(format!(
+                "{}: no scan recorded here (no journal.jsonl)",
+                out.display()
+            )));
+        }
+        let replay = crate::journal::read(&journal_path, &limits)?;
+        for w in replay.warnings(&journal_path, None) {
+            eprintln!("warning: {w}");
+        }
+        (None, replay)
+    } else {
+        std::fs::create_dir_all(out.join("frames")).map_err(|e| io_err(out, e))?;
+        let (journal, replay, aside) = Journal::open(&journal_path, &limits)?;
+        for w in replay.warnings(&journal_path, aside.as_deref()) {
+            eprintln!("warning: {w}");
+        }
+        (Some(journal), replay)
+    };
 
     let bvh = Bvh::new(&inp.surface.mesh);
     let k = config.camera.intrinsics;
@@ -329,11 +337,6 @@ fn scan_with(
         seed,
         captured_now: 0,
     };
-    let mut journal = OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&journal_path)
-        .map_err(|e| io_err(&journal_path, e))?;
     let geometry = &config.geometry;
     let mut results: Vec<(&str, Fusion, Vec<JournalEntry>)> = Vec::new();
     for (si, &strategy) in settings.strategies.iter().enumerate() {
@@ -341,24 +344,17 @@ fn scan_with(
         let mut fusion = Fusion::new(&setup);
         let mut entries = Vec::new();
         for (t, &cam_mm) in cams.iter().enumerate() {
-            let done = recorded
-                .iter()
-                .find(|e| e.strategy == name && e.view == t)
-                .cloned();
-            let entry = match done {
-                Some(e) => e,
-                None => {
-                    if settings.fuse_only {
-                        return Err(ScanError::Config(format!(
-                            "{}: view {t} of {name} is not in the journal; `nbuv fuse` needs a complete scan (continue it with `nbuv scan --resume`)",
-                            journal_path.display()
-                        )));
-                    }
+            let entry = match (recorded.find(name, t), journal.as_mut()) {
+                (Some(e), _) => e.clone(),
+                (None, None) => {
+                    return Err(ScanError::Config(format!(
+                        "{}: view {t} of {name} is not in the journal; `nbuv fuse` needs a complete scan (continue it with `nbuv scan --resume`)",
+                        journal_path.display()
+                    )));
+                }
+                (None, Some(journal)) => {
                     let e = capture.view(&setup.model, &fusion, strategy, si, t, cam_mm)?;
-                    let line =
-                        serde_json::to_string(&e).map_err(|x| ScanError::Io(x.to_string()))?;
-                    writeln!(journal, "{line}").map_err(|x| io_err(&journal_path, x))?;
-                    journal.sync_all().map_err(|x| io_err(&journal_path, x))?;
+                    journal.append(&e)?;
                     e
                 }
             };
@@ -386,6 +382,8 @@ fn fuse_entry(
         .map_err(|e| ScanError::Io(e.to_string()))?;
     let (_, _, dark) = crate::io::npy::read_npy::<f32>(out.join(&entry.dark_file))
         .map_err(|e| ScanError::Io(e.to_string()))?;
+    check_frame_values(&entry.lit_file, &lit, inp)?;
+    check_frame_values(&entry.dark_file, &dark, inp)?;
     if dark.len() != lit.len() {
         return Err(ScanError::Io(format!(
             "{}: {} values, the lit frame {} has {}",
@@ -424,6 +422,22 @@ fn fuse_entry(
         out,
     )?;
     Ok(())
+}
+
+/// A recorded frame (DN) must hold finite values no camera could exceed
+/// by far: |v| at most 10 full wells plus 10 000 DN.
+fn check_frame_values(file: &str, frame: &[f32], inp: &Inputs) -> Result<(), ScanError> {
+    let max_dn = 10.0 * inp.sensor.full_well_e / inp.e_per_dn + 1e4;
+    match frame
+        .iter()
+        .position(|v| !v.is_finite() || (*v as f64).abs() > max_dn)
+    {
+        None => Ok(()),
+        Some(k) => Err(ScanError::Io(format!(
+            "{file}: value {} at index {k} is not a possible reading (finite, |v| <= {max_dn:.0} DN)",
+            frame[k]
+        ))),
+    }
 }
 
 /// The light of a journalled view: at the reported position, C0 scaled
@@ -536,7 +550,18 @@ impl Capture<'_, '_> {
         let lit_file = format!("frames/{stem}_lit.npy");
         let dark_file = format!("frames/{stem}_dark.npy");
         for (f, frame) in [(&lit_file, &lit), (&dark_file, &dark)] {
-            crate::io::npy::write_npy(settings.out.join(f), frame.width, frame.height, &frame.data)
+            let path = settings.out.join(f);
+            // a frame without a journal line (its line was torn): kept aside
+            if let Some(aside) =
+                crate::journal::set_aside_orphan(&path).map_err(|e| io_err(&path, e))?
+            {
+                eprintln!(
+                    "warning: {} had no journal line; kept as {}",
+                    path.display(),
+                    aside.display()
+                );
+            }
+            crate::io::npy::write_npy(&path, frame.width, frame.height, &frame.data)
                 .map_err(|e| ScanError::Io(e.to_string()))?;
         }
         self.captured_now += 1;
@@ -653,6 +678,12 @@ fn finish(
         scanned_faces: scanned.iter().filter(|&&s| s).count(),
         strategies: Default::default(),
     };
+    if summary.scanned_faces == 0 {
+        return Err(ScanError::NoResult(format!(
+            "no face of the mesh was seen in any view: check the mesh's placement, the camera path and [scan] altitude_m in {}",
+            config.path.display()
+        )));
+    }
     for (name, fusion, entries) in &results {
         fusion.write_outputs(out, name, &inp.surface.mesh)?;
         let views = entries
@@ -670,6 +701,7 @@ fn finish(
             StrategySummary::new(&fusion.faces, &scanned, truth.as_deref(), views),
         );
     }
+    check_figures(&summary)?;
     let text = serde_json::to_string_pretty(&summary).map_err(|e| ScanError::Io(e.to_string()))?;
     std::fs::write(out.join("summary.json"), text).map_err(|e| io_err(out, e))?;
     write_plan(out, &results)?;
@@ -707,6 +739,19 @@ fn finish(
     };
     write_run_report(out, &header, &strategies, &plots).map_err(|e| io_err(out, e))?;
     Ok(summary)
+}
+
+/// Every figure of merit of the run must be finite (a NaN is a result of
+/// nonsense, never reported as a figure).
+fn check_figures(summary: &ScanSummary) -> Result<(), ScanError> {
+    for (name, s) in &summary.strategies {
+        if let Some((field, v)) = s.non_finite() {
+            return Err(ScanError::NoResult(format!(
+                "{name}: {field} is {v}: the frames or the calibration hold values the estimator cannot use"
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// A journalled view as the plots and the report show it.

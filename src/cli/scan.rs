@@ -59,6 +59,18 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
         None => (a.out.clone().unwrap_or_else(default_out), false),
     };
     let record_path = out.join("run.json");
+    if resume && !out.join("journal.jsonl").is_file() && !record_path.is_file() {
+        return Err(crate::scan::ScanError::Io(format!(
+            "{}: no scan recorded here (neither journal.jsonl nor run.json){}",
+            out.display(),
+            if out.is_dir() {
+                ""
+            } else {
+                "; the directory does not exist"
+            }
+        ))
+        .into());
+    }
     if resume {
         if let Some(r) = read_run_record(&out)? {
             a.width = a.width.or(r.width);

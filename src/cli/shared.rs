@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use crate::config::RigConfig;
@@ -41,12 +41,16 @@ pub(crate) struct RunRecord {
 /// The `run.json` of run directory `dir`, if there is one.
 pub(crate) fn read_run_record(dir: &Path) -> Result<Option<RunRecord>> {
     let record_path = dir.join("run.json");
+    let bad = |e: &dyn std::fmt::Display| {
+        crate::scan::ScanError::Io(format!("{}: {e}", record_path.display()))
+    };
     match std::fs::read_to_string(&record_path) {
-        Ok(text) => serde_json::from_str(&text)
-            .map(Some)
-            .with_context(|| format!("{}: not a run record", record_path.display())),
+        Ok(text) => match serde_json::from_str(&text) {
+            Ok(r) => Ok(Some(r)),
+            Err(e) => Err(bad(&format!("not a run record ({e}); it names the rig file, width, views and strategy the scan was started with")).into()),
+        },
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("reading {}", record_path.display())),
+        Err(e) => Err(bad(&e).into()),
     }
 }
 

@@ -63,6 +63,9 @@ pub enum FuseFramesError {
     Input(String),
     #[error(transparent)]
     Fuse(#[from] FuseError),
+    /// Nothing to report: no face seen, or a figure of merit not finite.
+    #[error("no result: {0}")]
+    NoResult(String),
     #[error("{}: {source}", .path.display())]
     Io {
         path: PathBuf,
@@ -179,8 +182,15 @@ pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesErr
         source,
     })?;
     let (fusion, views, run_views) = fuse_all(&set, &setup, &medium, &name, &o.out)?;
-    fusion.write_outputs(&o.out, &name, &surface.mesh)?;
     let scanned = scanned_faces(&[&fusion.faces]);
+    if !scanned.contains(&true) {
+        return Err(FuseFramesError::NoResult(format!(
+            "{}: no face of the mesh {} was seen in any frame: check the camera poses and the mesh's units and placement",
+            set.path.display(),
+            mesh_path.display()
+        )));
+    }
+    fusion.write_outputs(&o.out, &name, &surface.mesh)?;
     let mut summary = FramesSummary {
         manifest: set.path.display().to_string(),
         mesh: mesh_path.display().to_string(),
@@ -190,10 +200,13 @@ pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesErr
         scanned_faces: scanned.iter().filter(|&&s| s).count(),
         strategies: BTreeMap::new(),
     };
-    summary.strategies.insert(
-        name.clone(),
-        StrategySummary::new(&fusion.faces, &scanned, truth.as_deref(), views),
-    );
+    let s = StrategySummary::new(&fusion.faces, &scanned, truth.as_deref(), views);
+    if let Some((field, v)) = s.non_finite() {
+        return Err(FuseFramesError::NoResult(format!(
+            "{field} is {v}: the frames, the mesh or the calibration hold values the estimator cannot use"
+        )));
+    }
+    summary.strategies.insert(name.clone(), s);
     write_summary_and_report(
         &o.out, &summary, &name, &fusion, &scanned, &surface, &run_views,
     )?;

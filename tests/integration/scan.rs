@@ -302,3 +302,153 @@ fn a_real_rig_without_calibration_files_is_refused_before_anything_moves() {
     let e = scan(&c, &settings(dir.path()), None, |_, _, _, _| {}).expect_err("refused");
     assert!(e.to_string().contains("[scan]"), "{e}");
 }
+
+/// A scan stopped after `n` new views: its directory.
+fn stopped_after(n: usize) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = settings(dir.path());
+    s.stop_after_views = Some(n);
+    let e = scan(&config(), &s, None, |_, _, _, _| {}).expect_err("stops");
+    assert_eq!(e.exit_code(), 130, "{e}");
+    dir
+}
+
+fn resume(dir: &Path) -> Result<String, ScanError> {
+    let mut r = settings(dir);
+    r.resume = true;
+    scan(&config(), &r, None, |_, _, _, _| {})?;
+    Ok(std::fs::read_to_string(dir.join("summary.json")).unwrap())
+}
+
+#[test]
+fn a_torn_last_line_is_set_aside_and_the_view_taken_again() {
+    let dir = stopped_after(3);
+    let d = dir.path();
+    let journal = d.join("journal.jsonl");
+    let text = std::fs::read_to_string(&journal).unwrap();
+    assert_eq!(text.lines().count(), 3);
+    // a power cut while the 4th line was written: half a line, no newline,
+    // and its lit frame on disk already
+    let third = text.lines().nth(2).unwrap();
+    let torn = third.replace("\"view\":2", "\"view\":3");
+    let torn = &torn[..torn.len() / 2];
+    std::fs::write(&journal, format!("{text}{torn}")).unwrap();
+    let orphan = d.join("frames/nbuv_003_lit.npy");
+    std::fs::write(&orphan, b"not yet journalled").unwrap();
+    let summary = resume(d).expect("resumes");
+    assert_eq!(
+        summary,
+        reference().1,
+        "the same summary as an uninterrupted run"
+    );
+    // nothing lost: the torn text and the unjournalled frame are kept aside
+    let aside = std::fs::read_to_string(d.join("journal.jsonl.damaged-1")).unwrap();
+    assert!(aside.contains(torn), "{aside}");
+    let kept = std::fs::read(d.join("frames/nbuv_003_lit.npy.orphan-1")).unwrap();
+    assert_eq!(kept, b"not yet journalled");
+    // the journal is whole again: every line parses, one per view
+    let text = std::fs::read_to_string(&journal).unwrap();
+    assert_eq!(text.lines().count(), 8);
+    assert!(text.ends_with('\n'));
+    let replay = nbuv::journal::parse(&text);
+    assert!(replay.damaged.is_empty(), "{:?}", replay.damaged);
+}
+
+#[test]
+fn a_line_damaged_in_the_middle_is_retaken_and_the_rest_kept() {
+    let dir = stopped_after(4);
+    let d = dir.path();
+    let journal = d.join("journal.jsonl");
+    let text = std::fs::read_to_string(&journal).unwrap();
+    // one byte of the second line changed (a digit of a position)
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[1] = lines[1].replacen("\"exposure_s\":0.", "\"exposure_s\":9.", 1);
+    assert_ne!(
+        lines[1],
+        text.lines().nth(1).unwrap(),
+        "the line was changed"
+    );
+    std::fs::write(&journal, lines.join("\n") + "\n").unwrap();
+    let summary = resume(d).expect("resumes");
+    assert_eq!(summary, reference().1);
+    let aside = std::fs::read_to_string(d.join("journal.jsonl.damaged-1")).unwrap();
+    assert_eq!(aside.trim_end(), lines[1]);
+}
+
+#[test]
+fn an_impossible_but_checksummed_entry_is_refused_by_line_and_field() {
+    let dir = stopped_after(2);
+    let d = dir.path();
+    let journal = d.join("journal.jsonl");
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let replay = nbuv::journal::parse(&text);
+    let mut e = replay.entries[1].clone();
+    e.light_mm_reported = [1.0e6, 0.0];
+    let first = nbuv::journal::encode(&replay.entries[0]);
+    std::fs::write(&journal, first + &nbuv::journal::encode(&e)).unwrap();
+    let err = resume(d).expect_err("refused");
+    assert_eq!(err.exit_code(), 4, "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("line 2") && msg.contains("light_mm_reported") && msg.contains("envelope"),
+        "{msg}"
+    );
+    // nothing was rewritten
+    assert_eq!(
+        std::fs::read_to_string(&journal).unwrap().lines().count(),
+        2
+    );
+}
+
+#[test]
+fn a_recorded_frame_holding_nan_is_named_not_fused() {
+    let dir = stopped_after(1);
+    let d = dir.path();
+    let lit = d.join("frames/nbuv_000_lit.npy");
+    let (w, h, mut v) = nbuv::io::npy::read_npy::<f32>(&lit).unwrap();
+    v[w + 3] = f32::NAN;
+    nbuv::io::npy::write_npy(&lit, w, h, &v).unwrap();
+    let err = resume(d).expect_err("refused");
+    assert_eq!(err.exit_code(), 4, "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("nbuv_000_lit.npy") && msg.contains("NaN"),
+        "{msg}"
+    );
+    assert!(!d.join("summary.json").exists());
+}
+
+#[test]
+fn refusing_a_run_directory_without_a_scan_creates_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("no-such-run");
+    let mut s = settings(&missing);
+    s.fuse_only = true;
+    s.resume = true;
+    let err = scan(&config(), &s, None, |_, _, _, _| {}).expect_err("refused");
+    assert_eq!(err.exit_code(), 4, "{err}");
+    assert!(err.to_string().contains("no scan recorded"), "{err}");
+    assert!(!missing.exists(), "fuse must not create the directory");
+}
+
+#[test]
+fn a_mesh_no_view_sees_gives_no_result_not_a_figure() {
+    // a triangle 50 m away from the tank
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("far.obj");
+    std::fs::write(&obj, "v 50 50 0\nv 51 50 0\nv 50 51 0\nf 1 2 3\n").unwrap();
+    let mut c = config();
+    let plan = c.scan.as_mut().unwrap();
+    plan.surface = nbuv::config::ScanSurface::File {
+        path: obj,
+        albedo: 0.5,
+    };
+    let out = dir.path().join("run");
+    let mut s = settings(&out);
+    s.views = Some(2);
+    s.strategies = vec![Strategy::Fixed];
+    let err = scan(&c, &s, None, |_, _, _, _| {}).expect_err("no result");
+    assert_eq!(err.exit_code(), 6, "{err}");
+    assert!(err.to_string().contains("no face"), "{err}");
+    assert!(!out.join("summary.json").exists());
+}

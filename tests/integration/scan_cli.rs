@@ -151,3 +151,53 @@ fn without_out_each_scan_gets_a_fresh_run_directory() {
         assert!(d.join(want).join("summary.json").exists(), "{want}");
     }
 }
+
+#[test]
+fn a_run_directory_without_a_scan_exits_4_and_is_not_created() {
+    let dir = tempdir();
+    let d = dir.path();
+    for args in [
+        vec!["scan", "--rig", RIG, "--resume", "missing"],
+        vec!["fuse", "--rig", RIG, "missing"],
+    ] {
+        let o = nbuv(d, &args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{args:?}: {err}");
+        assert!(
+            err.contains("missing") && err.contains("no scan recorded"),
+            "{err}"
+        );
+        assert!(
+            !d.join("missing").exists(),
+            "{args:?} created the directory"
+        );
+    }
+    // a broken run.json names itself and exits 4 too
+    std::fs::create_dir(d.join("broken")).unwrap();
+    std::fs::write(d.join("broken/run.json"), "{ not json").unwrap();
+    let o = nbuv(d, &["scan", "--rig", RIG, "--resume", "broken"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains("run.json") && err.contains("not a run record"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_broken_rig_file_exits_2_before_any_run_folder() {
+    let dir = tempdir();
+    let d = dir.path();
+    let text = std::fs::read_to_string(RIG).unwrap();
+    let broken = text.replacen("exposure_s = 0.05", "exposure_s = \"soon\"", 1);
+    assert_ne!(broken, text);
+    std::fs::write(d.join("rig.toml"), broken).unwrap();
+    let o = nbuv(d, &["scan", "--rig", "rig.toml", "--out", "run"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("rig.toml") && err.contains("exposure_s"),
+        "{err}"
+    );
+    assert!(!d.join("run").exists());
+}

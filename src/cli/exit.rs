@@ -1,0 +1,51 @@
+//! The process exit code of a failed command, one map for every command:
+//! the first error in the chain that says what kind of failure it is.
+//!
+//! 1 other, 2 configuration or input file, 3 hardware fault, 4 run
+//! directory (and its journal), 5 computation, 6 no result (nothing seen,
+//! or a figure that is not finite), 130 interrupted (Ctrl-C).
+
+use crate::frames::FuseFramesError;
+use crate::hw::{ErrorKind, HwError};
+use crate::scan::ScanError;
+
+/// Exit code: configuration or input file.
+pub const CONFIG: u8 = 2;
+/// Exit code: the rig failed.
+pub const HARDWARE: u8 = 3;
+/// Exit code: run directory or journal.
+pub const RUN_DIRECTORY: u8 = 4;
+/// Exit code: no result to report.
+pub const NO_RESULT: u8 = 6;
+/// Exit code: Ctrl-C.
+pub const INTERRUPTED: u8 = 130;
+
+/// The exit code for `e` (1 when nothing in its chain is known).
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    e.chain().find_map(code_of).unwrap_or(1)
+}
+
+fn code_of(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
+    if let Some(s) = e.downcast_ref::<ScanError>() {
+        return Some(s.exit_code());
+    }
+    if let Some(h) = e.downcast_ref::<HwError>() {
+        return Some(if h.kind() == ErrorKind::Interrupted {
+            INTERRUPTED
+        } else {
+            HARDWARE
+        });
+    }
+    if let Some(f) = e.downcast_ref::<FuseFramesError>() {
+        return Some(match f {
+            FuseFramesError::NoResult(_) => NO_RESULT,
+            FuseFramesError::Io { .. } => RUN_DIRECTORY,
+            FuseFramesError::Fuse(_) => 5,
+            _ => CONFIG,
+        });
+    }
+    if e.downcast_ref::<crate::config::ConfigError>().is_some() {
+        return Some(CONFIG);
+    }
+    None
+}
