@@ -18,8 +18,16 @@ use super::PathTraceSettings;
 pub const CAMERA_SEGMENT_NEE_SAMPLES: usize = 4;
 
 /// Highest survival probability of Russian roulette (a path whose weight
-/// stays near 1 still ends, on average after 20 more events).
-const MAX_SURVIVAL: f64 = 0.95;
+/// stays near 1 still ends, on average after 5 more events). Measured on
+/// the Mitsuba sheet: 0.8 gives the least noise per CPU-second (0.95: 12%
+/// less noise variance for 50% more time).
+const MAX_SURVIVAL: f64 = 0.8;
+
+/// Light-side connections are made at the first this many scattering
+/// vertices of a path (later ones gather light by their next-event
+/// estimates only: measured on the Mitsuba sheet, connections at every
+/// vertex cost 30% more time for no less noise).
+pub const CONNECTED_EVENTS: usize = 2;
 
 /// The uniform numbers of a path's first choices, which a caller may
 /// stratify over a pixel's samples: the equiangular samples on the camera
@@ -62,7 +70,7 @@ pub struct Tracer<'a> {
     albedo: &'a Albedo,
     roulette_start: usize,
     max_order: usize,
-    glow: f64,
+    glow_samples: usize,
     connections: bool,
 }
 
@@ -71,7 +79,15 @@ pub struct Tracer<'a> {
 /// estimates against the light-side connections).
 #[derive(Debug, Clone, Copy)]
 struct Leaving {
+    /// Summed density (per sr) of the strategies that gather light along
+    /// the segment's direction (the law's and the glow's).
     dir_pdf: f64,
+    /// The law's share of it: the balance-heuristic weight of the light
+    /// this segment gathers.
+    share: f64,
+    /// Whether light-side connections were made at the vertex (the
+    /// segment's estimates are then weighted against them).
+    connected: bool,
 }
 
 impl<'a> Tracer<'a> {
@@ -88,7 +104,7 @@ impl<'a> Tracer<'a> {
             albedo,
             roulette_start: settings.roulette_start,
             max_order: settings.max_order,
-            glow: settings.glow_fraction,
+            glow_samples: settings.glow_samples,
             connections: settings.light_connections,
         }
     }
@@ -112,7 +128,6 @@ impl<'a> Tracer<'a> {
     ) -> RadianceSample {
         let medium = self.link.medium;
         let beta = medium.beta_per_m;
-        let bvh = self.link.bvh;
         let mut out = RadianceSample::default();
         let (mut o, mut d) = (origin, dir);
         let mut weight = 1.0;
@@ -121,35 +136,43 @@ impl<'a> Tracer<'a> {
         let mut events = 0usize;
         loop {
             out.segments += 1;
-            let hit = bvh.cast(&Ray::new(o, d), f64::INFINITY);
+            let hit = self.link.bvh.cast(&Ray::new(o, d), f64::INFINITY);
             let t_hit = hit.map_or(f64::INFINITY, |h| h.t);
-            // light whose last scattering is on this segment: in the water,
-            // or at the surface that ends it (through the whole segment)
-            let mis = from.filter(|_| self.connections).map(|f| f.dir_pdf);
-            let mut light = if events == 0 {
-                self.link.medium(
-                    o,
-                    d,
-                    t_hit,
-                    CAMERA_SEGMENT_NEE_SAMPLES,
-                    first.equiangular,
-                    None,
-                )
-            } else {
-                self.link.medium(o, d, t_hit, 1, rng.gen(), mis)
-            };
             let surface = hit.filter(|h| h.front).map(|h| {
                 let p = o + d * h.t;
                 let n = self.normals[h.face as usize];
                 (p, n, self.albedo.at(p, h.face))
             });
-            if let Some((p, n, rho)) = surface {
-                let mis = mis.map(|pdf| (pdf, t_hit, -n.dot(d)));
-                light += rho * self.link.surface(p, n, mis) * (-beta * t_hit).exp();
-            }
-            out.full += weight * light;
-            if events == 0 {
-                out.single = out.full;
+            // light whose last scattering is on this segment: in the water,
+            // or at the surface that ends it (through the whole segment)
+            match from {
+                None => {
+                    let light = self.link.medium(
+                        o,
+                        d,
+                        t_hit,
+                        CAMERA_SEGMENT_NEE_SAMPLES,
+                        first.equiangular,
+                        None,
+                    ) + surface.map_or(0.0, |(p, n, rho)| {
+                        rho * self.link.surface(p, n, None) * (-beta * t_hit).exp()
+                    });
+                    out.full += light;
+                    out.single = out.full;
+                }
+                Some(f) => {
+                    let c = weight
+                        * f.share
+                        * self.segment_light(
+                            o,
+                            d,
+                            t_hit,
+                            surface,
+                            Some(f.dir_pdf).filter(|_| f.connected),
+                            rng.gen(),
+                        );
+                    out.full += c;
+                }
             }
             if events + 1 >= self.max_order {
                 break;
@@ -180,37 +203,102 @@ impl<'a> Tracer<'a> {
                 weight /= q;
             }
             let law = self.law_at(x, kind);
-            if self.connections {
-                out.full += weight * self.link.connect(x, &law, self.normals, self.albedo, rng);
+            let connected = self.connections && events <= CONNECTED_EVENTS;
+            if connected {
+                let c = weight * self.link.connect(x, &law, self.normals, self.albedo, rng);
+                out.full += c;
             }
+            // light gathered along glow directions (no path continues)
+            for k in 0..law.glow as usize {
+                let u = if events == 1 && k == 0 {
+                    [first.direction[0], rng.gen()]
+                } else {
+                    rng.gen()
+                };
+                let s = law.sample_glow_at(u);
+                let gw = s.gather_weight();
+                if gw <= 0.0 {
+                    continue;
+                }
+                out.segments += 1;
+                let hit = self.link.bvh.cast(&Ray::new(x, s.dir), f64::INFINITY);
+                let t_hit = hit.map_or(f64::INFINITY, |h| h.t);
+                let surface = hit.filter(|h| h.front).map(|h| {
+                    let p = x + s.dir * h.t;
+                    let n = self.normals[h.face as usize];
+                    (p, n, self.albedo.at(p, h.face))
+                });
+                let c = weight
+                    * gw
+                    * self.segment_light(
+                        x,
+                        s.dir,
+                        t_hit,
+                        surface,
+                        Some(s.pdf_all).filter(|_| connected),
+                        rng.gen(),
+                    );
+                out.full += c;
+            }
+            // the direction the path continues in, from the law
             let s = if events == 1 {
-                law.sample_at(first.direction)
+                law.sample_at([first.direction[1], first.direction[2]])
             } else {
                 law.sample(rng)
             };
-            weight *= s.weight();
-            if weight <= 0.0 {
+            let w = s.weight();
+            if w <= 0.0 {
                 break;
             }
-            from = Some(Leaving { dir_pdf: s.pdf });
+            from = Some(Leaving {
+                dir_pdf: s.pdf_all,
+                share: s.pdf / s.pdf_all,
+                connected,
+            });
+            weight *= w;
             (o, d) = (x, s.dir);
         }
         out
     }
 
-    /// The scattering law at vertex `x`: the glow share is dropped on a
+    /// The light whose last scattering lies on the segment `o + t d`, `0 <
+    /// t < t_hit`, leaving a scattering vertex: one equiangular sample in
+    /// the water (`u`) and the surface that ends it, through the whole
+    /// segment. `mis`: when light-side connections were made at the
+    /// vertex, the summed density (per sr) of the segment's direction there,
+    /// to weight these estimates against them.
+    #[inline]
+    fn segment_light(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_hit: f64,
+        surface: Option<(Vec3, Vec3, f64)>,
+        mis: Option<f64>,
+        u: f64,
+    ) -> f64 {
+        let mut light = self.link.medium(o, d, t_hit, 1, u, mis);
+        if let Some((p, n, rho)) = surface {
+            let mis = mis.map(|pdf| (pdf, t_hit, -n.dot(d)));
+            light +=
+                rho * self.link.surface(p, n, mis) * (-self.link.medium.beta_per_m * t_hit).exp();
+        }
+        light
+    }
+
+    /// The scattering law at vertex `x`: the glow directions are dropped on a
     /// surface that faces away from the light.
     #[inline]
     fn law_at(&self, x: Vec3, kind: LawKind) -> ScatterLaw {
         let to_light = self.link.light.position - x;
         let glow = match kind {
-            LawKind::Surface { n, .. } if n.dot(to_light) <= 0.0 => 0.0,
-            _ => self.glow,
+            LawKind::Surface { n, .. } if n.dot(to_light) <= 0.0 => 0,
+            _ => self.glow_samples,
         };
         ScatterLaw {
             kind,
             w_l: to_light.normalized(),
-            glow,
+            glow: glow as f64,
         }
     }
 }

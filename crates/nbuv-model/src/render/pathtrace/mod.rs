@@ -52,19 +52,24 @@
 //!   light of a path whose last scattering lies on a segment is counted by
 //!   that segment's next-event estimates only.
 //!
-//! New directions are drawn from a mixture of the local scattering law
-//! (Henyey–Greenstein in the water, cosine on a Lambertian surface) and a
-//! *glow* distribution around the direction to the light whose density is
-//! `1 / sin(delta)` in the angle `delta` to it ([`sampling`]). Rays that
-//! pass the light at distance `b` gather in-scattered radiance `~ 1/b`;
-//! the glow density cancels that peak, which would otherwise give the
-//! second and later orders (log-)infinite variance. The path weight is the
-//! scattering law over the mixture density, so the estimator stays
-//! unbiased for any mixture fraction. At every scattering vertex a beam
-//! point and a lit surface point are also drawn from the light and joined
-//! to the vertex ([`connect`]); those light paths can be made by the
-//! vertex's own next-event estimates too, so both carry balance-heuristic
-//! weights. Russian roulette ends paths after
+//! The path continues along a direction drawn from the local scattering
+//! law (Henyey–Greenstein in the water, cosine on a Lambertian surface),
+//! so its weight is `omega` or `rho` per event and never grows. At every
+//! scattering vertex light is also gathered (the segment next-event
+//! estimates above, no continuation) along
+//! [`PathTraceSettings::glow_samples`] directions from a *glow*
+//! distribution around the direction to the light whose density is `1 /
+//! sin(delta)` in the angle `delta` to it ([`sampling`]). Rays that pass the
+//! light at distance `b` gather in-scattered radiance `~ 1/b`; the glow
+//! density cancels that peak, which would otherwise give the second and
+//! later orders (log-)infinite variance. Light found along a direction
+//! either way carries the balance-heuristic weight `f / (p_law +
+//! glow_samples p_glow)`, so the estimator is unbiased. At the first
+//! [`integrator::CONNECTED_EVENTS`] scattering vertices a beam point and a
+//! lit surface point are also drawn from the light and joined to the
+//! vertex ([`connect`]); those light paths can be made by the vertex's own
+//! next-event estimates too, so both carry balance-heuristic weights.
+//! Russian roulette ends paths after
 //! [`PathTraceSettings::roulette_start`] scattering events.
 //!
 //! Surfaces are one-sided Lambertian: a ray that meets a face from behind
@@ -170,9 +175,12 @@ pub struct PathTraceSettings {
     /// Highest order of scattering counted (`usize::MAX`: all; 1: the
     /// single-scatter image only).
     pub max_order: usize,
-    /// Share of new directions drawn from the glow distribution around the
-    /// light (the rest from the scattering law), in [0, 1).
-    pub glow_fraction: f64,
+    /// Directions drawn at every scattering vertex from the glow
+    /// distribution around the light, along which light is gathered
+    /// (next-event estimates, balance heuristic against the law's own
+    /// direction); the path itself continues along the law's direction.
+    /// 0 to [`MAX_GLOW_SAMPLES`].
+    pub glow_samples: usize,
     /// Also join every scattering vertex to a beam point and a lit surface
     /// point drawn from the light ([`connect`]), weighted against the
     /// vertex's own next-event estimates. Off: the plain path tracer (the
@@ -189,11 +197,14 @@ impl Default for PathTraceSettings {
             filter: PixelFilter::Center,
             roulette_start: 2,
             max_order: usize::MAX,
-            glow_fraction: 0.5,
+            glow_samples: 1,
             light_connections: true,
         }
     }
 }
+
+/// Most glow directions per scattering vertex.
+pub const MAX_GLOW_SAMPLES: usize = 8;
 
 /// Largest supported samples per pixel.
 pub const MAX_SPP: usize = 1 << 20;
@@ -226,10 +237,13 @@ impl PathTraceSettings {
         if self.max_order == 0 {
             return bad("max_order", "must be at least 1".into());
         }
-        if !(self.glow_fraction.is_finite() && (0.0..1.0).contains(&self.glow_fraction)) {
+        if self.glow_samples > MAX_GLOW_SAMPLES {
             return bad(
-                "glow_fraction",
-                format!("must be in [0, 1), got {}", self.glow_fraction),
+                "glow_samples",
+                format!(
+                    "must be in 0..={MAX_GLOW_SAMPLES}, got {}",
+                    self.glow_samples
+                ),
             );
         }
         Ok(())

@@ -13,7 +13,7 @@ use crate::optics::hg_phase;
 /// Half-angle of the glow distribution around the direction to the light,
 /// radians: directions within it are drawn with the angle `delta` to the
 /// light uniform in `[0, GLOW_HALF_ANGLE_RAD]`.
-pub const GLOW_HALF_ANGLE_RAD: f64 = PI / 2.0;
+pub const GLOW_HALF_ANGLE_RAD: f64 = 0.3;
 
 /// A uniform number in (0, 1] (safe under a logarithm).
 #[inline]
@@ -99,14 +99,18 @@ pub fn glow_pdf(w_l: Vec3, w: Vec3) -> f64 {
 
 /// How a vertex scatters and how its new directions are drawn: the
 /// scattering law `f` (Henyey–Greenstein about the incoming travel
-/// direction in the water; `rho cos / pi` on a Lambertian surface) mixed
-/// with the glow about the direction to the light, share `glow`.
+/// direction in the water; `rho cos / pi` on a Lambertian surface), which
+/// draws the direction the path continues in, and `glow` further
+/// directions from the glow about the direction to the light, which only
+/// gather light (next-event estimates along them). Light found along a
+/// direction `w` either way is weighted by the balance heuristic of the
+/// two: `f(w) / (p_law(w) + glow p_glow(w))` ([`ScatterLaw::eval`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScatterLaw {
     pub kind: LawKind,
     /// Unit direction from the vertex to the light.
     pub w_l: Vec3,
-    /// Share of directions drawn from the glow, in [0, 1).
+    /// Glow directions drawn at the vertex (0: none).
     pub glow: f64,
 }
 
@@ -119,32 +123,56 @@ pub enum LawKind {
     Surface { n: Vec3, rho: f64 },
 }
 
-/// A direction drawn at a vertex, with the law's value there and the
-/// density it was drawn with (per steradian).
+/// A direction drawn at a vertex, with the law's value there, the density
+/// of the strategy that drew it and the summed density of all strategies
+/// (per steradian).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scattered {
     pub dir: Vec3,
     pub f: f64,
+    /// Density of the strategy that drew `dir` (the law's, or the glow's).
     pub pdf: f64,
+    /// `p_law + glow p_glow` at `dir`: the balance heuristic's denominator.
+    pub pdf_all: f64,
 }
 
 impl Scattered {
-    /// `f / pdf`, 0 where the law vanishes.
+    /// `f / pdf`: the weight of a path that continues along `dir`; 0 where
+    /// the law vanishes.
     #[inline]
     pub fn weight(&self) -> f64 {
-        if self.f > 0.0 && self.pdf > 0.0 && self.pdf.is_finite() {
-            self.f / self.pdf
-        } else {
-            0.0
-        }
+        ratio(self.f, self.pdf)
+    }
+
+    /// `f / pdf_all`: the weight of light gathered along `dir` (balance
+    /// heuristic over the law's and the glow's directions).
+    #[inline]
+    pub fn gather_weight(&self) -> f64 {
+        ratio(self.f, self.pdf_all)
+    }
+}
+
+#[inline]
+fn ratio(f: f64, pdf: f64) -> f64 {
+    if f > 0.0 && pdf > 0.0 && pdf.is_finite() {
+        f / pdf
+    } else {
+        0.0
     }
 }
 
 impl ScatterLaw {
-    /// The law's value `f(dir)` and the mixture's density at unit `dir`.
+    /// The law's value `f(dir)` and the summed density `p_law + glow
+    /// p_glow` at unit `dir`.
     #[inline]
     pub fn eval(&self, dir: Vec3) -> (f64, f64) {
-        let (f, law_pdf) = match self.kind {
+        let (f, law_pdf) = self.eval_law(dir);
+        (f, law_pdf + self.glow_part(dir))
+    }
+
+    #[inline]
+    fn eval_law(&self, dir: Vec3) -> (f64, f64) {
+        match self.kind {
             LawKind::Medium { g, w_in } => {
                 let p = hg_phase(g, w_in.dot(dir));
                 (p, p)
@@ -153,35 +181,52 @@ impl ScatterLaw {
                 let c = n.dot(dir).max(0.0) / PI;
                 (rho * c, c)
             }
-        };
-        let glow = if self.glow > 0.0 {
+        }
+    }
+
+    #[inline]
+    fn glow_part(&self, dir: Vec3) -> f64 {
+        if self.glow > 0.0 {
             self.glow * glow_pdf(self.w_l, dir)
         } else {
             0.0
-        };
-        (f, (1.0 - self.glow) * law_pdf + glow)
+        }
     }
 
-    /// Draw a new direction.
+    /// Draw the direction the path continues in from the law.
     #[inline]
     pub fn sample(&self, rng: &mut impl Rng) -> Scattered {
         self.sample_at(rng.gen())
     }
 
-    /// Draw a new direction from three uniform numbers (the first picks
-    /// glow or law, the others place the direction).
+    /// [`ScatterLaw::sample`] from two uniform numbers.
     #[inline]
-    pub fn sample_at(&self, [pick, u, v]: [f64; 3]) -> Scattered {
-        let dir = if pick < self.glow {
-            sample_glow(self.w_l, [u, v])
-        } else {
-            match self.kind {
-                LawKind::Medium { g, w_in } => sample_hg(g, w_in, [u, v]),
-                LawKind::Surface { n, .. } => sample_cosine(n, [u, v]),
-            }
+    pub fn sample_at(&self, [u, v]: [f64; 2]) -> Scattered {
+        let dir = match self.kind {
+            LawKind::Medium { g, w_in } => sample_hg(g, w_in, [u, v]),
+            LawKind::Surface { n, .. } => sample_cosine(n, [u, v]),
         };
-        let (f, pdf) = self.eval(dir);
-        Scattered { dir, f, pdf }
+        let (f, pdf) = self.eval_law(dir);
+        Scattered {
+            dir,
+            f,
+            pdf,
+            pdf_all: pdf + self.glow_part(dir),
+        }
+    }
+
+    /// Draw a direction from the glow about the light (two uniform numbers).
+    #[inline]
+    pub fn sample_glow_at(&self, [u, v]: [f64; 2]) -> Scattered {
+        let dir = sample_glow(self.w_l, [u, v]);
+        let (f, law_pdf) = self.eval_law(dir);
+        let pdf = glow_pdf(self.w_l, dir);
+        Scattered {
+            dir,
+            f,
+            pdf,
+            pdf_all: law_pdf + self.glow * pdf,
+        }
     }
 }
 
@@ -191,54 +236,58 @@ mod tests {
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
-    /// The mean of `weight * h(dir)` over the mixture equals the law's
-    /// integral of `h` (importance sampling is unbiased): for `h = 1` the
+    /// Continuing along the law's directions with weight `f / p_law`
+    /// integrates the law (importance sampling is unbiased), and gathering
+    /// along one law and one glow direction with the balance-heuristic
+    /// weight `f / (p_law + p_glow)` integrates it too: for `h = 1` the
     /// law's normalisation, for `h = cos to an axis` its mean cosine.
     #[test]
-    fn mixture_weights_integrate_the_scattering_laws() {
+    fn law_and_balance_heuristic_weights_integrate_the_scattering_laws() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let w_in = Vec3::new(0.0, 0.6, -0.8);
         let w_l = Vec3::new(0.3, -0.2, 0.9).normalized();
         let g = 0.7;
         let n = 400_000;
-        let (mut s0, mut s1) = (0.0, 0.0);
-        let law = ScatterLaw {
+        let check =
+            |law: ScatterLaw, axis: Vec3, norm: f64, mean_cos: f64, rng: &mut ChaCha8Rng| {
+                let (mut c0, mut c1, mut m0, mut m1) = (0.0, 0.0, 0.0, 0.0);
+                for _ in 0..n {
+                    let s = law.sample(rng);
+                    c0 += s.weight();
+                    c1 += s.weight() * s.dir.dot(axis);
+                    let t = law.sample_glow_at(rng.gen());
+                    m0 += s.gather_weight() + t.gather_weight();
+                    m1 += s.gather_weight() * s.dir.dot(axis) + t.gather_weight() * t.dir.dot(axis);
+                }
+                for (what, v0, v1) in [("law", c0, c1), ("balance", m0, m1)] {
+                    let (v0, v1) = (v0 / n as f64 / norm, v1 / n as f64 / norm);
+                    assert!((v0 - 1.0).abs() < 0.01, "{what}: normalisation {v0}");
+                    assert!((v1 - mean_cos).abs() < 0.01, "{what}: mean cosine {v1}");
+                }
+            };
+        let hg = ScatterLaw {
             kind: LawKind::Medium { g, w_in },
             w_l,
-            glow: 0.5,
+            glow: 1.0,
         };
-        for _ in 0..n {
-            let s = law.sample(&mut rng);
-            s0 += s.weight();
-            s1 += s.weight() * s.dir.dot(w_in);
-        }
-        let (m0, m1) = (s0 / n as f64, s1 / n as f64);
-        assert!((m0 - 1.0).abs() < 0.01, "HG normalisation {m0}");
-        assert!((m1 - g).abs() < 0.01, "HG mean cosine {m1}");
-
-        let nrm = Vec3::Z;
-        let (mut s0, mut s1) = (0.0, 0.0);
-        let law = ScatterLaw {
-            kind: LawKind::Surface { n: nrm, rho: 0.8 },
-            w_l,
-            glow: 0.5,
-        };
-        for _ in 0..n {
-            let s = law.sample(&mut rng);
-            s0 += s.weight() / 0.8;
-            s1 += s.weight() / 0.8 * s.dir.dot(nrm);
-        }
+        check(hg, w_in, 1.0, g, &mut rng);
         // int cos/pi dw = 1 over the hemisphere, int cos^2/pi dw = 2/3
-        let (m0, m1) = (s0 / n as f64, s1 / n as f64);
-        assert!((m0 - 1.0).abs() < 0.01, "Lambert normalisation {m0}");
-        assert!((m1 - 2.0 / 3.0).abs() < 0.01, "Lambert mean cosine {m1}");
+        let lambert = ScatterLaw {
+            kind: LawKind::Surface {
+                n: Vec3::Z,
+                rho: 0.8,
+            },
+            w_l,
+            glow: 1.0,
+        };
+        check(lambert, Vec3::Z, 0.8, 2.0 / 3.0, &mut rng);
     }
 
     #[test]
     fn glow_density_integrates_to_one_and_matches_its_samples() {
         let w_l = Vec3::new(0.2, 0.1, -0.97).normalized();
         // Integrate the density over the sphere in delta, phi.
-        let m = 2000;
+        let m = 20_000;
         let mut total = 0.0;
         for k in 0..m {
             let delta = PI * (k as f64 + 0.5) / m as f64;
@@ -246,14 +295,14 @@ mod tests {
             total += glow_pdf(w_l, dir) * 2.0 * PI * delta.sin() * PI / m as f64;
         }
         assert!((total - 1.0).abs() < 2e-3, "{total}");
-        // Samples: delta uniform on [0, pi/2] has mean pi/4.
+        // Samples: delta uniform on [0, delta_max] has mean delta_max / 2.
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let n = 100_000;
         let mean: f64 = (0..n)
             .map(|_| sample_glow(w_l, rng.gen()).dot(w_l).clamp(-1.0, 1.0).acos())
             .sum::<f64>()
             / n as f64;
-        assert!((mean - PI / 4.0).abs() < 0.01, "{mean}");
+        assert!((mean - GLOW_HALF_ANGLE_RAD / 2.0).abs() < 0.002, "{mean}");
     }
 
     #[test]

@@ -182,9 +182,9 @@ fn a_closed_box_of_lossless_water_absorbs_what_the_light_emits() {
     let emitted = light.c0 * 2.0 * PI * (1.0 - light.half_angle_rad.cos());
     let mesh = &surface.mesh;
     let total_area = mesh.total_area_m2();
-    for glow in [0.0, 0.5] {
+    for glow in [0, 1] {
         let settings = PathTraceSettings {
-            glow_fraction: glow,
+            glow_samples: glow,
             ..PathTraceSettings::default()
         };
         let tracer = Tracer::new(&bvh, &surface.albedo, medium, &light, &settings);
@@ -275,17 +275,10 @@ fn bad_settings_are_refused_by_name() {
         (PathTraceSettings { max_order: 0, ..ok }, "max_order"),
         (
             PathTraceSettings {
-                glow_fraction: 1.0,
+                glow_samples: MAX_GLOW_SAMPLES + 1,
                 ..ok
             },
-            "glow_fraction",
-        ),
-        (
-            PathTraceSettings {
-                glow_fraction: f64::NAN,
-                ..ok
-            },
-            "glow_fraction",
+            "glow_samples",
         ),
     ];
     for (s, name) in cases {
