@@ -42,7 +42,7 @@ impl LightLink<'_> {
             return 0.0;
         }
         let beta = self.medium.beta_per_m;
-        let cos_c = light.cos_half_angle();
+        let cos_c = self.cos_c;
         let cos = cos_c + (1.0 - cos_c) * rng.gen::<f64>();
         let w_light = around(
             light.direction,
@@ -100,7 +100,7 @@ impl LightLink<'_> {
             .map_or(0.0, |iv| equiangular_pdf(x, w, self.light.position, iv, t));
         // densities per m^3 of z: drawn from the light, and by the vertex
         let p_light = beta * (-beta * r).exp() / (self.cone_sr * r * r);
-        let p_vertex = dir_pdf * p_eq / (t * t);
+        let p_vertex = self.segment_samples as f64 * dir_pdf * p_eq / (t * t);
         // light travels along w_light to z, then toward x along -w
         let phase = self.medium.phase(-w_light.dot(w));
         let integrand =

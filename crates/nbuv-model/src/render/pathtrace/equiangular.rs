@@ -19,6 +19,62 @@ pub struct EquiangularSample {
     pub inv_pdf_over_dist2: f64,
 }
 
+/// The equiangular set-up of one interval `[a, b]` of a ray: computed once,
+/// it draws any number of distances (two `atan` saved per extra sample).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EquiangularSegment {
+    a: f64,
+    b: f64,
+    t_star: f64,
+    h: f64,
+    th_a: f64,
+    dth: f64,
+}
+
+impl EquiangularSegment {
+    /// The interval `[a, b]` (`a < b`, finite) of the ray `origin + t dir`
+    /// (`dir` unit) toward `light`.
+    #[inline]
+    pub fn new(origin: Vec3, dir: Vec3, light: Vec3, (a, b): (f64, f64)) -> Self {
+        let rel = light - origin;
+        let t_star = rel.dot(dir);
+        let h = (rel - dir * t_star).norm().max(1e-12);
+        let th_a = ((a - t_star) / h).atan();
+        let th_b = ((b - t_star) / h).atan();
+        EquiangularSegment {
+            a,
+            b,
+            t_star,
+            h,
+            th_a,
+            dth: th_b - th_a,
+        }
+    }
+
+    /// The distance drawn by the uniform number `u`.
+    #[inline]
+    pub fn sample(&self, u: f64) -> EquiangularSample {
+        let th = self.th_a + u * self.dth;
+        let t = (self.t_star + self.h * th.tan()).clamp(self.a, self.b);
+        let off = t - self.t_star;
+        EquiangularSample {
+            t,
+            dist: (self.h * self.h + off * off).sqrt(),
+            inv_pdf_over_dist2: self.dth / self.h,
+        }
+    }
+
+    /// The density (per metre) of `t`; 0 outside the interval.
+    #[inline]
+    pub fn pdf(&self, t: f64) -> f64 {
+        if !(t >= self.a && t <= self.b) {
+            return 0.0;
+        }
+        let off = t - self.t_star;
+        self.h / (self.dth * (self.h * self.h + off * off))
+    }
+}
+
 /// Draw `t` in `[a, b]` (`a < b`, finite) on the ray `origin + t dir`
 /// (`dir` unit) equiangularly toward `light`, from the uniform number `u`.
 #[inline]
@@ -26,38 +82,20 @@ pub fn sample_equiangular(
     origin: Vec3,
     dir: Vec3,
     light: Vec3,
-    (a, b): (f64, f64),
+    interval: (f64, f64),
     u: f64,
 ) -> EquiangularSample {
-    let rel = light - origin;
-    let t_star = rel.dot(dir);
-    let h = (rel - dir * t_star).norm().max(1e-12);
-    let th_a = ((a - t_star) / h).atan();
-    let th_b = ((b - t_star) / h).atan();
-    let th = th_a + u * (th_b - th_a);
-    let t = (t_star + h * th.tan()).clamp(a, b);
-    let off = t - t_star;
-    EquiangularSample {
-        t,
-        dist: (h * h + off * off).sqrt(),
-        inv_pdf_over_dist2: (th_b - th_a) / h,
-    }
+    EquiangularSegment::new(origin, dir, light, interval).sample(u)
 }
 
 /// The density (per metre) with which [`sample_equiangular`] on `[a, b]`
 /// draws `t`; 0 outside the interval.
 #[inline]
-pub fn equiangular_pdf(origin: Vec3, dir: Vec3, light: Vec3, (a, b): (f64, f64), t: f64) -> f64 {
-    if !(t >= a && t <= b) {
+pub fn equiangular_pdf(origin: Vec3, dir: Vec3, light: Vec3, interval: (f64, f64), t: f64) -> f64 {
+    if !(t >= interval.0 && t <= interval.1) {
         return 0.0;
     }
-    let rel = light - origin;
-    let t_star = rel.dot(dir);
-    let h = (rel - dir * t_star).norm().max(1e-12);
-    let th_a = ((a - t_star) / h).atan();
-    let th_b = ((b - t_star) / h).atan();
-    let off = t - t_star;
-    h / ((th_b - th_a) * (h * h + off * off))
+    EquiangularSegment::new(origin, dir, light, interval).pdf(t)
 }
 
 #[cfg(test)]

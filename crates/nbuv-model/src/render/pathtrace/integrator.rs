@@ -277,7 +277,9 @@ impl<'a> Tracer<'a> {
         mis: Option<f64>,
         u: f64,
     ) -> f64 {
-        let mut light = self.link.medium(o, d, t_hit, 1, u, mis);
+        let mut light = self
+            .link
+            .medium(o, d, t_hit, self.link.segment_samples, u, mis);
         if let Some((p, n, rho)) = surface {
             let mis = mis.map(|pdf| (pdf, t_hit, -n.dot(d)));
             light +=

@@ -12,12 +12,18 @@ use std::f64::consts::PI;
 
 use crate::geometry::{Bvh, Ray, SpotLight};
 use crate::math::Vec3;
-use crate::optics::{cone_interval, Medium};
+use crate::optics::beam::{cone_interval_of, ConeRay};
+use crate::optics::Medium;
 
-use super::equiangular::sample_equiangular;
+use super::equiangular::EquiangularSegment;
 
 /// Offset of rays leaving a surface along its normal, metres.
 pub const SURFACE_OFFSET_M: f64 = 1e-7;
+
+/// Equiangular samples on a segment that leaves a scattering vertex
+/// (measured on the Mitsuba sheet: 2 or 4 stratified ones lower the noise
+/// variance by 10% and cost about as much more).
+pub const SEGMENT_NEE_SAMPLES: usize = 1;
 
 /// The light and medium as next-event estimation needs them.
 pub struct LightLink<'a> {
@@ -25,8 +31,12 @@ pub struct LightLink<'a> {
     pub light: &'a SpotLight,
     pub medium: Medium,
     cos2: f64,
+    /// Cosine of the cone's half-angle.
+    pub(crate) cos_c: f64,
     /// Solid angle of the cone, sr.
     pub(crate) cone_sr: f64,
+    /// Equiangular samples on a segment that leaves a scattering vertex.
+    pub segment_samples: usize,
 }
 
 impl<'a> LightLink<'a> {
@@ -36,7 +46,9 @@ impl<'a> LightLink<'a> {
             light,
             medium,
             cos2: light.cos_half_angle().powi(2),
+            cos_c: light.cos_half_angle(),
             cone_sr: 2.0 * PI * (1.0 - light.cos_half_angle()),
+            segment_samples: SEGMENT_NEE_SAMPLES,
         }
     }
 
@@ -61,7 +73,19 @@ impl<'a> LightLink<'a> {
     /// enters it if the cone reaches to infinity along the ray.
     #[inline]
     pub fn interval(&self, origin: Vec3, dir: Vec3, t_max: f64) -> Option<(f64, f64)> {
-        let (a, b) = cone_interval(self.light, origin, dir, t_max)?;
+        // the cone's coefficients (as `cone_interval`, with the cosine
+        // computed once per light rather than per ray)
+        let o = origin - self.light.position;
+        let axis = self.light.direction;
+        let (od, wd) = (o.dot(axis), dir.dot(axis));
+        let ray = ConeRay {
+            a: wd * wd - self.cos2 * dir.norm2(),
+            b: 2.0 * (od * wd - self.cos2 * o.dot(dir)),
+            k: od * od - self.cos2 * o.norm2(),
+            od,
+            wd,
+        };
+        let (a, b) = cone_interval_of(ray, t_max)?;
         if b.is_finite() {
             return Some((a, b));
         }
@@ -97,10 +121,11 @@ impl<'a> LightLink<'a> {
             return 0.0;
         };
         let beta = self.medium.beta_per_m;
+        let segment = EquiangularSegment::new(origin, dir, self.light.position, (a, b));
         let mut total = 0.0;
         for m in 0..samples {
             let um = (m as f64 + u) / samples as f64;
-            let s = sample_equiangular(origin, dir, self.light.position, (a, b), um);
+            let s = segment.sample(um);
             let p = origin + dir * s.t;
             let to_light = (self.light.position - p) / s.dist;
             if !self.unoccluded(p, to_light, s.dist) {
@@ -114,7 +139,7 @@ impl<'a> LightLink<'a> {
                 // p_light = beta exp(-beta d) / (cone_sr d^2), the density
                 // (per m^3) of the point drawn from the light
                 let ratio = beta * (-beta * s.dist).exp() * s.inv_pdf_over_dist2 * s.t * s.t
-                    / (self.cone_sr * dir_pdf);
+                    / (self.cone_sr * dir_pdf * samples as f64);
                 v /= 1.0 + ratio;
             }
             total += v;

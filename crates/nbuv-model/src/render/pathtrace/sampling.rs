@@ -15,6 +15,10 @@ use crate::optics::hg_phase;
 /// light uniform in `[0, GLOW_HALF_ANGLE_RAD]`.
 pub const GLOW_HALF_ANGLE_RAD: f64 = 0.3;
 
+/// `cos(GLOW_HALF_ANGLE_RAD)`, rounded down (directions with a larger
+/// cosine get the exact test).
+const COS_GLOW_HALF_ANGLE: f64 = 0.955_336_489_125_606 - 1e-12;
+
 /// A uniform number in (0, 1] (safe under a logarithm).
 #[inline]
 pub fn unit_open(rng: &mut impl Rng) -> f64 {
@@ -83,6 +87,10 @@ pub fn sample_glow(w_l: Vec3, [u, v]: [f64; 2]) -> Vec3 {
 #[inline]
 pub fn glow_pdf(w_l: Vec3, w: Vec3) -> f64 {
     let cos = w.dot(w_l);
+    if cos < COS_GLOW_HALF_ANGLE {
+        // outside the glow cone (most law directions): no atan2 needed
+        return 0.0;
+    }
     let sin = w.cross(w_l).norm();
     let delta = sin.atan2(cos);
     if delta >= GLOW_HALF_ANGLE_RAD || sin <= 0.0 {
@@ -295,6 +303,9 @@ mod tests {
             total += glow_pdf(w_l, dir) * 2.0 * PI * delta.sin() * PI / m as f64;
         }
         assert!((total - 1.0).abs() < 2e-3, "{total}");
+        // the early-out threshold lies just below the cone's cosine
+        assert!(COS_GLOW_HALF_ANGLE <= GLOW_HALF_ANGLE_RAD.cos());
+        assert!(COS_GLOW_HALF_ANGLE > GLOW_HALF_ANGLE_RAD.cos() - 1e-9);
         // Samples: delta uniform on [0, delta_max] has mean delta_max / 2.
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let n = 100_000;
