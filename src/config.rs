@@ -17,6 +17,7 @@ use crate::fuse::PixelMask;
 use crate::geometry::{Intrinsics, SpotLight};
 use crate::hw::envelope::Envelope;
 use crate::hw::sim::{SimPhysics, SimRigGeometry};
+use crate::limits;
 use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
 
@@ -440,6 +441,16 @@ pub struct RigConfig {
     pub sim: Option<SimConfig>,
 }
 
+/// Fastest feed a rig file may ask for, mm/min (the boards' own `$110`-
+/// `$113` limit it further when the rig connects).
+pub const FEED_MAX_MM_PER_MIN: f64 = 1.0e5;
+/// Longest settle after a move, s.
+pub const SETTLE_MAX_S: f64 = 600.0;
+/// Most camera stops in a scan path.
+pub const CAMERA_STOPS_MAX: usize = 10_000;
+/// Most candidate azimuths per ring (one per degree).
+pub const CANDIDATE_AZIMUTHS_MAX: usize = 360;
+
 impl RigConfig {
     /// Read and check `path`.
     pub fn load(path: impl AsRef<Path>) -> Result<RigConfig, ConfigError> {
@@ -472,19 +483,16 @@ impl RigConfig {
             field: f.to_string(),
             message: m,
         };
-        let finite_pos = |f: &str, v: f64| -> Result<f64, ConfigError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(field(f, format!("must be a positive number, got {v}")))
-            }
+        // a positive number up to `max` (a sensible physical range)
+        let pos_max = |f: &str, v: f64, max: f64| -> Result<f64, ConfigError> {
+            limits::positive(v, max).map_err(|m| field(f, m))
         };
 
         // plotter
         let p = &raw.plotter;
         let backend = match p.backend.as_str() {
             "sim" => PlotterBackend::Sim {
-                time_scale: finite_pos("plotter.sim_time_scale", p.sim_time_scale)?,
+                time_scale: pos_max("plotter.sim_time_scale", p.sim_time_scale, 1.0e4)?,
             },
             "grbl" => {
                 if p.ports.is_empty() {
@@ -548,16 +556,14 @@ impl RigConfig {
             backend,
             wiring,
             envelope,
-            feed_mm_per_min: finite_pos("plotter.feed_mm_per_min", p.feed_mm_per_min)?,
+            feed_mm_per_min: pos_max(
+                "plotter.feed_mm_per_min",
+                p.feed_mm_per_min,
+                FEED_MAX_MM_PER_MIN,
+            )?,
             check_settings: p.check_settings,
-            settle_s: if p.settle_s.is_finite() && p.settle_s >= 0.0 {
-                p.settle_s
-            } else {
-                return Err(field(
-                    "plotter.settle_s",
-                    format!("must be >= 0, got {}", p.settle_s),
-                ));
-            },
+            settle_s: limits::within(p.settle_s, 0.0, SETTLE_MAX_S)
+                .map_err(|m| field("plotter.settle_s", m))?,
         };
 
         // camera
@@ -565,7 +571,11 @@ impl RigConfig {
         let intrinsics = match (&c.intrinsics, c.width, c.height, c.hfov_deg) {
             (Some(file), ..) => {
                 let f = resolve(file);
-                load_intrinsics_any(&f).map_err(|m| field("camera.intrinsics", m))?
+                let k = load_intrinsics_any(&f).map_err(|m| field("camera.intrinsics", m))?;
+                k.validate().map_err(|m| {
+                    field("camera.intrinsics", format!("{}: {m}", f.display()))
+                })?;
+                k
             }
             (None, Some(w), Some(h), Some(fov)) => {
                 if !(fov > 1.0 && fov < 179.0) {
@@ -604,14 +614,21 @@ impl RigConfig {
                 ))
             }
         };
-        if c.frames_averaged == 0 {
-            return Err(field("camera.frames_averaged", "must be at least 1".into()));
+        if !(1..=limits::FRAMES_AVERAGED_MAX).contains(&c.frames_averaged) {
+            return Err(field(
+                "camera.frames_averaged",
+                format!(
+                    "must be 1 to {}, got {}",
+                    limits::FRAMES_AVERAGED_MAX,
+                    c.frames_averaged
+                ),
+            ));
         }
         let camera = CameraConfig {
             backend: cam_backend,
             intrinsics,
-            exposure_s: finite_pos("camera.exposure_s", c.exposure_s)?,
-            gain: finite_pos("camera.gain", c.gain)?,
+            exposure_s: pos_max("camera.exposure_s", c.exposure_s, limits::EXPOSURE_MAX_S)?,
+            gain: pos_max("camera.gain", c.gain, 1.0e6)?,
             frames_averaged: c.frames_averaged,
             drop_stale_frames: c.drop_stale_frames,
         };
@@ -639,7 +656,7 @@ impl RigConfig {
             ));
         }
         if let Some(s) = l.s_max {
-            finite_pos("light.s_max", s)?;
+            pos_max("light.s_max", s, 1.0e6)?;
         }
         let light = LightConfig {
             duty: l.duty,
@@ -659,11 +676,9 @@ impl RigConfig {
             }
         };
         let point = |f: &str, v: [f64; 3]| -> Result<Vec3, ConfigError> {
-            if v.iter().all(|x| x.is_finite()) {
-                Ok(Vec3::from_array(v))
-            } else {
-                Err(field(f, "must be finite".into()))
-            }
+            limits::point_m(v)
+                .map(Vec3::from_array)
+                .map_err(|m| field(f, m))
         };
         let half = g.light_half_angle_deg;
         if !(half > 0.0 && half.to_radians() <= SpotLight::MAX_HALF_ANGLE_RAD) {
@@ -701,10 +716,18 @@ impl RigConfig {
                         format!("must be in (0, 1.5], got {}", s.albedo),
                     ));
                 }
-                if s.half_size_m.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                for v in s.half_size_m {
+                    pos_max("calibration.sheet.half_size_m", v, limits::LENGTH_MAX_M)?;
+                }
+                limits::point_m(s.center_m).map_err(|m| field("calibration.sheet.center_m", m))?;
+                if s.frames_averaged > limits::FRAMES_AVERAGED_MAX {
                     return Err(field(
-                        "calibration.sheet.half_size_m",
-                        "must be positive".into(),
+                        "calibration.sheet.frames_averaged",
+                        format!(
+                            "must be at most {}, got {}",
+                            limits::FRAMES_AVERAGED_MAX,
+                            s.frames_averaged
+                        ),
                     ));
                 }
                 if s.states.is_empty() {
@@ -736,12 +759,11 @@ impl RigConfig {
             }
         };
         for (k, &t) in cal.ptc_exposures_s.iter().enumerate() {
-            if !(t.is_finite() && t > 0.0) {
-                return Err(field(
-                    &format!("calibration.ptc_exposures_s[{k}]"),
-                    format!("must be > 0, got {t}"),
-                ));
-            }
+            pos_max(
+                &format!("calibration.ptc_exposures_s[{k}]"),
+                t,
+                limits::EXPOSURE_MAX_S,
+            )?;
         }
         let calibration = CalibrationConfig {
             sensor: resolve(cal.sensor.as_deref().unwrap_or("calibration/sensor.toml")),
@@ -774,7 +796,7 @@ impl RigConfig {
                 Some(SimConfig {
                     scene: s.scene.clone(),
                     medium,
-                    c0: finite_pos("sim.c0", s.c0)?,
+                    c0: pos_max("sim.c0", s.c0, limits::C0_MAX)?,
                     sensor: s.sensor,
                     seed: s.seed,
                     physics: sim_physics(s.physics.as_deref(), s.spp, s.seed)
@@ -817,7 +839,16 @@ impl RigConfig {
                             .into(),
                     )),
                 };
-                let altitude_m = finite_pos("scan.altitude_m", s.altitude_m)?;
+                let altitude_m = pos_max("scan.altitude_m", s.altitude_m, limits::LENGTH_MAX_M)?;
+                if s.camera_path_mm.len() > CAMERA_STOPS_MAX {
+                    return Err(field(
+                        "scan.camera_path_mm",
+                        format!(
+                            "{} stops: at most {CAMERA_STOPS_MAX}",
+                            s.camera_path_mm.len()
+                        ),
+                    ));
+                }
                 if s.camera_path_mm.is_empty() {
                     return Err(field(
                         "scan.camera_path_mm",
@@ -850,17 +881,21 @@ impl RigConfig {
                 if s.candidate_radii_mm.is_empty()
                     || s.candidate_radii_mm
                         .iter()
-                        .any(|r| !(r.is_finite() && *r > 0.0))
+                        .any(|r| !(r.is_finite() && *r > 0.0 && *r <= 1.0e6))
+                    || s.candidate_radii_mm.len() > 1000
                 {
                     return Err(field(
                         "scan.candidate_radii_mm",
-                        "list one or more positive radii".into(),
+                        "list 1 to 1000 positive radii, each at most 1e6 mm".into(),
                     ));
                 }
-                if s.candidate_azimuths == 0 {
+                if !(1..=CANDIDATE_AZIMUTHS_MAX).contains(&s.candidate_azimuths) {
                     return Err(field(
                         "scan.candidate_azimuths",
-                        "must be at least 1".into(),
+                        format!(
+                            "must be 1 to {CANDIDATE_AZIMUTHS_MAX}, got {}",
+                            s.candidate_azimuths
+                        ),
                     ));
                 }
                 Some(ScanConfig {

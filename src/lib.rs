@@ -26,4 +26,4 @@ pub mod scan;
 pub mod scene_file;
 
 pub use nbuv_hw as hw;
-pub use nbuv_model::{estimate, geometry, io, math, optics, plan, render, scenes};
+pub use nbuv_model::{estimate, geometry, io, limits, math, optics, plan, render, scenes};

@@ -37,6 +37,9 @@ pub enum TankContents {
     Sheet,
 }
 
+/// Longest sleep between two looks at the Ctrl-C flag while settling.
+pub const SETTLE_STEP: Duration = Duration::from_millis(50);
+
 /// How to open the rig.
 #[derive(Debug, Clone)]
 pub struct RigOptions {
@@ -110,6 +113,8 @@ pub struct Rig {
     pub camera: Box<dyn Camera>,
     /// The simulated boards (empty on a real rig), kept alive with the rig.
     pub emulators: Vec<Arc<EmulatorHandle>>,
+    /// Set by Ctrl-C: the settle after a move ends early with `Interrupted`.
+    pub interrupt: Option<Arc<AtomicBool>>,
 }
 
 impl std::fmt::Debug for Rig {
@@ -296,7 +301,12 @@ impl Rig {
             CameraBackend::V4l2 {
                 device,
                 pixel_format,
-            } => open_v4l2(config, device, pixel_format.as_deref())?,
+            } => open_v4l2(
+                config,
+                device,
+                pixel_format.as_deref(),
+                opts.interrupt.clone(),
+            )?,
         };
         let camera: Box<dyn Camera> = match opts.camera_timeout_at_capture {
             Some(n) => Box::new(FaultyCamera {
@@ -312,6 +322,7 @@ impl Rig {
             light,
             camera,
             emulators,
+            interrupt: opts.interrupt.clone(),
         })
     }
 
@@ -324,10 +335,31 @@ impl Rig {
     ) -> Result<RigPosition, HwError> {
         let t = Target::both(camera_mm, light_mm).with_feed(self.config.plotter.feed_mm_per_min);
         let pos = self.plotter.move_to(&t)?;
-        if self.config.plotter.settle_s > 0.0 {
-            std::thread::sleep(Duration::from_secs_f64(self.config.plotter.settle_s));
-        }
+        self.settle()?;
         Ok(pos)
+    }
+
+    /// Wait `plotter.settle_s` for the water and the carriage to calm,
+    /// in steps of at most [`SETTLE_STEP`], ending early on Ctrl-C.
+    pub fn settle(&self) -> Result<(), HwError> {
+        let end = std::time::Instant::now() + Duration::from_secs_f64(self.config.plotter.settle_s);
+        loop {
+            if self
+                .interrupt
+                .as_ref()
+                .is_some_and(|f| f.load(std::sync::atomic::Ordering::SeqCst))
+            {
+                return Err(HwError::new(
+                    ErrorKind::Interrupted,
+                    "interrupted while settling after a move",
+                ));
+            }
+            let left = end.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(());
+            }
+            std::thread::sleep(left.min(SETTLE_STEP));
+        }
     }
 
     /// Capture with the LED at the configured duty, then switch it off.
@@ -442,6 +474,7 @@ fn open_v4l2(
     config: &RigConfig,
     device: &str,
     pixel_format: Option<&str>,
+    interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<Box<dyn Camera>, HwError> {
     use crate::hw::decode::PixelFormat;
     use crate::hw::v4l2::{V4l2Camera, V4l2Options};
@@ -450,6 +483,7 @@ fn open_v4l2(
         height: config.camera.intrinsics.height,
         exposure_s: config.camera.exposure_s,
         gain: Some(config.camera.gain),
+        interrupt,
         ..V4l2Options::default()
     };
     if let Some(f) = pixel_format {
@@ -473,6 +507,7 @@ fn open_v4l2(
     _config: &RigConfig,
     device: &str,
     _pixel_format: Option<&str>,
+    _interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<Box<dyn Camera>, HwError> {
     Err(HwError::new(
         ErrorKind::Unsupported,

@@ -380,8 +380,14 @@ fn fuse_entry(
     let geometry = &config.geometry;
     let (w, h, lit) = crate::io::npy::read_npy::<f32>(out.join(&entry.lit_file))
         .map_err(|e| ScanError::Io(e.to_string()))?;
-    let (_, _, dark) = crate::io::npy::read_npy::<f32>(out.join(&entry.dark_file))
+    let (dw, dh, dark) = crate::io::npy::read_npy::<f32>(out.join(&entry.dark_file))
         .map_err(|e| ScanError::Io(e.to_string()))?;
+    if (dw, dh) != (w, h) {
+        return Err(ScanError::Io(format!(
+            "{}: {dw} x {dh} pixels, the lit frame {} is {w} x {h}",
+            entry.dark_file, entry.lit_file
+        )));
+    }
     check_frame_values(&entry.lit_file, &lit, inp)?;
     check_frame_values(&entry.dark_file, &dark, inp)?;
     if dark.len() != lit.len() {

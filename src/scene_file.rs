@@ -11,6 +11,7 @@ use serde::Deserialize;
 use crate::geometry::{
     load_intrinsics, load_mesh, Albedo, Camera, Distortion, Intrinsics, Pose, SpotLight, Surface,
 };
+use crate::limits;
 use crate::math::Vec3;
 use crate::optics::{Medium, Sensor};
 use crate::render::{AdaptiveParams, OccluderRefinement, RenderSettings};
@@ -194,8 +195,12 @@ impl SceneSpec {
                 ))
             }
         };
-        if !cam_pos.is_finite() || !pose.rotation.determinant().is_finite() {
-            return Err(field("camera.position_m", "must be finite".into()));
+        limits::point_m(c.position_m).map_err(|m| field("camera.position_m", m))?;
+        if !pose.rotation.determinant().is_finite() {
+            return Err(field(
+                "camera",
+                "look_at_m, direction and up must be finite and not parallel".into(),
+            ));
         }
         let intrinsics = if let Some(file) = &c.intrinsics_file {
             if c.width.is_some() || c.hfov_deg.is_some() || c.fx.is_some() {
@@ -315,10 +320,22 @@ impl SceneSpec {
             let mesh = load_mesh(&full).map_err(|e| SceneFileError::Mesh(e, p.clone()))?;
             (Surface::new(mesh, uniform), full.display().to_string())
         } else if let Some(pl) = &s.plane {
-            if !(pl.size_m[0] > 0.0 && pl.size_m[1] > 0.0) || pl.cells[0] == 0 || pl.cells[1] == 0 {
+            for v in pl.size_m {
+                limits::positive(v, limits::LENGTH_MAX_M)
+                    .map_err(|m| field("surface.plane.size_m", m))?;
+            }
+            limits::point_m(pl.center_m).map_err(|m| field("surface.plane.center_m", m))?;
+            if pl.cells[0] == 0
+                || pl.cells[1] == 0
+                || pl.cells[0].saturating_mul(pl.cells[1]) > limits::MESH_CELLS_MAX
+            {
                 return Err(field(
-                    "surface.plane",
-                    "size_m must be positive and cells at least 1".into(),
+                    "surface.plane.cells",
+                    format!(
+                        "must be at least 1 each and at most {} in all, got {:?}",
+                        limits::MESH_CELLS_MAX,
+                        pl.cells
+                    ),
                 ));
             }
             let mesh = scenes::plane(
@@ -331,17 +348,23 @@ impl SceneSpec {
             (Surface::new(mesh, uniform), "plane".into())
         } else {
             let bx = s.box_.as_ref().expect("one surface kind is given");
-            if !(bx.size_m.iter().all(|v| *v > 0.0 && v.is_finite())) || bx.subdivisions == 0 {
+            for v in bx.size_m {
+                limits::positive(v, limits::LENGTH_MAX_M)
+                    .map_err(|m| field("surface.box.size_m", m))?;
+            }
+            limits::point_m(bx.center_m).map_err(|m| field("surface.box.center_m", m))?;
+            if bx.subdivisions == 0
+                || bx.subdivisions.saturating_mul(bx.subdivisions) > limits::MESH_CELLS_MAX / 6
+            {
                 return Err(field(
-                    "surface.box",
-                    "size_m must be positive and subdivisions at least 1".into(),
+                    "surface.box.subdivisions",
+                    format!("must be 1 to 816, got {}", bx.subdivisions),
                 ));
             }
             let mut mesh = scenes::box_mesh(v3(bx.center_m), v3(bx.size_m), bx.subdivisions);
             if let Some(fs) = bx.floor_size_m {
-                if fs.is_nan() || fs <= 0.0 {
-                    return Err(field("surface.box.floor_size_m", "must be positive".into()));
-                }
+                limits::positive(fs, limits::LENGTH_MAX_M)
+                    .map_err(|m| field("surface.box.floor_size_m", m))?;
                 let z0 = bx.center_m[2] - 0.5 * bx.size_m[2];
                 let cells = ((fs / 0.02).ceil() as usize).clamp(1, 400);
                 let floor = scenes::plane(

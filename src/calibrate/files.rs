@@ -83,24 +83,29 @@ pub fn read_sensor_file(path: &Path) -> Result<Option<SensorValues>, Calibration
         return Ok(None);
     };
     let s = f.sensor;
-    if !(s.gain_e_per_dn > 0.0
-        && s.read_noise_e >= 0.0
-        && s.full_well_e > 0.0
-        && s.gain_e_per_dn.is_finite()
-        && s.read_noise_e.is_finite()
-        && s.full_well_e.is_finite())
-    {
-        return Err(CalibrationError::Input(format!(
-            "{}: gain, read noise and full well must be positive",
-            path.display()
-        )));
-    }
-    if !s.black_level_dn.is_finite() {
-        return Err(CalibrationError::Input(format!(
-            "{}: black_level_dn must be finite, got {}",
-            path.display(),
-            s.black_level_dn
-        )));
+    use crate::limits::{positive, within, FULL_WELL_MAX_E, GAIN_MAX_E_PER_DN, READ_NOISE_MAX_E};
+    let checks = [
+        (
+            "gain_e_per_dn",
+            positive(s.gain_e_per_dn, GAIN_MAX_E_PER_DN),
+        ),
+        (
+            "read_noise_e",
+            within(s.read_noise_e, 0.0, READ_NOISE_MAX_E),
+        ),
+        ("full_well_e", positive(s.full_well_e, FULL_WELL_MAX_E)),
+        (
+            "black_level_dn",
+            within(s.black_level_dn, -1000.0, 65_535.0),
+        ),
+    ];
+    for (name, r) in checks {
+        r.map_err(|m| {
+            CalibrationError::Input(format!(
+                "{}: sensor.{name} {m}; calibrate the sensor again (`nbuv calibrate sensor`) or correct the value",
+                path.display()
+            ))
+        })?;
     }
     Ok(Some(s))
 }
@@ -124,13 +129,11 @@ pub fn read_medium_file(path: &Path) -> Result<Option<MediumValues>, Calibration
         ))
     };
     medium.validate().map_err(unusable)?;
-    if !(m.c0.is_finite() && m.c0 > 0.0) {
-        return Err(unusable(format!("c0 must be > 0, got {}", m.c0)));
-    }
+    crate::limits::positive(m.c0, crate::limits::C0_MAX)
+        .map_err(|e| unusable(format!("c0 {e} e- m^2/sr")))?;
     if let Some(t) = m.exposure_s {
-        if !(t.is_finite() && t > 0.0) {
-            return Err(unusable(format!("exposure_s must be > 0, got {t}")));
-        }
+        crate::limits::positive(t, crate::limits::EXPOSURE_MAX_S)
+            .map_err(|e| unusable(format!("exposure_s {e}")))?;
     }
     let cone_half_angle_rad = match f.cone {
         None => None,

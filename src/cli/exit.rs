@@ -20,6 +20,12 @@ pub const NO_RESULT: u8 = 6;
 /// Exit code: Ctrl-C.
 pub const INTERRUPTED: u8 = 130;
 
+/// A command finished but has nothing it could honestly report (a frame
+/// or a figure that is not finite, nothing seen): exit 6.
+#[derive(Debug, thiserror::Error)]
+#[error("no result: {0}")]
+pub struct NoResult(pub String);
+
 /// The exit code for `e` (1 when nothing in its chain is known).
 pub fn exit_code(e: &anyhow::Error) -> u8 {
     e.chain().find_map(code_of).unwrap_or(1)
@@ -44,7 +50,13 @@ fn code_of(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
             _ => CONFIG,
         });
     }
-    if e.downcast_ref::<crate::config::ConfigError>().is_some() {
+    if e.downcast_ref::<NoResult>().is_some() {
+        return Some(NO_RESULT);
+    }
+    if e.downcast_ref::<crate::config::ConfigError>().is_some()
+        || e.downcast_ref::<crate::scene_file::SceneFileError>()
+            .is_some()
+    {
         return Some(CONFIG);
     }
     None

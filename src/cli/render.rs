@@ -73,6 +73,23 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
     let t1 = Instant::now();
     let frame = render(&scene, &spec.camera, &spec.light, &spec.settings);
     let render_s = t1.elapsed().as_secs_f64();
+    for (name, v) in [
+        ("D", &frame.direct),
+        ("A", &frame.ambient),
+        ("B", &frame.backscatter),
+        ("I", &frame.clean),
+    ] {
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(super::exit::NoResult(format!(
+                "{}: the rendered {name} is {} at pixel ({}, {}): the scene's values overflow the model; nothing written",
+                a.scene.display(),
+                v[k],
+                k % frame.width,
+                k / frame.width
+            ))
+            .into());
+        }
+    }
     let exposure = frame.expose(&spec.sensor, seed);
     let k = &spec.camera.intrinsics;
     let meta = serde_json::json!({

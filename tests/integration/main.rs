@@ -6,6 +6,7 @@ mod render_cli;
 mod render_full_cli;
 mod sim_rig;
 
+mod bad_values;
 mod calibrate_cli;
 mod calibrate_rig;
 mod frames;

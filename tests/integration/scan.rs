@@ -452,3 +452,16 @@ fn a_mesh_no_view_sees_gives_no_result_not_a_figure() {
     assert!(err.to_string().contains("no face"), "{err}");
     assert!(!out.join("summary.json").exists());
 }
+
+#[test]
+fn a_dark_frame_of_another_size_is_named_not_used() {
+    let dir = stopped_after(1);
+    let d = dir.path();
+    let dark = d.join("frames/nbuv_000_dark.npy");
+    let (w, h, v) = nbuv::io::npy::read_npy::<f32>(&dark).unwrap();
+    // the same number of values, transposed shape
+    nbuv::io::npy::write_npy(&dark, h, w, &v).unwrap();
+    let err = resume(d).expect_err("refused");
+    assert_eq!(err.exit_code(), 4, "{err}");
+    assert!(err.to_string().contains("nbuv_000_dark.npy"), "{err}");
+}

@@ -11,6 +11,7 @@
 pub mod estimate;
 pub mod geometry;
 pub mod io;
+pub mod limits;
 pub mod math;
 pub mod optics;
 pub mod plan;

@@ -51,6 +51,8 @@ pub struct V4l2Options {
     pub transfer: Option<Transfer>,
     /// Longest wait for one buffer.
     pub frame_timeout: Duration,
+    /// Set by Ctrl-C: a capture stops between frames with `Interrupted`.
+    pub interrupt: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for V4l2Options {
@@ -70,6 +72,7 @@ impl Default for V4l2Options {
             black_level_dn: 0.0,
             transfer: None,
             frame_timeout: Duration::from_secs(3),
+            interrupt: None,
         }
     }
 }
@@ -310,6 +313,21 @@ impl Camera for V4l2Camera {
         let max_dequeues = n_average + 4 * self.options.buffer_count as usize + 30;
         let mut dequeues = 0;
         while avg.count() < n_average {
+            if self
+                .options
+                .interrupt
+                .as_ref()
+                .is_some_and(|f| f.load(std::sync::atomic::Ordering::SeqCst))
+            {
+                return Err(HwError::new(
+                    ErrorKind::Interrupted,
+                    format!(
+                        "camera {}: interrupted after {} of {n_average} frames",
+                        self.path,
+                        avg.count()
+                    ),
+                ));
+            }
             dequeues += 1;
             if dequeues > max_dequeues {
                 return Err(HwError::timeout(format!(

@@ -120,16 +120,28 @@ impl Intrinsics {
                 self.width, self.height
             ));
         }
+        use crate::limits::{FOCAL_MAX_PX, IMAGE_PIXELS_MAX, IMAGE_SIDE_MAX_PX};
+        if self.width > IMAGE_SIDE_MAX_PX
+            || self.height > IMAGE_SIDE_MAX_PX
+            || self.width as u64 * self.height as u64 > IMAGE_PIXELS_MAX
+        {
+            return Err(format!(
+                "image size {}x{} is larger than any camera (at most {IMAGE_SIDE_MAX_PX} a side, {IMAGE_PIXELS_MAX} pixels)",
+                self.width, self.height
+            ));
+        }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
-            if !(v.is_finite() && v > 0.0) {
+            if !(v.is_finite() && v > 0.0 && v <= FOCAL_MAX_PX) {
                 return Err(format!(
-                    "{name} must be a positive number of pixels, got {v}"
+                    "{name} must be a positive number of pixels up to {FOCAL_MAX_PX:e}, got {v}"
                 ));
             }
         }
         for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
-            if !v.is_finite() {
-                return Err(format!("{name} must be finite, got {v}"));
+            if !(v.is_finite() && v.abs() <= FOCAL_MAX_PX) {
+                return Err(format!(
+                    "{name} must be finite and within {FOCAL_MAX_PX:e} pixels, got {v}"
+                ));
             }
         }
         let d = self.distortion;

@@ -55,8 +55,12 @@ impl SpotLight {
 
     /// Check the parameters; the message names the offending field.
     pub fn validate(&self) -> Result<(), String> {
-        if !self.position.is_finite() {
-            return Err("light position is not finite".into());
+        let max = crate::limits::LENGTH_MAX_M;
+        if !(self.position.is_finite() && self.position.norm() <= max) {
+            return Err(format!(
+                "light position must be finite and within {max} m, got {:?}",
+                self.position
+            ));
         }
         if !self.direction.is_finite() || (self.direction.norm() - 1.0).abs() > 1e-6 {
             return Err("light direction must be a non-zero finite vector".into());
@@ -67,8 +71,12 @@ impl SpotLight {
                 self.half_angle_rad.to_degrees()
             ));
         }
-        if !(self.c0.is_finite() && self.c0 >= 0.0) {
-            return Err(format!("light c0 must be finite and >= 0, got {}", self.c0));
+        let c0_max = crate::limits::C0_MAX;
+        if !(self.c0.is_finite() && (0.0..=c0_max).contains(&self.c0)) {
+            return Err(format!(
+                "light c0 must be in [0, {c0_max:e}] e- m^2/sr, got {}",
+                self.c0
+            ));
         }
         Ok(())
     }

@@ -50,8 +50,12 @@ impl Medium {
 
     /// Check the parameters; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.beta_per_m.is_finite() && self.beta_per_m >= 0.0) {
-            return Err(format!("beta_per_m must be >= 0, got {}", self.beta_per_m));
+        let beta_max = crate::limits::BETA_MAX_PER_M;
+        if !(self.beta_per_m.is_finite() && (0.0..=beta_max).contains(&self.beta_per_m)) {
+            return Err(format!(
+                "beta_per_m must be in [0, {beta_max}] /m, got {}",
+                self.beta_per_m
+            ));
         }
         if !(self.g.is_finite() && self.g > -1.0 && self.g < 1.0) {
             return Err(format!("g must be in (-1, 1), got {}", self.g));

@@ -47,21 +47,13 @@ pub struct Exposure {
 impl Sensor {
     /// Check the parameters; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.read_noise_e.is_finite() && self.read_noise_e >= 0.0) {
-            return Err(format!(
-                "read_noise_e must be >= 0, got {}",
-                self.read_noise_e
-            ));
-        }
-        if !(self.full_well_e.is_finite() && self.full_well_e > 0.0) {
-            return Err(format!("full_well_e must be > 0, got {}", self.full_well_e));
-        }
-        if !(self.gain_e_per_dn.is_finite() && self.gain_e_per_dn > 0.0) {
-            return Err(format!(
-                "gain_e_per_dn must be > 0, got {}",
-                self.gain_e_per_dn
-            ));
-        }
+        use crate::limits::{positive, within};
+        use crate::limits::{FULL_WELL_MAX_E, GAIN_MAX_E_PER_DN, READ_NOISE_MAX_E};
+        within(self.read_noise_e, 0.0, READ_NOISE_MAX_E)
+            .map_err(|m| format!("read_noise_e {m}"))?;
+        positive(self.full_well_e, FULL_WELL_MAX_E).map_err(|m| format!("full_well_e {m}"))?;
+        positive(self.gain_e_per_dn, GAIN_MAX_E_PER_DN)
+            .map_err(|m| format!("gain_e_per_dn {m}"))?;
         if !(1..=16).contains(&self.bit_depth) {
             return Err(format!("bit_depth must be 1..=16, got {}", self.bit_depth));
         }
