@@ -163,3 +163,81 @@ fn closing_the_pty_master_is_a_disconnect() {
     assert!(e.kind() == ErrorKind::Disconnected, "{e}");
     assert!(p.move_to(&Target::camera([5.0, 5.0])).is_err());
 }
+
+/// Another process reading the same port takes the bytes between
+/// `serialport`'s poll and its read: the read must still return within its
+/// deadline (a blocking read would wait for the next byte, or forever).
+#[test]
+fn a_second_reader_on_the_port_cannot_block_a_read_past_its_deadline() {
+    let pty = openpty();
+    let master = pty.master.as_ref().unwrap().as_raw_fd();
+    let mut t = SerialTransport::open(&pty.path, 115_200).expect("open the pty");
+    // the thief: the same tty opened again, reading as fast as it can
+    let thief = std::fs::OpenOptions::new()
+        .read(true)
+        .open(&pty.path)
+        .expect("open the pty again");
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = Arc::clone(&stop);
+    let thief_thread = std::thread::spawn(move || {
+        use std::io::Read;
+        let mut thief = thief;
+        let mut b = [0u8; 64];
+        while !s2.load(Ordering::SeqCst) {
+            let _ = thief.read(&mut b);
+        }
+    });
+    // the controller sends one byte every 100 ms
+    let s3 = Arc::clone(&stop);
+    let writer = std::thread::spawn(move || {
+        while !s3.load(Ordering::SeqCst) {
+            // SAFETY: writing one byte from a local buffer to the master fd.
+            unsafe { libc::write(master, b"x".as_ptr().cast(), 1) };
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    });
+    let mut buf = [0u8; 64];
+    let mut worst = Duration::ZERO;
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < Duration::from_secs(2) {
+        let s = std::time::Instant::now();
+        t.read(&mut buf, Duration::from_millis(20)).expect("read");
+        worst = worst.max(s.elapsed());
+    }
+    stop.store(true, Ordering::SeqCst);
+    // SAFETY: wake the thief's blocked read with a last byte
+    unsafe { libc::write(master, b"x".as_ptr().cast(), 1) };
+    writer.join().unwrap();
+    thief_thread.join().unwrap();
+    assert!(
+        worst < Duration::from_millis(70),
+        "a 20 ms read took {worst:?}"
+    );
+}
+
+/// A controller that never answers and never reads: opening it fails with
+/// a time-out within the banner deadline, and writes never hang.
+#[test]
+fn a_board_that_holds_every_byte_times_out_on_open() {
+    let pty = openpty(); // the master is kept and never read or written
+    let t0 = std::time::Instant::now();
+    let port = PortSpec {
+        path: pty.path.clone(),
+        baud: 115_200,
+        profile: None,
+    };
+    let e = GrblPlotter::open(
+        &[port],
+        AxisMap::single_controller(),
+        Envelope::new([-1000.0; 4], [1000.0; 4]).unwrap(),
+        options(),
+    )
+    .expect_err("no controller answers");
+    let took = t0.elapsed();
+    assert!(
+        matches!(e.kind(), ErrorKind::Timeout | ErrorKind::Protocol),
+        "{e}"
+    );
+    assert!(took < Duration::from_secs(5), "open took {took:?}: {e}");
+    drop(pty);
+}

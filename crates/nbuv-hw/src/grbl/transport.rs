@@ -32,9 +32,31 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
 }
 
 /// A serial port (USB CDC, FTDI, CH340, or a pseudo-terminal) via `serialport`.
+///
+/// The port is non-blocking: `serialport` polls before it reads, and
+/// another process reading the same port (ModemManager probes fresh USB
+/// serial devices) can take the bytes between the poll and the read; a
+/// blocking read would then wait forever. Non-blocking, it returns at once
+/// and the caller's deadline holds.
 pub struct SerialTransport {
-    port: Box<dyn serialport::SerialPort>,
+    port: serialport::TTYPort,
     path: String,
+}
+
+/// Longest a write may wait for room in the port's output buffer.
+const WRITE_DEADLINE: Duration = Duration::from_secs(2);
+
+/// Set `O_NONBLOCK` on `fd`.
+fn set_nonblocking(fd: std::os::fd::RawFd) -> std::io::Result<()> {
+    // SAFETY: fcntl on a file descriptor owned by the open port; F_GETFL
+    // and F_SETFL read and set its status flags only.
+    unsafe {
+        let flags = libc::fcntl(fd, libc::F_GETFL);
+        if flags < 0 || libc::fcntl(fd, libc::F_SETFL, flags | libc::O_NONBLOCK) < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
 }
 
 impl std::fmt::Debug for SerialTransport {
@@ -55,7 +77,7 @@ impl SerialTransport {
             .stop_bits(serialport::StopBits::One)
             .flow_control(serialport::FlowControl::None)
             .timeout(Duration::from_millis(50))
-            .open()
+            .open_native()
             .map_err(|e| {
                 let kind = match e.kind() {
                     serialport::ErrorKind::NoDevice => ErrorKind::Disconnected,
@@ -67,6 +89,12 @@ impl SerialTransport {
                     format!("cannot open serial port {path}: {e} (is the controller plugged in, and is the port free? ModemManager may grab it)"),
                 )
             })?;
+        set_nonblocking(std::os::fd::AsRawFd::as_raw_fd(&port)).map_err(|e| {
+            HwError::new(
+                ErrorKind::Io,
+                format!("serial port {path}: cannot make it non-blocking: {e}"),
+            )
+        })?;
         Ok(SerialTransport {
             port,
             path: path.to_string(),
@@ -80,11 +108,41 @@ impl SerialTransport {
 
 impl Transport for SerialTransport {
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), HwError> {
-        Write::write_all(&mut self.port, bytes).map_err(|e| self.lost(e))?;
-        Write::flush(&mut self.port).map_err(|e| self.lost(e))
+        let end = std::time::Instant::now() + WRITE_DEADLINE;
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            match Write::write(&mut self.port, rest) {
+                Ok(0) => return Err(self.lost("write returned 0 bytes")),
+                Ok(n) => rest = &rest[n..],
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock
+                            | std::io::ErrorKind::TimedOut
+                            | std::io::ErrorKind::Interrupted
+                    ) =>
+                {
+                    if std::time::Instant::now() > end {
+                        return Err(HwError::timeout(format!(
+                            "serial port {}: no room to write {} bytes within {:.0} s (the controller does not read)",
+                            self.path,
+                            rest.len(),
+                            WRITE_DEADLINE.as_secs_f64()
+                        )));
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(e) => return Err(self.lost(e)),
+            }
+        }
+        // no flush: `TTYPort::flush` is tcdrain, which waits without a
+        // deadline for the other end to take the bytes; the kernel's
+        // buffer holds them, and the reply's deadline says if they arrived
+        Ok(())
     }
 
     fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, HwError> {
+        use serialport::SerialPort;
         self.port
             .set_timeout(timeout.max(Duration::from_millis(1)))
             .map_err(|e| self.lost(e))?;

@@ -31,7 +31,7 @@ pub const CID_GAIN: u32 = 0x0098_0913;
 pub const CID_ANALOGUE_GAIN: u32 = 0x009e_0903;
 
 /// How to open and drive a V4L2 camera.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct V4l2Options {
     /// Requested width, pixels (the driver may choose another).
     pub width: u32,
