@@ -19,6 +19,13 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 use self::fuse::FuseArgs;
+
+/// Whether `text` is a valid `run.json` (the fuzz targets' entry point).
+pub fn parse_run_record(text: &str) -> Result<(), String> {
+    shared::parse_run_record(text)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
 use self::scan::ScanArgs;
 
 /// nbuv: the next best underwater view.

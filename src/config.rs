@@ -717,7 +717,7 @@ impl RigConfig {
                     ));
                 }
                 for v in s.half_size_m {
-                    pos_max("calibration.sheet.half_size_m", v, limits::LENGTH_MAX_M)?;
+                    limits::size_m(v).map_err(|m| field("calibration.sheet.half_size_m", m))?;
                 }
                 limits::point_m(s.center_m).map_err(|m| field("calibration.sheet.center_m", m))?;
                 if s.frames_averaged > limits::FRAMES_AVERAGED_MAX {
@@ -776,7 +776,7 @@ impl RigConfig {
         let sim = match &raw.sim {
             None => None,
             Some(s) => {
-                if crate::scenes::builtin(&s.scene).is_none() {
+                if !crate::scenes::BUILTIN_NAMES.contains(&s.scene.as_str()) {
                     return Err(field(
                         "sim.scene",
                         format!(
@@ -810,7 +810,7 @@ impl RigConfig {
             Some(s) => {
                 let surface = match (&s.surface, &s.mesh) {
                     (Some(name), None) => {
-                        if crate::scenes::builtin(name).is_none() {
+                        if !crate::scenes::BUILTIN_NAMES.contains(&name.as_str()) {
                             return Err(field(
                                 "scan.surface",
                                 format!(

@@ -321,8 +321,7 @@ impl SceneSpec {
             (Surface::new(mesh, uniform), full.display().to_string())
         } else if let Some(pl) = &s.plane {
             for v in pl.size_m {
-                limits::positive(v, limits::LENGTH_MAX_M)
-                    .map_err(|m| field("surface.plane.size_m", m))?;
+                limits::size_m(v).map_err(|m| field("surface.plane.size_m", m))?;
             }
             limits::point_m(pl.center_m).map_err(|m| field("surface.plane.center_m", m))?;
             if pl.cells[0] == 0
@@ -349,8 +348,7 @@ impl SceneSpec {
         } else {
             let bx = s.box_.as_ref().expect("one surface kind is given");
             for v in bx.size_m {
-                limits::positive(v, limits::LENGTH_MAX_M)
-                    .map_err(|m| field("surface.box.size_m", m))?;
+                limits::size_m(v).map_err(|m| field("surface.box.size_m", m))?;
             }
             limits::point_m(bx.center_m).map_err(|m| field("surface.box.center_m", m))?;
             if bx.subdivisions == 0
@@ -363,8 +361,7 @@ impl SceneSpec {
             }
             let mut mesh = scenes::box_mesh(v3(bx.center_m), v3(bx.size_m), bx.subdivisions);
             if let Some(fs) = bx.floor_size_m {
-                limits::positive(fs, limits::LENGTH_MAX_M)
-                    .map_err(|m| field("surface.box.floor_size_m", m))?;
+                limits::size_m(fs).map_err(|m| field("surface.box.floor_size_m", m))?;
                 let z0 = bx.center_m[2] - 0.5 * bx.size_m[2];
                 let cells = ((fs / 0.02).ceil() as usize).clamp(1, 400);
                 let floor = scenes::plane(

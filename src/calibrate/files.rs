@@ -72,9 +72,14 @@ fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T>, Calibr
             )))
         }
     };
-    toml::from_str(&text)
-        .map(Some)
-        .map_err(|e| CalibrationError::Input(format!("{}: {e}", path.display())))
+    parse_toml(&text, path).map(Some)
+}
+
+fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    path: &Path,
+) -> Result<T, CalibrationError> {
+    toml::from_str(text).map_err(|e| CalibrationError::Input(format!("{}: {e}", path.display())))
 }
 
 /// `sensor.toml`, or `None` if there is no such file.
@@ -82,6 +87,15 @@ pub fn read_sensor_file(path: &Path) -> Result<Option<SensorValues>, Calibration
     let Some(f) = read::<SensorFile>(path)? else {
         return Ok(None);
     };
+    check_sensor(f, path).map(Some)
+}
+
+/// The text of a `sensor.toml` (`path` names it in errors), checked.
+pub fn parse_sensor_file(text: &str, path: &Path) -> Result<SensorValues, CalibrationError> {
+    check_sensor(parse_toml(text, path)?, path)
+}
+
+fn check_sensor(f: SensorFile, path: &Path) -> Result<SensorValues, CalibrationError> {
     let s = f.sensor;
     use crate::limits::{positive, within, FULL_WELL_MAX_E, GAIN_MAX_E_PER_DN, READ_NOISE_MAX_E};
     let checks = [
@@ -107,7 +121,7 @@ pub fn read_sensor_file(path: &Path) -> Result<Option<SensorValues>, Calibration
             ))
         })?;
     }
-    Ok(Some(s))
+    Ok(s)
 }
 
 /// `medium.toml`, or `None` if there is no such file.
@@ -115,6 +129,15 @@ pub fn read_medium_file(path: &Path) -> Result<Option<MediumValues>, Calibration
     let Some(f) = read::<MediumFile>(path)? else {
         return Ok(None);
     };
+    check_medium(f, path).map(Some)
+}
+
+/// The text of a `medium.toml` (`path` names it in errors), checked.
+pub fn parse_medium_file(text: &str, path: &Path) -> Result<MediumValues, CalibrationError> {
+    check_medium(parse_toml(text, path)?, path)
+}
+
+fn check_medium(f: MediumFile, path: &Path) -> Result<MediumValues, CalibrationError> {
     let m = f.medium;
     let medium = Medium {
         beta_per_m: m.beta_per_m,
@@ -147,12 +170,12 @@ pub fn read_medium_file(path: &Path) -> Result<Option<MediumValues>, Calibration
             )))
         }
     };
-    Ok(Some(MediumValues {
+    Ok(MediumValues {
         medium,
         c0: m.c0,
         exposure_s: m.exposure_s,
         cone_half_angle_rad,
-    }))
+    })
 }
 
 #[cfg(test)]

@@ -38,6 +38,11 @@ pub(crate) struct RunRecord {
     pub(crate) strategy: String,
 }
 
+/// Parse the text of a `run.json`.
+pub(crate) fn parse_run_record(text: &str) -> serde_json::Result<RunRecord> {
+    serde_json::from_str(text)
+}
+
 /// The `run.json` of run directory `dir`, if there is one.
 pub(crate) fn read_run_record(dir: &Path) -> Result<Option<RunRecord>> {
     let record_path = dir.join("run.json");
@@ -45,7 +50,7 @@ pub(crate) fn read_run_record(dir: &Path) -> Result<Option<RunRecord>> {
         crate::scan::ScanError::Io(format!("{}: {e}", record_path.display()))
     };
     match std::fs::read_to_string(&record_path) {
-        Ok(text) => match serde_json::from_str(&text) {
+        Ok(text) => match parse_run_record(&text) {
             Ok(r) => Ok(Some(r)),
             Err(e) => Err(bad(&format!("not a run record ({e}); it names the rig file, width, views and strategy the scan was started with")).into()),
         },

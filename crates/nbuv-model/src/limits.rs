@@ -6,6 +6,8 @@
 
 /// Largest coordinate or distance anywhere in a scene, m (a tank is a few m).
 pub const LENGTH_MAX_M: f64 = 1.0e3;
+/// Smallest size of a generated shape, m (below it its faces degenerate).
+pub const SIZE_MIN_M: f64 = 1.0e-6;
 /// Largest extinction coefficient, 1/m (milk-dense water is ~100 /m).
 pub const BETA_MAX_PER_M: f64 = 1.0e3;
 /// Largest light constant C0, e- m^2/sr (the default LED gives ~1e4).
@@ -45,6 +47,11 @@ pub fn within(v: f64, min: f64, max: f64) -> Result<f64, String> {
     } else {
         Err(format!("must be a number in [{min:e}, {max:e}], got {v}"))
     }
+}
+
+/// `v` if it is a size in [[`SIZE_MIN_M`], [`LENGTH_MAX_M`]], else why not.
+pub fn size_m(v: f64) -> Result<f64, String> {
+    within(v, SIZE_MIN_M, LENGTH_MAX_M)
 }
 
 /// `p` if every coordinate is finite and within [`LENGTH_MAX_M`], else why not.
