@@ -92,6 +92,10 @@ pub enum CalibrateCommand {
 pub enum RigCommand {
     /// Connect and report the controller state and carriage positions.
     Status(rig::RigFileArgs),
+    /// Rig without home switches (plotter.homing = "none"): take the
+    /// carriages' current position as the configured origin (G10 L20 P1).
+    /// Place them there first; every later command needs --origin again.
+    Origin(rig::RigFileArgs),
     /// Home the carriages ($H).
     Home(rig::RigFileArgs),
     /// Move the carriages to absolute positions (machine mm).
@@ -115,6 +119,7 @@ pub fn run(cli: Cli) -> Result<()> {
             RigCommand::Emulate(a) => emulate::emulate_cmd(a),
             RigCommand::Status(a) => rig::status(a),
             RigCommand::Home(a) => rig::home(a),
+            RigCommand::Origin(a) => rig::origin(a),
             RigCommand::Move(a) => rig::move_cmd(a),
             RigCommand::Jog(a) => rig::jog(a),
             RigCommand::Light(a) => rig::light(a),
@@ -139,6 +144,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 width: a.width,
                 mask: a.mask,
                 fuse_only: true,
+                origin_here: false,
             }),
             (false, None) => {
                 anyhow::bail!("give the run directory of a scan, or --frames MANIFEST")

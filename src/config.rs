@@ -99,6 +99,19 @@ struct RawPlotter {
     envelope: RawEnvelope,
     #[serde(default = "default_time_scale")]
     sim_time_scale: f64,
+    /// "switches" ($H on limit switches) or "none" (the origin is declared).
+    #[serde(default = "default_homing")]
+    homing: String,
+    /// homing = "none": the rig coordinates of the camera and light
+    /// carriages at the declared origin [default: the envelope's max corner].
+    #[serde(default)]
+    origin_camera_mm: Option<[f64; 2]>,
+    #[serde(default)]
+    origin_light_mm: Option<[f64; 2]>,
+}
+
+fn default_homing() -> String {
+    "switches".into()
 }
 
 #[derive(Debug, Deserialize)]
@@ -280,11 +293,26 @@ pub enum Wiring {
     Two,
 }
 
+/// How the position becomes known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Homing {
+    /// `$H` on the boards' limit switches.
+    Switches,
+    /// No switches: the operator places the carriages at the origin and
+    /// nbuv declares it there (`G10 L20 P1`); carriage mm at the origin.
+    None {
+        origin_camera_mm: [f64; 2],
+        origin_light_mm: [f64; 2],
+    },
+}
+
 /// The plotter.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlotterConfig {
     pub backend: PlotterBackend,
     pub wiring: Wiring,
+    /// Homing on switches, or a declared origin.
+    pub homing: Homing,
     /// Travel envelope, machine coordinates (GRBL MPos), mm.
     pub envelope: Envelope,
     /// Feed of every move, mm/min.
@@ -552,9 +580,50 @@ impl RigConfig {
             ],
         )
         .map_err(|err| field("plotter.envelope", err.to_string()))?;
+        let homing = match p.homing.as_str() {
+            "switches" => {
+                if p.origin_camera_mm.is_some() || p.origin_light_mm.is_some() {
+                    return Err(field(
+                        "plotter.origin_camera_mm",
+                        "an origin is declared only with homing = \"none\"".into(),
+                    ));
+                }
+                Homing::Switches
+            }
+            "none" => {
+                let corner = |i: usize| [envelope.max_mm[i], envelope.max_mm[i + 1]];
+                let origin_camera_mm = p.origin_camera_mm.unwrap_or(corner(0));
+                let origin_light_mm = p.origin_light_mm.unwrap_or(corner(2));
+                for (name, o, i) in [
+                    ("plotter.origin_camera_mm", origin_camera_mm, 0),
+                    ("plotter.origin_light_mm", origin_light_mm, 2),
+                ] {
+                    let inside = (0..2).all(|k| {
+                        o[k] >= envelope.min_mm[i + k] && o[k] <= envelope.max_mm[i + k]
+                    });
+                    if !inside {
+                        return Err(field(
+                            name,
+                            format!("{o:?} is outside the envelope"),
+                        ));
+                    }
+                }
+                Homing::None {
+                    origin_camera_mm,
+                    origin_light_mm,
+                }
+            }
+            other => {
+                return Err(field(
+                    "plotter.homing",
+                    format!("unknown homing {other:?}: use \"switches\" ($H on limit switches) or \"none\" (no switches: the origin is declared where the carriages stand)"),
+                ))
+            }
+        };
         let plotter = PlotterConfig {
             backend,
             wiring,
+            homing,
             envelope,
             feed_mm_per_min: pos_max(
                 "plotter.feed_mm_per_min",
@@ -1016,6 +1085,62 @@ mod tests {
 
     fn repo_rig() -> String {
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/rig.toml")).unwrap()
+    }
+
+    #[test]
+    fn homing_and_the_declared_origin_are_checked_by_field() {
+        let c = RigConfig::parse(&repo_rig(), Path::new("rig.toml")).unwrap();
+        assert_eq!(c.plotter.homing, Homing::Switches);
+        let none = repo_rig().replacen("homing = \"switches\"", "homing = \"none\"", 1);
+        let c = RigConfig::parse(&none, Path::new("rig.toml")).unwrap();
+        // default origin: the envelope's max corner
+        assert_eq!(
+            c.plotter.homing,
+            Homing::None {
+                origin_camera_mm: [-5.0, -5.0],
+                origin_light_mm: [-5.0, -5.0],
+            }
+        );
+        let set = none.replacen(
+            "# origin_camera_mm = [-5.0, -5.0]",
+            "origin_camera_mm = [-10.0, -20.0]",
+            1,
+        );
+        let c = RigConfig::parse(&set, Path::new("rig.toml")).unwrap();
+        assert!(matches!(
+            c.plotter.homing,
+            Homing::None {
+                origin_camera_mm: [-10.0, -20.0],
+                ..
+            }
+        ));
+        for (text, name) in [
+            (
+                repo_rig().replacen("homing = \"switches\"", "homing = \"manual\"", 1),
+                "plotter.homing",
+            ),
+            (
+                none.replacen(
+                    "# origin_light_mm = [-5.0, -5.0]",
+                    "origin_light_mm = [0.0, -5.0]",
+                    1,
+                ),
+                "plotter.origin_light_mm",
+            ),
+            (
+                repo_rig().replacen(
+                    "# origin_camera_mm = [-5.0, -5.0]",
+                    "origin_camera_mm = [-10.0, -20.0]",
+                    1,
+                ),
+                "plotter.origin_camera_mm",
+            ),
+        ] {
+            let e = RigConfig::parse(&text, Path::new("r.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("r.toml") && e.contains(name), "{e}");
+        }
     }
 
     #[test]

@@ -14,11 +14,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use nbuv_emulator::{Emulator, EmulatorConfig, EmulatorHandle, Fault};
-use nbuv_firmware::profile::DEFAULT_PROFILE;
+use nbuv_firmware::profile::{RigProfile, DEFAULT_PROFILE, NO_SWITCHES_PROFILE};
 
 use crate::calibrate::medium::SheetFrame;
 use crate::calibrate::ptc::FramePair;
-use crate::config::{CameraBackend, PlotterBackend, RigConfig, SheetConfig, Wiring};
+use crate::config::{CameraBackend, Homing, PlotterBackend, RigConfig, SheetConfig, Wiring};
 use crate::geometry::{Albedo, Surface};
 use crate::hw::grbl::{AxisMap, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile};
 use crate::hw::sim::{SharedDuty, SimCamera};
@@ -126,11 +126,20 @@ impl std::fmt::Debug for Rig {
     }
 }
 
+/// The firmware profile of the rig's boards: with switches, or without
+/// (homing, soft and hard limits off).
+fn board_profile(homing: Homing) -> RigProfile {
+    match homing {
+        Homing::Switches => DEFAULT_PROFILE,
+        Homing::None { .. } => NO_SWITCHES_PROFILE,
+    }
+}
+
 /// The motion settings (`$100`.., `$110`.., `$120`.., `$130`.., soft/hard
 /// limits, homing) a board must match, from the firmware's profile.
-fn expected_settings(n_axes: usize) -> SettingsProfile {
+fn expected_settings(n_axes: usize, homing: Homing) -> SettingsProfile {
     let mut expected = BTreeMap::new();
-    for (n, v) in DEFAULT_PROFILE.settings_for_axes(n_axes) {
+    for (n, v) in board_profile(homing).settings_for_axes(n_axes) {
         let n = n as u32;
         let motion = (100..100 + n_axes as u32).contains(&n)
             || (110..110 + n_axes as u32).contains(&n)
@@ -157,6 +166,7 @@ impl Rig {
         };
         let mut emulators = Vec::new();
         let mut machine_time_scale = 1.0;
+        let homing = config.plotter.homing;
         let ports: Vec<PortSpec> = match &config.plotter.backend {
             PlotterBackend::Sim { time_scale } => {
                 let ts = opts.time_scale.unwrap_or(*time_scale);
@@ -166,6 +176,7 @@ impl Rig {
                     let cfg = EmulatorConfig {
                         time_scale: ts,
                         faults: opts.faults.get(b).cloned().unwrap_or_default(),
+                        profile: board_profile(homing),
                         ..EmulatorConfig::default()
                     };
                     let h = Emulator::spawn_with_axes(cfg, n_axes).map_err(|e| {
@@ -180,7 +191,7 @@ impl Rig {
                         profile: config
                             .plotter
                             .check_settings
-                            .then(|| expected_settings(n_axes)),
+                            .then(|| expected_settings(n_axes, homing)),
                     });
                     emulators.push(Arc::new(h));
                 }
@@ -194,7 +205,7 @@ impl Rig {
                     profile: config
                         .plotter
                         .check_settings
-                        .then(|| expected_settings(n_axes)),
+                        .then(|| expected_settings(n_axes, homing)),
                 })
                 .collect(),
         };
@@ -207,10 +218,12 @@ impl Rig {
             // an emulator at many times real time still answers at wall-clock pace
             progress_timeout: Duration::from_secs(10),
             machine_time_scale,
+            switches: homing == Homing::Switches,
             ..GrblOptions::default()
         };
         let grbl = GrblPlotter::open(&ports, axes, config.plotter.envelope, options)?;
         let light: Box<dyn Light> = Box::new(grbl.light()?);
+        let observer = grbl.observer();
         let plotter = EnvelopeLimited::new(grbl, config.plotter.envelope);
 
         let camera: Box<dyn Camera> = match &config.camera.backend {
@@ -255,16 +268,31 @@ impl Rig {
                 let duty = SharedDuty::new();
                 let duty_in = duty.clone();
                 let boards: Vec<Arc<EmulatorHandle>> = emulators.clone();
-                if boards.is_empty() {
-                    return Err(HwError::config(
-                        "the simulated camera needs the simulated plotter (plotter.backend = \"sim\"): \
-                         it renders where the emulated carriages are",
-                    ));
-                }
                 let light_board = config.light.controller;
                 let wiring = config.plotter.wiring;
                 let pose = move || -> Result<RigPosition, HwError> {
-                    let snaps: Vec<_> = boards.iter().map(|b| b.snapshot()).collect();
+                    if boards.is_empty() {
+                        // Real boards: render where they last reported
+                        // the carriages, lit as the LED was last commanded.
+                        duty_in.set(observer.light_duty());
+                        return observer.last_position().ok_or_else(|| {
+                            HwError::new(
+                                ErrorKind::NotHomed,
+                                "the simulated camera has no reported carriage position yet",
+                            )
+                        });
+                    }
+                    let snaps: Vec<_> = boards
+                        .iter()
+                        .map(|b| {
+                            // rig (work) coordinates: MPos minus the origin's offset
+                            let mut s = b.snapshot();
+                            for (m, w) in s.mpos_mm.iter_mut().zip(s.wco_mm) {
+                                *m -= w;
+                            }
+                            s
+                        })
+                        .collect();
                     if snaps.iter().any(|s| !s.connected) {
                         return Err(HwError::new(
                             ErrorKind::Disconnected,
@@ -324,6 +352,22 @@ impl Rig {
             emulators,
             interrupt: opts.interrupt.clone(),
         })
+    }
+
+    /// Make the carriage position known: home on the switches, or, on a
+    /// rig without switches, take the current position as the configured
+    /// origin (the operator has placed the carriages there).
+    pub fn establish_position(&mut self) -> Result<(), HwError> {
+        match self.config.plotter.homing {
+            Homing::Switches => self.plotter.home(),
+            Homing::None {
+                origin_camera_mm,
+                origin_light_mm,
+            } => self.plotter.inner_mut().set_origin(&RigPosition {
+                camera_xy_mm: origin_camera_mm,
+                light_xy_mm: origin_light_mm,
+            }),
+        }
     }
 
     /// Move both carriages (mm) and wait until the controller reports the

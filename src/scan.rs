@@ -24,7 +24,7 @@ use crate::estimate::QualityParams;
 pub use crate::fuse::StrategySummary;
 use crate::fuse::{scanned_faces, FuseError, FuseSetup, Fusion, ViewFrame, SATURATION_FRACTION};
 use crate::geometry::{Albedo, Bvh, SpotLight, Surface};
-use crate::hw::{HwError, Plotter};
+use crate::hw::HwError;
 pub use crate::journal::JournalEntry;
 use crate::journal::{EntryLimits, Journal, JournalError};
 use crate::math::Vec3;
@@ -41,7 +41,7 @@ use crate::rig::{Rig, RigOptions, TankContents};
 pub enum ScanError {
     /// The rig failed (alarm, reset, vanished port, time-out, Ctrl-C).
     #[error("rig: {0}")]
-    Hardware(#[from] HwError),
+    Hardware(HwError),
     /// Bad configuration or run directory.
     #[error("{0}")]
     Config(String),
@@ -59,6 +59,19 @@ pub enum ScanError {
     /// figure of merit is not finite.
     #[error("no result: {0}")]
     NoResult(String),
+}
+
+/// A configuration error of the rig (a refused combination, boards whose
+/// settings do not match) is a configuration error of the scan (exit 2);
+/// the message is not repeated as a source, so it is printed once.
+impl From<HwError> for ScanError {
+    fn from(e: HwError) -> Self {
+        if e.kind() == crate::hw::ErrorKind::Config {
+            ScanError::Config(format!("rig configuration: {}", e.message()))
+        } else {
+            ScanError::Hardware(e)
+        }
+    }
 }
 
 impl ScanError {
@@ -538,7 +551,7 @@ impl Capture<'_, '_> {
                 },
             )?;
             *self.rig = Some(r);
-            self.rig.as_mut().expect("just set").plotter.home()?;
+            self.rig.as_mut().expect("just set").establish_position()?;
         }
         let r = self.rig.as_mut().expect("opened above");
         let pos = r.move_to(cam_mm, light_mm)?;

@@ -26,5 +26,6 @@ pub mod profile;
 
 pub use machine::{Firmware, Pins, State, BANNER};
 pub use profile::{
-    AxisProfile, RigProfile, DEFAULT_AXES, DEFAULT_PROFILE, N_AXIS, STOCK_GRBL_1_1H_PROFILE,
+    AxisProfile, RigProfile, DEFAULT_AXES, DEFAULT_PROFILE, NO_SWITCHES_PROFILE, N_AXIS,
+    STOCK_GRBL_1_1H_PROFILE,
 };

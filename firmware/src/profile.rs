@@ -137,6 +137,16 @@ pub const DEFAULT_PROFILE: RigProfile = RigProfile {
     axes: DEFAULT_AXES,
 };
 
+/// The rig's profile on boards without limit switches (`homing = "none"`):
+/// homing, soft and hard limits off (GRBL needs `$22=1` for `$20=1`); the
+/// host enforces the envelope and sets the origin with `G10 L20 P1`.
+pub const NO_SWITCHES_PROFILE: RigProfile = RigProfile {
+    soft_limits: false,
+    hard_limits: false,
+    homing: false,
+    ..DEFAULT_PROFILE
+};
+
 const STOCK_AXIS: AxisProfile = AxisProfile {
     steps_per_mm: 250.0,
     max_rate_mm_per_min: 500.0,

@@ -18,9 +18,11 @@ pub struct EmulateArgs {
     /// Axes X Y Z [A [B]]: 5 (default), or 3 for a stock 3-axis GRBL board.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u8).range(3..=5))]
     pub axes: u8,
-    /// Settings at power-up: "rig" (the rig profile) or "stock" (a fresh
-    /// GRBL 1.1h board: homing and limits off, 250 steps/mm, 200 mm travel).
-    #[arg(long, default_value = "rig", value_parser = ["rig", "stock"])]
+    /// Settings at power-up: "rig" (the rig profile), "no-switches" (the
+    /// rig profile with homing and limits off, for `homing = "none"`) or
+    /// "stock" (a fresh GRBL 1.1h board: homing and limits off, 250
+    /// steps/mm, 200 mm travel).
+    #[arg(long, default_value = "rig", value_parser = ["rig", "no-switches", "stock"])]
     pub profile: String,
 }
 
@@ -31,10 +33,10 @@ pub fn emulate_cmd(a: EmulateArgs) -> Result<()> {
             link: Some(a.link.clone()),
             time_scale: a.time_scale,
             start_homed: a.start_homed,
-            profile: if a.profile == "stock" {
-                nbuv_firmware::STOCK_GRBL_1_1H_PROFILE
-            } else {
-                nbuv_firmware::DEFAULT_PROFILE
+            profile: match a.profile.as_str() {
+                "stock" => nbuv_firmware::STOCK_GRBL_1_1H_PROFILE,
+                "no-switches" => nbuv_firmware::NO_SWITCHES_PROFILE,
+                _ => nbuv_firmware::DEFAULT_PROFILE,
             },
             ..EmulatorConfig::default()
         },

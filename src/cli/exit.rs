@@ -36,10 +36,10 @@ fn code_of(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
         return Some(s.exit_code());
     }
     if let Some(h) = e.downcast_ref::<HwError>() {
-        return Some(if h.kind() == ErrorKind::Interrupted {
-            INTERRUPTED
-        } else {
-            HARDWARE
+        return Some(match h.kind() {
+            ErrorKind::Interrupted => INTERRUPTED,
+            ErrorKind::Config => CONFIG,
+            _ => HARDWARE,
         });
     }
     if let Some(f) = e.downcast_ref::<FuseFramesError>() {

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 
 use super::shared::interrupt_flag;
-use crate::config::{PlotterBackend, RigConfig};
+use crate::config::{Homing, PlotterBackend, RigConfig};
 use crate::hw::{CapturedFrame, Plotter, Target};
 use crate::rig::{Rig, RigOptions};
 
@@ -19,6 +19,11 @@ pub struct RigFileArgs {
     /// command, like a board after power-up).
     #[arg(long)]
     pub home: bool,
+    /// Rig without home switches (plotter.homing = "none"): take the
+    /// carriages' current position as the configured origin before doing
+    /// anything (the carriages must stand at the origin).
+    #[arg(long, conflicts_with = "home")]
+    pub origin: bool,
 }
 
 /// A carriage position "X,Y" in mm.
@@ -108,6 +113,9 @@ fn open(args: &RigFileArgs) -> Result<Rig> {
         eprintln!("homing ...");
         rig.plotter.home().context("homing")?;
     }
+    if args.origin {
+        set_origin(&mut rig)?;
+    }
     Ok(rig)
 }
 
@@ -155,9 +163,46 @@ pub fn status(args: RigFileArgs) -> Result<()> {
     Ok(())
 }
 
+fn set_origin(rig: &mut Rig) -> Result<()> {
+    let Homing::None {
+        origin_camera_mm: c,
+        origin_light_mm: l,
+    } = rig.config.plotter.homing
+    else {
+        bail!(
+            "{}: this rig homes on its switches (plotter.homing = \"switches\"): use --home",
+            rig.config.path.display()
+        );
+    };
+    eprintln!(
+        "taking the current position as the origin: camera {:.3}, {:.3} mm, light {:.3}, {:.3} mm",
+        c[0], c[1], l[0], l[1]
+    );
+    rig.establish_position().context("setting the origin")?;
+    Ok(())
+}
+
+pub fn origin(args: RigFileArgs) -> Result<()> {
+    let mut rig = open(&RigFileArgs {
+        home: false,
+        origin: false,
+        ..args
+    })?;
+    guarded(&mut rig, |r| {
+        set_origin(r)?;
+        let p = r.plotter.position()?;
+        println!(
+            "origin set: camera {:.3}, {:.3} mm; light {:.3}, {:.3} mm",
+            p.camera_xy_mm[0], p.camera_xy_mm[1], p.light_xy_mm[0], p.light_xy_mm[1]
+        );
+        Ok(())
+    })
+}
+
 pub fn home(args: RigFileArgs) -> Result<()> {
     let mut rig = open(&RigFileArgs {
         home: false,
+        origin: false,
         ..args
     })?;
     guarded(&mut rig, |r| {

@@ -51,6 +51,11 @@ pub struct ScanArgs {
     /// Only redo the fusion from the recorded frames (see `nbuv fuse`).
     #[arg(skip)]
     pub fuse_only: bool,
+    /// Rig without home switches (plotter.homing = "none"): confirm that
+    /// the carriages stand at the configured origin now; the scan takes
+    /// their position as the origin (G10 L20 P1). Refused without it.
+    #[arg(long)]
+    pub origin_here: bool,
 }
 
 pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
@@ -83,6 +88,20 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
     if let (Some(m), Some(plan)) = (a.mask, config.scan.as_mut()) {
         plan.mask = m;
     }
+    if let crate::config::Homing::None {
+        origin_camera_mm: c,
+        origin_light_mm: l,
+    } = config.plotter.homing
+    {
+        if !a.origin_here && !a.fuse_only {
+            return Err(crate::scan::ScanError::Config(format!(
+                "{}: this rig has no home switches (plotter.homing = \"none\"): place the camera carriage at {c:?} mm and the light carriage at {l:?} mm, then confirm with --origin-here",
+                a.rig.display()
+            ))
+            .into());
+        }
+    }
+    let made_dir = !out.exists();
     if !resume && !out.join("journal.jsonl").exists() {
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         let r = RunRecord {
@@ -137,6 +156,14 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
         Err(e) => {
             // only a scan that stopped on the rig is continued by resuming;
             // a bad configuration or calibration file is not
+            // a configuration refused by the rig before any view: leave no
+            // run folder behind that would suggest --resume
+            if matches!(e, crate::scan::ScanError::Config(_))
+                && made_dir
+                && !out.join("journal.jsonl").exists()
+            {
+                let _ = std::fs::remove_dir_all(&out);
+            }
             if matches!(e, crate::scan::ScanError::Hardware(_)) && !a.fuse_only {
                 eprintln!(
                     "the scan stopped; the journal in {} is flushed: continue with `nbuv scan --resume {}`",

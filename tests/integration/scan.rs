@@ -465,3 +465,36 @@ fn a_dark_frame_of_another_size_is_named_not_used() {
     assert_eq!(err.exit_code(), 4, "{err}");
     assert!(err.to_string().contains("nbuv_000_dark.npy"), "{err}");
 }
+
+#[test]
+fn a_board_vanishing_mid_scan_on_two_boards_stops_and_resumes() {
+    // Two 3-axis boards; the light board's port closes at its 12th line
+    // ($I, $$, $H, then a move and a G4 P0 per view: the fifth view).
+    let mut c = config();
+    c.plotter.wiring = nbuv::config::Wiring::Two;
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = settings(dir.path());
+    s.faults = vec![Vec::new(), vec![Fault::DisconnectAtLine(12)]];
+    let t0 = std::time::Instant::now();
+    let err = scan(&c, &s, None, |_, _, _, _| {}).expect_err("must stop");
+    eprintln!("stopped after {:.2} s: {err}", t0.elapsed().as_secs_f64());
+    assert_eq!(err.exit_code(), 3, "{err}");
+    // (On a loaded machine a stale status may be seen first; either way
+    // the scan stops on the rig.)
+    assert!(matches!(err, ScanError::Hardware(_)), "{err}");
+    let kept = std::fs::read_to_string(dir.path().join("journal.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .count();
+    assert!((1..8).contains(&kept), "{kept} views journalled");
+    // The board is back (a new emulator): the resumed scan completes with
+    // the single-board rig's summary (same poses, same frames).
+    let mut r = settings(dir.path());
+    r.resume = true;
+    scan(&c, &r, None, |_, _, _, _| {}).expect("resumed scan completes");
+    let resumed = std::fs::read_to_string(dir.path().join("summary.json")).unwrap();
+    assert!(
+        resumed == reference().1,
+        "resumed two-board summary differs"
+    );
+}

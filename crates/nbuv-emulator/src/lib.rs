@@ -148,6 +148,10 @@ pub struct Snapshot {
     pub holds_received: u32,
     /// Soft-reset bytes (0x18) received since spawn.
     pub resets_received: u32,
+    /// Status requests (`?`) received since spawn.
+    pub status_requests_received: u32,
+    /// Work coordinate offset (G54 + G92), mm: work = `mpos_mm` - this.
+    pub wco_mm: [f64; N_AXIS],
 }
 
 /// Why the emulator could not start.
@@ -321,7 +325,7 @@ impl Emulator {
             tx_backlog.extend_from_slice(b"\r\n");
         }
         let shared = Arc::new(Shared {
-            snapshot: Mutex::new(snapshot_of(&fw, &rig, 0, 0, 0.0, true, [0, 0])),
+            snapshot: Mutex::new(snapshot_of(&fw, &rig, 0, 0, 0.0, true, [0, 0, 0])),
             injected: Mutex::new(Vec::new()),
             has_injected: AtomicBool::new(false),
             stop: AtomicBool::new(false),
@@ -339,7 +343,7 @@ impl Emulator {
                 .map(|f| (f, Instant::now()))
                 .collect(),
             lines: 0,
-            holds_resets: [0, 0],
+            holds_resets: [0, 0, 0],
             bytes: 0,
             tx_backlog,
             rx_backlog: Vec::new(),
@@ -393,7 +397,7 @@ fn snapshot_of(
     bytes: u64,
     emulated_s: f64,
     connected: bool,
-    holds_resets: [u32; 2],
+    holds_resets: [u32; 3],
 ) -> Snapshot {
     Snapshot {
         mpos_mm: core::array::from_fn(|i| {
@@ -409,6 +413,8 @@ fn snapshot_of(
         connected,
         holds_received: holds_resets[0],
         resets_received: holds_resets[1],
+        status_requests_received: holds_resets[2],
+        wco_mm: fw.wco_mm().map(f64::from),
     }
 }
 
@@ -496,7 +502,7 @@ struct Runner {
     time_scale: f64,
     faults: Vec<(Fault, Instant)>,
     lines: u32,
-    holds_resets: [u32; 2],
+    holds_resets: [u32; 3],
     bytes: u64,
     tx_backlog: Vec<u8>,
     rx_backlog: Vec<u8>,
@@ -675,6 +681,7 @@ impl Runner {
             match b {
                 b'!' => self.holds_resets[0] += 1,
                 0x18 => self.holds_resets[1] += 1,
+                b'?' => self.holds_resets[2] += 1,
                 _ => {}
             }
             if b != b'\n' && b != b'\r' {

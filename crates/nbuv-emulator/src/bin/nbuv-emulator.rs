@@ -2,7 +2,7 @@
 //! Ctrl-C, so that any GRBL sender (UGS, cncjs, pyserial) can talk to it.
 //!
 //! ```text
-//! nbuv-emulator [--link PATH] [--time-scale F] [--start-homed] [--axes 3|4|5] [--profile rig|stock]
+//! nbuv-emulator [--link PATH] [--time-scale F] [--start-homed] [--axes 3|4|5] [--profile rig|no-switches|stock]
 //! ```
 
 use std::path::PathBuf;
@@ -15,7 +15,8 @@ const USAGE: &str =
   --time-scale F   emulated seconds per real second (default 1)\n\
   --start-homed    start as if $H had completed\n\
   --axes N         axes X Y Z [A [B]] (default 5; 3 = a stock 3-axis GRBL board)\n\
-  --profile P      settings at power-up: rig (default) or stock (a fresh GRBL 1.1h board)";
+  --profile P      settings at power-up: rig (default), no-switches (rig without\n\
+                   homing and limits) or stock (a fresh GRBL 1.1h board)";
 
 fn parse_args(args: &[String]) -> Result<(EmulatorConfig, usize), String> {
     let mut cfg = EmulatorConfig::default();
@@ -40,8 +41,9 @@ fn parse_args(args: &[String]) -> Result<(EmulatorConfig, usize), String> {
                 let v = args.get(i + 1).ok_or("--profile needs rig or stock")?;
                 cfg.profile = match v.as_str() {
                     "rig" => nbuv_firmware::DEFAULT_PROFILE,
+                    "no-switches" => nbuv_firmware::NO_SWITCHES_PROFILE,
                     "stock" => nbuv_firmware::STOCK_GRBL_1_1H_PROFILE,
-                    _ => return Err(format!("--profile: '{v}' is not rig or stock")),
+                    _ => return Err(format!("--profile: '{v}' is not rig, no-switches or stock")),
                 };
                 i += 1;
             }

@@ -89,6 +89,9 @@ pub(crate) struct Link {
     outstanding: Option<Outstanding>,
     /// During a safe stop: replies to lines sent before it are ignored.
     stopping: bool,
+    /// A `$H` was sent and neither its `ok` nor a stop followed (the board
+    /// may still be in its silent cycle, even after the wait failed).
+    in_homing_cycle: bool,
 }
 
 impl Link {
@@ -119,6 +122,7 @@ impl Link {
             timing,
             outstanding: None,
             stopping: false,
+            in_homing_cycle: false,
         }
     }
 
@@ -132,13 +136,7 @@ impl Link {
             Some(l) => format!("last acknowledged line: {l:?}"),
             None => "no line was acknowledged".to_string(),
         };
-        HwError::new(
-            ErrorKind::Disconnected,
-            format!(
-                "{}; {last}; reconnect, then home before moving",
-                e.message()
-            ),
-        )
+        HwError::new(ErrorKind::Disconnected, format!("{}; {last}", e.message()))
     }
 
     pub fn write(&mut self, bytes: &[u8]) -> Result<(), HwError> {
@@ -320,6 +318,7 @@ impl Link {
         bytes.push(b'\n');
         self.write(&bytes)?;
         let now = Instant::now();
+        self.in_homing_cycle = matches!(wait, Wait::Homing { .. });
         self.outstanding = Some(Outstanding {
             line: line.to_string(),
             wait,
@@ -390,6 +389,7 @@ impl Link {
         while let Some(r) = self.queue.pop_front() {
             match r {
                 Reply::Ok => {
+                    self.in_homing_cycle = false;
                     let o = self.outstanding.take();
                     self.last_ack = Some(line);
                     return Ok(Some(o.map(|o| o.out).unwrap_or_default()));
@@ -524,10 +524,8 @@ impl Link {
     pub fn safe_stop(&mut self) -> Result<StopOutcome, HwError> {
         // A board in its homing cycle answers nothing and ignores a feed
         // hold: reset at once (the position is lost either way).
-        let homing = matches!(
-            self.outstanding.as_ref().map(|o| o.wait),
-            Some(Wait::Homing { .. })
-        );
+        let homing = self.in_homing_cycle;
+        self.in_homing_cycle = false;
         self.outstanding = None;
         self.stopping = true;
         let r = self.safe_stop_inner(homing);

@@ -16,8 +16,8 @@ pub mod protocol;
 pub mod transport;
 
 pub use plotter::{
-    AxisMap, AxisRef, GrblLight, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile,
-    GRBL_AXIS_ORDER,
+    AxisMap, AxisRef, GrblLight, GrblObserver, GrblOptions, GrblPlotter, LightChannel, PortSpec,
+    SettingsProfile, GRBL_AXIS_ORDER,
 };
 pub use transport::{SerialTransport, Transport};
 

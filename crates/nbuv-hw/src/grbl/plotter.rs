@@ -8,6 +8,8 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Duration;
 
+mod origin;
+
 use super::codes::setting_name;
 use super::homing::homing_deadline;
 use super::link::{Link, Timing, Wait};
@@ -246,6 +248,10 @@ pub struct GrblOptions {
     /// boards, the emulator's time scale for emulated ones. Divides the
     /// homing deadline computed from each board's settings.
     pub machine_time_scale: f64,
+    /// The boards home on limit switches (`$H`). False: no switches;
+    /// [`GrblPlotter::set_origin`] declares the position instead, and the
+    /// envelope, checked on the host, is in those work coordinates.
+    pub switches: bool,
 }
 
 impl Default for GrblOptions {
@@ -262,6 +268,7 @@ impl Default for GrblOptions {
             light: None,
             interrupt: None,
             machine_time_scale: 1.0,
+            switches: true,
         }
     }
 }
@@ -307,6 +314,11 @@ struct Controller {
     homed: bool,
     fault: Option<Fault>,
     light_duty: f64,
+    /// Per controller: machine = rig coordinate + offset (the G54 offset
+    /// of a board without switches; empty = none), by `MPos` index.
+    offsets_mm: Vec<Vec<f64>>,
+    /// The position of the last status read (rig coordinates).
+    last_position: Option<RigPosition>,
 }
 
 fn fmt_mm(v: f64) -> String {
@@ -337,6 +349,24 @@ fn coord_inside(v: f64, lo: f64, hi: f64) -> Option<String> {
 }
 
 impl Controller {
+    /// Machine minus rig coordinate of `MPos` entry `i` of controller `c`.
+    fn offset_mm(&self, c: usize, i: usize) -> f64 {
+        self.offsets_mm
+            .get(c)
+            .and_then(|o| o.get(i))
+            .copied()
+            .unwrap_or(0.0)
+    }
+
+    /// What to do to know the position again.
+    fn establish_hint(&self) -> &'static str {
+        if self.options.switches {
+            "home first (add --home to the nbuv command: every command connects anew and homes only when asked)"
+        } else {
+            "set the origin first: place the carriages at the origin and add --origin to the nbuv command (or run nbuv rig origin in the same command)"
+        }
+    }
+
     fn link_err(&mut self, e: HwError) -> HwError {
         self.fail(e)
     }
@@ -381,12 +411,17 @@ impl Controller {
             self.homed = false;
         }
         let disconnected = self.links.iter().any(|l| !l.alive);
-        let remedy = if disconnected {
-            "motion is locked: reconnect and home"
-        } else if kept {
-            "motion is locked: clear the fault (nbuv rig home, or clear_alarm) to continue"
+        let again = if self.options.switches {
+            "home again (--home)"
         } else {
-            "motion is locked: the position is lost, home the machine"
+            "set the origin again (--origin, with the carriages placed at it)"
+        };
+        let remedy = if disconnected {
+            format!("motion is locked: reconnect the board, then {again} before moving")
+        } else if kept {
+            format!("motion is locked: the position was kept (clear_alarm unlocks within this session; a new nbuv command must {again})")
+        } else {
+            format!("motion is locked: the position is lost; {again} before moving")
         };
         let mut message = e.message().to_string();
         for n in notes {
@@ -394,7 +429,7 @@ impl Controller {
             message.push_str(&n);
         }
         message.push_str("; ");
-        message.push_str(remedy);
+        message.push_str(&remedy);
         self.fault = Some(Fault {
             kind,
             message: message.clone(),
@@ -442,6 +477,12 @@ impl Controller {
                             ),
                         )
                     })?;
+                let off = self.offset_mm(c, r.mpos_index);
+                let s = if off == 0.0 {
+                    s
+                } else {
+                    fmt_mm(s.parse::<f64>().unwrap_or(v) + off)
+                };
                 words.push_str(&format!(" {}{s}", r.letter));
             }
         }
@@ -473,8 +514,10 @@ impl Controller {
         let mut v = [0.0; 4];
         for a in LogicalAxis::ALL {
             let r = self.axes.get(a);
-            v[a.index()] = *per_link[r.controller].get(r.mpos_index).ok_or_else(|| {
-                HwError::protocol(format!(
+            let off = self.offset_mm(r.controller, r.mpos_index);
+            v[a.index()] = -off
+                + *per_link[r.controller].get(r.mpos_index).ok_or_else(|| {
+                    HwError::protocol(format!(
                     "controller on {} reports {} axes, but {} is mapped to axis {} (MPos entry {})",
                     self.links[r.controller].name,
                     per_link[r.controller].len(),
@@ -482,15 +525,14 @@ impl Controller {
                     r.letter,
                     r.mpos_index + 1
                 ))
-            })?;
+                })?;
         }
-        Ok((
-            RigPosition {
-                camera_xy_mm: [v[0], v[1]],
-                light_xy_mm: [v[2], v[3]],
-            },
-            states,
-        ))
+        let pos = RigPosition {
+            camera_xy_mm: [v[0], v[1]],
+            light_xy_mm: [v[2], v[3]],
+        };
+        self.last_position = Some(pos);
+        Ok((pos, states))
     }
 
     fn move_to(&mut self, target: &Target) -> Result<RigPosition, HwError> {
@@ -503,7 +545,10 @@ impl Controller {
         if !self.homed {
             return Err(HwError::new(
                 ErrorKind::NotHomed,
-                "refused: the machine position is unknown; home first (nbuv rig home); nothing was sent",
+                format!(
+                    "refused: the machine position is unknown; {}; nothing was sent",
+                    self.establish_hint()
+                ),
             ));
         }
         self.envelope.check(target)?;
@@ -574,6 +619,11 @@ impl Controller {
     }
 
     fn home(&mut self) -> Result<(), HwError> {
+        if !self.options.switches {
+            return Err(HwError::config(
+                "this rig has no home switches (plotter.homing = \"none\"): place the carriages at the origin and set it (nbuv rig origin, or --origin)",
+            ));
+        }
         if self.links.iter().any(|l| !l.alive) {
             return Err(HwError::disconnected(
                 "cannot home: a controller is disconnected; reconnect first",
@@ -623,8 +673,9 @@ impl Controller {
         if let Some(f) = self.fault.clone() {
             if self.links.iter().any(|l| !l.alive) {
                 return Err(HwError::disconnected(format!(
-                    "cannot clear: a controller is disconnected ({}); reconnect and home",
-                    f.message
+                    "cannot clear: a controller is disconnected ({}); reconnect, then {}",
+                    f.message,
+                    self.establish_hint()
                 )));
             }
             if !f.position_kept {
@@ -866,6 +917,7 @@ impl GrblPlotter {
                 )));
             }
         }
+        let n_links = links.len();
         Ok(GrblPlotter {
             envelope,
             inner: Rc::new(RefCell::new(Controller {
@@ -876,6 +928,8 @@ impl GrblPlotter {
                 homed: false,
                 fault: None,
                 light_duty: 0.0,
+                offsets_mm: vec![Vec::new(); n_links],
+                last_position: None,
             })),
         })
     }
@@ -962,6 +1016,21 @@ impl GrblPlotter {
             .collect()
     }
 
+    /// Boards without switches: take the carriages' current position as
+    /// `origin` (rig coordinates, mm, inside the envelope) with `G10 L20 P1`;
+    /// afterwards motion is allowed as after homing.
+    pub fn set_origin(&mut self, origin: &RigPosition) -> Result<(), HwError> {
+        self.inner.borrow_mut().set_origin(origin)
+    }
+
+    /// A read-only view of what this plotter last reported (for a
+    /// simulated camera rendering at a real plotter's positions).
+    pub fn observer(&self) -> GrblObserver {
+        GrblObserver {
+            inner: Rc::clone(&self.inner),
+        }
+    }
+
     /// Whether the machine position is known.
     pub fn is_homed(&self) -> bool {
         self.inner.borrow().homed
@@ -996,6 +1065,30 @@ impl Plotter for GrblPlotter {
     }
     fn envelope(&self) -> &Envelope {
         &self.envelope
+    }
+}
+
+/// What a [`GrblPlotter`] last reported, without talking to the boards.
+#[derive(Clone)]
+pub struct GrblObserver {
+    inner: Rc<RefCell<Controller>>,
+}
+
+impl std::fmt::Debug for GrblObserver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GrblObserver").finish()
+    }
+}
+
+impl GrblObserver {
+    /// The carriage position of the last status read (rig coordinates,
+    /// mm); `None` before the first.
+    pub fn last_position(&self) -> Option<RigPosition> {
+        self.inner.borrow().last_position
+    }
+    /// The LED duty last commanded (0 after any stop).
+    pub fn light_duty(&self) -> f64 {
+        self.inner.borrow().light_duty
     }
 }
 

@@ -27,6 +27,7 @@ fn fast_options() -> GrblOptions {
         }),
         interrupt: None,
         machine_time_scale: 1.0,
+        switches: true,
     }
 }
 
@@ -275,7 +276,11 @@ fn hard_limit_alarm_mid_move_needs_rehoming() {
     let e = p.move_to(&Target::camera([50.0, 50.0])).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Alarm);
     assert!(e.message().contains("ALARM:1 (Hard limit"), "{e}");
-    assert!(e.message().contains("home the machine"), "{e}");
+    assert!(
+        e.message()
+            .contains("the position is lost; home again (--home)"),
+        "{e}"
+    );
     assert!(!p.is_homed());
     let n = motion_lines(&h).len();
     assert_eq!(
