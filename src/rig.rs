@@ -222,6 +222,13 @@ impl Rig {
             ..GrblOptions::default()
         };
         let grbl = GrblPlotter::open(&ports, axes, config.plotter.envelope, options)?;
+        crate::hw::grbl::board_limits::check_board_limits(
+            &grbl.settings(),
+            &axes,
+            &config.plotter.envelope,
+            config.plotter.feed_mm_per_min,
+        )
+        .map_err(|e| HwError::config(format!("{}: {e}", config.path.display())))?;
         let light: Box<dyn Light> = Box::new(grbl.light()?);
         let observer = grbl.observer();
         let plotter = EnvelopeLimited::new(grbl, config.plotter.envelope);

@@ -81,6 +81,7 @@ impl ScanError {
     pub fn exit_code(&self) -> u8 {
         match self {
             ScanError::Hardware(e) if e.kind() == crate::hw::ErrorKind::Interrupted => 130,
+            ScanError::Hardware(e) if e.kind() == crate::hw::ErrorKind::Config => 2,
             ScanError::Hardware(_) => 3,
             ScanError::Config(_) => 2,
             ScanError::Io(_) | ScanError::Journal(_) => 4,

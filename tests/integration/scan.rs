@@ -496,5 +496,22 @@ fn a_board_vanishing_mid_scan_on_two_boards_stops_and_resumes() {
     assert!(
         resumed == reference().1,
         "resumed two-board summary differs"
+fn a_feed_faster_than_the_boards_allow_is_refused_before_anything_moves() {
+    let mut c = config();
+    c.plotter.feed_mm_per_min = 50_000.0; // the simulated boards' $110 is lower
+    let dir = tempfile::tempdir().unwrap();
+    let e = scan(&c, &settings(dir.path()), None, |_, _, _, _| {}).expect_err("refused");
+    assert_eq!(e.exit_code(), 2, "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("feed_mm_per_min") && msg.contains("$110"),
+        "{msg}"
+    );
+    assert!(
+        !dir.path().join("journal.jsonl").exists() || {
+            std::fs::read_to_string(dir.path().join("journal.jsonl"))
+                .unwrap()
+                .is_empty()
+        }
     );
 }

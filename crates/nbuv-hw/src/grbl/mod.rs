@@ -7,6 +7,7 @@
 //!   [`crate::Light`] on one or two controllers;
 //! - [`fake`]: a scripted controller speaking exact GRBL 1.1h text, for tests.
 
+pub mod board_limits;
 pub mod codes;
 pub mod fake;
 pub mod homing;
