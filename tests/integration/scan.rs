@@ -496,6 +496,10 @@ fn a_board_vanishing_mid_scan_on_two_boards_stops_and_resumes() {
     assert!(
         resumed == reference().1,
         "resumed two-board summary differs"
+    );
+}
+
+#[test]
 fn a_feed_faster_than_the_boards_allow_is_refused_before_anything_moves() {
     let mut c = config();
     c.plotter.feed_mm_per_min = 50_000.0; // the simulated boards' $110 is lower
