@@ -92,6 +92,9 @@ pub enum CalibrateCommand {
 pub enum RigCommand {
     /// Connect and report the controller state and carriage positions.
     Status(rig::RigFileArgs),
+    /// Compare every board's settings with the rig profile; --write writes
+    /// the profile's values ($22 before $20) and reads them back.
+    Settings(rig::SettingsArgs),
     /// Rig without home switches (plotter.homing = "none"): take the
     /// carriages' current position as the configured origin (G10 L20 P1).
     /// Place them there first; every later command needs --origin again.
@@ -118,6 +121,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Rig { command } => match command {
             RigCommand::Emulate(a) => emulate::emulate_cmd(a),
             RigCommand::Status(a) => rig::status(a),
+            RigCommand::Settings(a) => rig::settings(a),
             RigCommand::Home(a) => rig::home(a),
             RigCommand::Origin(a) => rig::origin(a),
             RigCommand::Move(a) => rig::move_cmd(a),

@@ -156,7 +156,74 @@ fn expected_settings(n_axes: usize, homing: Homing) -> SettingsProfile {
     }
 }
 
+/// A setting of one board that differs from the rig profile.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SettingDifference {
+    /// Board (controller) index.
+    pub board: usize,
+    /// Setting number (`$N`).
+    pub number: u32,
+    /// What the board has (`None`: not listed).
+    pub have: Option<f64>,
+    /// What the rig profile needs.
+    pub want: f64,
+}
+
+/// The order to write settings in: `$22` (homing) before `$20` (soft
+/// limits, refused with `error:10` while homing is off), `$20` last.
+pub fn write_order(mut settings: Vec<(u32, f64)>) -> Vec<(u32, f64)> {
+    settings.sort_by_key(|&(n, _)| match n {
+        22 => (0, n),
+        20 => (2, n),
+        _ => (1, n),
+    });
+    settings
+}
+
 impl Rig {
+    /// Every board's settings that differ from the rig profile (what
+    /// `check_settings` refuses), board by board.
+    pub fn settings_differences(&self) -> Vec<SettingDifference> {
+        let n_axes = match self.config.plotter.wiring {
+            Wiring::Single => 5,
+            Wiring::Two => 3,
+        };
+        let want = expected_settings(n_axes, self.config.plotter.homing);
+        let mut out = Vec::new();
+        for (board, have) in self.plotter.inner().settings().iter().enumerate() {
+            for (&number, &w) in &want.expected {
+                let h = have.get(&number).copied();
+                if h.is_none_or(|h| (h - w).abs() > want.tolerance) {
+                    out.push(SettingDifference {
+                        board,
+                        number,
+                        have: h,
+                        want: w,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Write the rig profile's values of `differences` to the boards
+    /// ([`write_order`], one line at a time, read back).
+    pub fn write_settings(&mut self, differences: &[SettingDifference]) -> Result<(), HwError> {
+        let boards: std::collections::BTreeSet<usize> =
+            differences.iter().map(|d| d.board).collect();
+        for b in boards {
+            let list = write_order(
+                differences
+                    .iter()
+                    .filter(|d| d.board == b)
+                    .map(|d| (d.number, d.want))
+                    .collect(),
+            );
+            self.plotter.inner_mut().write_settings(b, &list)?;
+        }
+        Ok(())
+    }
+
     /// Connect to (or, for the simulated rig, start and connect to) the
     /// boards, check their settings, and open the camera. Does not home.
     pub fn open(config: &RigConfig, opts: RigOptions) -> Result<Rig, HwError> {

@@ -132,6 +132,57 @@ fn guarded<T>(rig: &mut Rig, f: impl FnOnce(&mut Rig) -> Result<T>) -> Result<T>
     }
 }
 
+#[derive(Debug, clap::Args)]
+pub struct SettingsArgs {
+    /// The rig file.
+    #[arg(long, default_value = "rig.toml")]
+    pub rig: PathBuf,
+    /// Write the rig profile's values to each board.
+    #[arg(long)]
+    pub write: bool,
+}
+
+pub fn settings(a: SettingsArgs) -> Result<()> {
+    let mut config = RigConfig::load(&a.rig)?;
+    config.plotter.check_settings = false;
+    let mut rig = Rig::open(
+        &config,
+        RigOptions {
+            interrupt: Some(interrupt_flag()),
+            ..RigOptions::default()
+        },
+    )
+    .with_context(|| format!("opening the rig of {}", a.rig.display()))?;
+    let diff = rig.settings_differences();
+    if diff.is_empty() {
+        println!("every board matches the rig profile");
+        return Ok(());
+    }
+    for d in &diff {
+        let name = crate::hw::grbl::codes::setting_name(d.number).unwrap_or("");
+        println!(
+            "board {}: ${} ({name}) is {}, the rig profile needs {}",
+            d.board,
+            d.number,
+            d.have.map_or("missing".to_string(), |v| v.to_string()),
+            d.want
+        );
+    }
+    if !a.write {
+        println!(
+            "{} setting(s) differ; `nbuv rig settings --write` writes the profile",
+            diff.len()
+        );
+        return Ok(());
+    }
+    rig.write_settings(&diff).context("writing the settings")?;
+    println!(
+        "wrote {} setting(s); read back, they match the rig profile",
+        diff.len()
+    );
+    Ok(())
+}
+
 pub fn status(args: RigFileArgs) -> Result<()> {
     let mut rig = open(&args)?;
     let s = rig.plotter.status()?;

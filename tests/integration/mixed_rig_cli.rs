@@ -190,3 +190,28 @@ fn a_rig_without_switches_needs_the_origin_confirmed_and_exits_2() {
     );
     assert!(!d.join("run").exists());
 }
+
+#[test]
+fn fresh_stock_boards_are_refused_then_set_up_with_rig_settings_write() {
+    let dir = tempdir();
+    let d = dir.path();
+    let (la, lb) = (d.join("ttyA"), d.join("ttyB"));
+    let (_a, _b) = (board(&la, "stock"), board(&lb, "stock"));
+    let rig = rig_file(d, "grbl.toml", Some([&la, &lb]), false);
+    let r = rig.display().to_string();
+    // Refused with the list of differing settings, exit 2.
+    let o = nbuv(d, &["rig", "status", "--rig", &r]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("$22") && err.contains("$100"), "{err}");
+    // The difference, then the write ($22 before $20), read back.
+    let s = ok(&nbuv(d, &["rig", "settings", "--rig", &r]));
+    assert!(s.contains("board 1: $22") && s.contains("differ"), "{s}");
+    let s = ok(&nbuv(d, &["rig", "settings", "--rig", &r, "--write"]));
+    assert!(s.contains("match the rig profile"), "{s}");
+    let s = ok(&nbuv(d, &["rig", "settings", "--rig", &r]));
+    assert!(s.contains("every board matches"), "{s}");
+    ok(&nbuv(d, &["rig", "status", "--rig", &r]));
+    // (No move: the emulator's rails keep the stock board's mechanics,
+    // 250 steps/mm, which the rig profile's steps/mm do not describe.)
+}

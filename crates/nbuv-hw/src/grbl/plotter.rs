@@ -989,6 +989,43 @@ impl GrblPlotter {
             .collect()
     }
 
+    /// Write `$N=value` settings to controller `c`, one line at a time
+    /// (never streamed: GRBL pauses its serial interrupt for the EEPROM
+    /// write), in the order given, then re-read `$$` and check every value.
+    /// A rejected line (`error:N`) stops the writing with that error.
+    pub fn write_settings(&mut self, c: usize, settings: &[(u32, f64)]) -> Result<(), HwError> {
+        let mut inner = self.inner.borrow_mut();
+        let link = inner
+            .links
+            .get_mut(c)
+            .ok_or_else(|| HwError::config(format!("no controller {c}")))?;
+        for (n, v) in settings {
+            let value = if v.fract() == 0.0 {
+                format!("{v:.0}")
+            } else {
+                format!("{v:.3}")
+            };
+            link.command(&format!("${n}={value}"), Wait::Query)?;
+        }
+        let mut now = BTreeMap::new();
+        for r in link.command("$$", Wait::Query)? {
+            if let Some((n, v)) = r.setting_value() {
+                now.insert(n, v);
+            }
+        }
+        for (n, v) in settings {
+            if now.get(n).is_none_or(|got| (got - v).abs() > 1e-3) {
+                return Err(HwError::protocol(format!(
+                    "controller on {}: ${n} reads {:?} after writing {v}",
+                    link.name,
+                    now.get(n)
+                )));
+            }
+        }
+        link.settings = now;
+        Ok(())
+    }
+
     /// Banner version and `[VER:]` text of each controller.
     pub fn versions(&self) -> Vec<(Option<String>, Option<String>)> {
         self.inner
