@@ -289,13 +289,17 @@ impl Rig {
             ..GrblOptions::default()
         };
         let grbl = GrblPlotter::open(&ports, axes, config.plotter.envelope, options)?;
-        crate::hw::grbl::board_limits::check_board_limits(
-            &grbl.settings(),
-            &axes,
-            &config.plotter.envelope,
-            config.plotter.feed_mm_per_min,
-        )
-        .map_err(|e| HwError::config(format!("{}: {e}", config.path.display())))?;
+        // (Not with check_settings off: `nbuv rig settings` opens boards
+        // whose settings are still wrong, to write them.)
+        if config.plotter.check_settings {
+            crate::hw::grbl::board_limits::check_board_limits(
+                &grbl.settings(),
+                &axes,
+                &config.plotter.envelope,
+                config.plotter.feed_mm_per_min,
+            )
+            .map_err(|e| HwError::config(format!("{}: {e}", config.path.display())))?;
+        }
         let light: Box<dyn Light> = Box::new(grbl.light()?);
         let observer = grbl.observer();
         let plotter = EnvelopeLimited::new(grbl, config.plotter.envelope);
