@@ -303,3 +303,73 @@ fn ctrl_c_during_a_100_s_settle_stops_the_scan_within_a_second() {
         stopped.duration_since(t0)
     );
 }
+
+/// A pseudo-terminal whose master end is held and never read or written:
+/// a board that takes every byte and answers nothing. Returns the master
+/// (keep it alive) and the slave's path.
+fn silent_pty() -> (std::os::fd::OwnedFd, String) {
+    use std::os::fd::FromRawFd;
+    let (mut master, mut slave) = (-1, -1);
+    // SAFETY: plain libc calls on local out-parameters; a zeroed termios
+    // is a valid argument for cfmakeraw to fill in.
+    unsafe {
+        let mut t: libc::termios = std::mem::zeroed();
+        libc::cfmakeraw(&mut t);
+        let r = libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            &t,
+            std::ptr::null(),
+        );
+        assert_eq!(r, 0, "openpty");
+        let mut name = [0 as libc::c_char; 128];
+        assert_eq!(libc::ttyname_r(slave, name.as_mut_ptr(), name.len()), 0);
+        let path = std::ffi::CStr::from_ptr(name.as_ptr())
+            .to_string_lossy()
+            .into_owned();
+        libc::close(slave);
+        (std::os::fd::OwnedFd::from_raw_fd(master), path)
+    }
+}
+
+#[test]
+fn a_scan_whose_board_never_answers_stops_in_time_with_exit_3() {
+    use nbuv::scan::{scan, ScanSettings, Strategy};
+    let (_master, port) = silent_pty();
+    let text = rig_with(
+        "backend = \"sim\"                # \"sim\" (emulator",
+        "backend = \"grbl\" # (emulator",
+    )
+    .replacen("ports = []", &format!("ports = [\"{port}\"]"), 1);
+    let mut c = RigConfig::parse(&text, &Path::new(ROOT).join("rig.toml")).unwrap();
+    assert!(
+        matches!(c.plotter.backend, nbuv::config::PlotterBackend::Grbl { .. }),
+        "{:?}",
+        c.plotter.backend
+    );
+    c.camera.intrinsics = nbuv::geometry::Intrinsics::from_hfov(64, 48, 60f64.to_radians());
+    c.geometry.intrinsics = c.camera.intrinsics;
+    c.calibration.medium = "/nonexistent/medium.toml".into();
+    c.calibration.sensor = "/nonexistent/sensor.toml".into();
+    let dir = tempdir();
+    let settings = ScanSettings {
+        strategies: vec![Strategy::Fixed],
+        out: dir.path().join("run"),
+        resume: false,
+        stop_after_views: None,
+        views: Some(2),
+        time_scale: None,
+        render: nbuv::render::RenderSettings::fast(),
+        faults: Vec::new(),
+        fuse_only: false,
+        camera_timeout_at_capture: None,
+    };
+    let t0 = Instant::now();
+    let e = scan(&c, &settings, None, |_, _, _, _| {}).expect_err("no board answers");
+    let took = t0.elapsed();
+    assert_eq!(e.exit_code(), 3, "{e}");
+    assert!(e.to_string().contains(&port), "{e}");
+    // the banner wait (2.5 s), a soft reset and its banner wait (2 s)
+    assert!(took < Duration::from_secs(8), "stopped after {took:?}: {e}");
+}
