@@ -256,31 +256,15 @@ fn strip_camera_size(body: &str) -> String {
 
 #[test]
 fn ctrl_c_during_a_100_s_settle_stops_the_scan_within_a_second() {
-    use nbuv::scan::{scan, ScanSettings, Strategy};
+    use nbuv::scan::scan;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
-    let mut c = RigConfig::parse(
-        &rig_with("settle_s = 0.0", "settle_s = 100.0"),
-        &Path::new(ROOT).join("rig.toml"),
-    )
-    .unwrap();
-    c.camera.intrinsics = nbuv::geometry::Intrinsics::from_hfov(64, 48, 60f64.to_radians());
-    c.geometry.intrinsics = c.camera.intrinsics;
-    c.calibration.medium = "/nonexistent/medium.toml".into();
-    c.calibration.sensor = "/nonexistent/sensor.toml".into();
     let dir = tempdir();
-    let settings = ScanSettings {
-        strategies: vec![Strategy::Fixed],
-        out: dir.path().join("run"),
-        resume: false,
-        stop_after_views: None,
-        views: Some(2),
-        time_scale: Some(40.0),
-        render: nbuv::render::RenderSettings::fast(),
-        faults: Vec::new(),
-        fuse_only: false,
-        camera_timeout_at_capture: None,
-    };
+    let (c, settings) = small_scan(
+        &rig_with("settle_s = 0.0", "settle_s = 100.0"),
+        &dir.path().join("run"),
+        Some(40.0),
+    );
     let flag = Arc::new(AtomicBool::new(false));
     let f = flag.clone();
     let pressed = Arc::new(std::sync::Mutex::new(None::<Instant>));
@@ -302,6 +286,33 @@ fn ctrl_c_during_a_100_s_settle_stops_the_scan_within_a_second() {
         "stopped {after:?} after Ctrl-C (scan ran {:?})",
         stopped.duration_since(t0)
     );
+}
+
+/// `text` as a small quick rig (64 x 48 camera, simulated truth for the
+/// calibration) and two views of the fixed strategy into `out`.
+fn small_scan(
+    text: &str,
+    out: &Path,
+    time_scale: Option<f64>,
+) -> (RigConfig, nbuv::scan::ScanSettings) {
+    let mut c = RigConfig::parse(text, &Path::new(ROOT).join("rig.toml")).unwrap();
+    c.camera.intrinsics = nbuv::geometry::Intrinsics::from_hfov(64, 48, 60f64.to_radians());
+    c.geometry.intrinsics = c.camera.intrinsics;
+    c.calibration.medium = "/nonexistent/medium.toml".into();
+    c.calibration.sensor = "/nonexistent/sensor.toml".into();
+    let settings = nbuv::scan::ScanSettings {
+        strategies: vec![nbuv::scan::Strategy::Fixed],
+        out: out.to_path_buf(),
+        resume: false,
+        stop_after_views: None,
+        views: Some(2),
+        time_scale,
+        render: nbuv::render::RenderSettings::fast(),
+        faults: Vec::new(),
+        fuse_only: false,
+        camera_timeout_at_capture: None,
+    };
+    (c, settings)
 }
 
 /// A pseudo-terminal whose master end is held and never read or written:
@@ -335,36 +346,20 @@ fn silent_pty() -> (std::os::fd::OwnedFd, String) {
 
 #[test]
 fn a_scan_whose_board_never_answers_stops_in_time_with_exit_3() {
-    use nbuv::scan::{scan, ScanSettings, Strategy};
+    use nbuv::scan::scan;
     let (_master, port) = silent_pty();
     let text = rig_with(
         "backend = \"sim\"                # \"sim\" (emulator",
         "backend = \"grbl\" # (emulator",
     )
     .replacen("ports = []", &format!("ports = [\"{port}\"]"), 1);
-    let mut c = RigConfig::parse(&text, &Path::new(ROOT).join("rig.toml")).unwrap();
+    let dir = tempdir();
+    let (c, settings) = small_scan(&text, &dir.path().join("run"), None);
     assert!(
         matches!(c.plotter.backend, nbuv::config::PlotterBackend::Grbl { .. }),
         "{:?}",
         c.plotter.backend
     );
-    c.camera.intrinsics = nbuv::geometry::Intrinsics::from_hfov(64, 48, 60f64.to_radians());
-    c.geometry.intrinsics = c.camera.intrinsics;
-    c.calibration.medium = "/nonexistent/medium.toml".into();
-    c.calibration.sensor = "/nonexistent/sensor.toml".into();
-    let dir = tempdir();
-    let settings = ScanSettings {
-        strategies: vec![Strategy::Fixed],
-        out: dir.path().join("run"),
-        resume: false,
-        stop_after_views: None,
-        views: Some(2),
-        time_scale: None,
-        render: nbuv::render::RenderSettings::fast(),
-        faults: Vec::new(),
-        fuse_only: false,
-        camera_timeout_at_capture: None,
-    };
     let t0 = Instant::now();
     let e = scan(&c, &settings, None, |_, _, _, _| {}).expect_err("no board answers");
     let took = t0.elapsed();

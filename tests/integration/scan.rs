@@ -406,6 +406,7 @@ fn a_recorded_frame_holding_nan_is_named_not_fused() {
     let d = dir.path();
     let lit = d.join("frames/nbuv_000_lit.npy");
     let (w, h, mut v) = nbuv::io::npy::read_npy::<f32>(&lit).unwrap();
+    let good = v.clone();
     v[w + 3] = f32::NAN;
     nbuv::io::npy::write_npy(&lit, w, h, &v).unwrap();
     let err = resume(d).expect_err("refused");
@@ -415,6 +416,14 @@ fn a_recorded_frame_holding_nan_is_named_not_fused() {
         msg.contains("nbuv_000_lit.npy") && msg.contains("NaN"),
         "{msg}"
     );
+    assert!(!d.join("summary.json").exists());
+    // a reading of -1e30: finite, but no camera gives it
+    let mut v = good;
+    v[2 * w + 5] = -1e30;
+    nbuv::io::npy::write_npy(&lit, w, h, &v).unwrap();
+    let err = resume(d).expect_err("refused");
+    assert_eq!(err.exit_code(), 4, "{err}");
+    assert!(err.to_string().contains("index"), "{err}");
     assert!(!d.join("summary.json").exists());
 }
 
