@@ -238,6 +238,13 @@ fn open_pty() -> Result<(File, File, PathBuf), EmulatorError> {
     if r != 0 {
         return Err(last_os_error());
     }
+    // Close-on-exec: a child process started meanwhile (another test, a
+    // shell-out) must not inherit the master, or closing it here would not
+    // hang up the slave and a disconnect would look like a silent board.
+    for fd in [master, slave] {
+        // SAFETY: fcntl on an fd openpty just returned; sets FD_CLOEXEC only.
+        unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) };
+    }
     // SAFETY: both fds were just returned by openpty and are owned by us.
     let (master, slave) = unsafe { (File::from_raw_fd(master), File::from_raw_fd(slave)) };
     // SAFETY: openpty NUL-terminates the name.
