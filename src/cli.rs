@@ -32,6 +32,11 @@ use self::scan::ScanArgs;
 #[derive(Debug, Parser)]
 #[command(name = "nbuv", version, about)]
 pub struct Cli {
+    /// More log output on stderr: -v info, -vv debug (RUST_LOG, e.g.
+    /// `RUST_LOG=nbuv=debug`, overrides). The run directory's nbuv.log
+    /// keeps info and above.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -116,6 +121,7 @@ pub enum RigCommand {
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
+    crate::logging::init(cli.verbose);
     match cli.command {
         Command::Render(a) => render::render_cmd(a),
         Command::Rig { command } => match command {

@@ -20,10 +20,12 @@ pub mod export;
 pub mod frames;
 pub mod fuse;
 pub mod journal;
+pub mod logging;
 pub mod report;
 pub mod rig;
 pub mod scan;
 pub mod scene_file;
+pub mod warnings;
 
 pub use nbuv_hw as hw;
 pub use nbuv_model::{estimate, geometry, io, limits, math, optics, plan, render, scenes};

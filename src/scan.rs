@@ -198,10 +198,10 @@ pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, Sc
     let (medium, c0) = match (read_medium_file(&config.calibration.medium).map_err(bad)?, sim) {
         (Some(m), _) => (m.medium, m.c0),
         (None, Some(sim)) => {
-            eprintln!(
-                "warning: {} not found: descattering with the simulated truth; run `nbuv calibrate medium` first",
+            crate::warnings::warn(format!(
+                "{} not found: descattering with the simulated truth; run `nbuv calibrate medium` first",
                 config.calibration.medium.display()
-            );
+            ));
             (sim.medium, sim.c0)
         }
         (None, None) => {
@@ -219,7 +219,13 @@ pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, Sc
             sensor.gain_e_per_dn = f.gain_e_per_dn;
             sensor
         }
-        (None, Some(sim)) => sim.sensor,
+        (None, Some(sim)) => {
+            crate::warnings::warn(format!(
+                "{} not found: the sensor's gain, read noise and full well are the simulated truth; run `nbuv calibrate sensor` first",
+                config.calibration.sensor.display()
+            ));
+            sim.sensor
+        }
         (None, None) => {
             return Err(ScanError::Config(format!(
                 "{} not found: the scan needs the sensor's gain, read noise and full well; run `nbuv calibrate sensor` first",
@@ -265,6 +271,7 @@ pub fn scan(
     interrupt: Option<Arc<std::sync::atomic::AtomicBool>>,
     progress: impl FnMut(&str, usize, usize, Option<f64>),
 ) -> Result<ScanSummary, ScanError> {
+    let _warnings = crate::warnings::collect();
     let mut rig: Option<Rig> = None;
     let result = scan_with(config, settings, interrupt, progress, &mut rig);
     if let Some(r) = rig.as_mut() {
@@ -310,14 +317,14 @@ fn scan_with(
         }
         let replay = crate::journal::read(&journal_path, &limits)?;
         for w in replay.warnings(&journal_path, None) {
-            eprintln!("warning: {w}");
+            crate::warnings::warn(w.to_string());
         }
         (None, replay)
     } else {
         std::fs::create_dir_all(out.join("frames")).map_err(|e| io_err(out, e))?;
         let (journal, replay, aside) = Journal::open(&journal_path, &limits)?;
         for w in replay.warnings(&journal_path, aside.as_deref()) {
-            eprintln!("warning: {w}");
+            crate::warnings::warn(w.to_string());
         }
         (Some(journal), replay)
     };
@@ -575,11 +582,11 @@ impl Capture<'_, '_> {
             if let Some(aside) =
                 crate::journal::set_aside_orphan(&path).map_err(|e| io_err(&path, e))?
             {
-                eprintln!(
-                    "warning: {} had no journal line; kept as {}",
+                crate::warnings::warn(format!(
+                    "{} had no journal line; kept as {}",
                     path.display(),
                     aside.display()
-                );
+                ));
             }
             crate::io::npy::write_npy(&path, frame.width, frame.height, &frame.data)
                 .map_err(|e| ScanError::Io(e.to_string()))?;
@@ -726,6 +733,7 @@ fn finish(
     std::fs::write(out.join("summary.json"), text).map_err(|e| io_err(out, e))?;
     write_plan(out, &results)?;
     let sigmas: Vec<Vec<f64>> = results.iter().map(|(_, f, _)| f.faces.sigma_ml()).collect();
+    let albedos: Vec<Vec<f64>> = results.iter().map(|(_, f, _)| f.faces.rho_ml()).collect();
     let views: Vec<Vec<RunView>> = results
         .iter()
         .map(|(_, _, entries)| entries.iter().map(|e| run_view(geometry, e)).collect())
@@ -733,21 +741,30 @@ fn finish(
     let strategies: Vec<RunStrategy> = results
         .iter()
         .zip(&sigmas)
+        .zip(&albedos)
         .zip(&views)
-        .map(|(((name, _, _), sigma), views)| RunStrategy {
+        .map(|((((name, _, _), sigma), albedo), views)| RunStrategy {
             name,
             summary: &summary.strategies[*name],
+            albedo,
             sigma,
             views,
         })
         .collect();
-    let plots = write_run_plots(out, &inp.surface.mesh, &scanned, &strategies)
-        .map_err(|e| ScanError::Io(e.to_string()))?;
+    let plots = write_run_plots(
+        out,
+        &inp.surface.mesh,
+        &scanned,
+        &strategies,
+        truth.as_deref(),
+    )
+    .map_err(|e| ScanError::Io(e.to_string()))?;
     let header = RunHeader {
         title: "nbuv scan",
         subtitle: format!(
             "rig: {} &middot; scanned faces: {}",
-            summary.rig, summary.scanned_faces
+            crate::report::run::esc(&summary.rig),
+            summary.scanned_faces
         ),
         camera_column: "camera mm",
         light_column: "light mm",
@@ -756,6 +773,7 @@ fn finish(
             ("plan.json", "plan.json"),
             ("journal.jsonl", "journal"),
         ],
+        context: crate::report::context::scan_context(config),
     };
     write_run_report(out, &header, &strategies, &plots).map_err(|e| io_err(out, e))?;
     Ok(summary)
@@ -791,6 +809,15 @@ fn run_view(geometry: &crate::hw::sim::SimRigGeometry, e: &JournalEntry) -> RunV
             e.light_mm_reported[0], e.light_mm_reported[1]
         ),
         predicted_gain: e.predicted_gain,
+        candidates: e
+            .candidates_mm
+            .iter()
+            .zip(&e.gains)
+            .map(|(mm, &g)| {
+                let p = geometry.light_at(*mm).position;
+                ([p.x, p.y], g)
+            })
+            .collect(),
         frame_href: e.lit_file.clone(),
         stem: e.lit_file.trim_end_matches("_lit.npy").to_string(),
     }

@@ -71,6 +71,9 @@ pub fn fuse_frames_cmd(a: FuseArgs) -> Result<()> {
         mask: a.mask,
         render: crate::render::RenderSettings::fast(),
     };
+    if let Err(e) = crate::logging::log_to(&out.join("nbuv.log")) {
+        tracing::warn!("no run log in {}: {e}", out.display());
+    }
     let summary = fuse_frames(&opts)
         .with_context(|| format!("fusing the frames of {}", opts.manifest.display()))?;
     println!("name      total_uncertainty      entropy  albedo_rmse  albedo_bias  z_mean  z_std");

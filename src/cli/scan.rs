@@ -113,6 +113,11 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
         std::fs::write(&record_path, serde_json::to_string_pretty(&r)?)
             .with_context(|| format!("writing {}", record_path.display()))?;
     }
+    if out.is_dir() {
+        if let Err(e) = crate::logging::log_to(&out.join("nbuv.log")) {
+            tracing::warn!("no run log in {}: {e}", out.display());
+        }
+    }
     let strategies = match strategy.as_str() {
         "nbuv" => vec![Strategy::Nbuv],
         "fixed" => vec![Strategy::Fixed],

@@ -121,7 +121,7 @@ pub fn simulate_cmd(a: SimulateArgs) -> Result<()> {
     }
     if let Some(dir) = &a.out {
         let scene = crate::scenes::builtin(&a.scene).context("scene vanished")?;
-        let files = crate::report::top_view::write_plots(dir, &report, &scene.surface.mesh)
+        let files = crate::report::top_view::write_plots(dir, &report, &scene.surface)
             .with_context(|| format!("writing plots to {}", dir.display()))?;
         for f in files {
             let _ = writeln!(out, "wrote {}", f.display());

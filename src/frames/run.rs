@@ -89,6 +89,7 @@ pub struct FramesSummary {
 
 /// Fuse the frame set of `o.manifest` into `o.out`.
 pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesError> {
+    let _warnings = crate::warnings::collect();
     let set = FrameSet::load(&o.manifest)?;
     let input = |m: String| FuseFramesError::Input(format!("{}: {m}", set.path.display()));
     if o.out.join("journal.jsonl").exists() {
@@ -207,8 +208,41 @@ pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesErr
         )));
     }
     summary.strategies.insert(name.clone(), s);
+    let mut context = crate::report::run::RunContext::new(false);
+    context.backends = vec![
+        format!(
+            "camera: frames from disk, as the manifest {} lists them (not rendered by nbuv)",
+            set.path.display()
+        ),
+        "plotter: none driven by this run (camera and light poses from the manifest)".into(),
+    ];
+    context
+        .calibration
+        .push(crate::report::run::CalibrationNote::read(
+            "medium",
+            &medium_path,
+            "not found",
+        ));
+    if let Some(sensor) = &set.sensor_file {
+        context
+            .calibration
+            .push(crate::report::run::CalibrationNote::read(
+                "sensor",
+                sensor,
+                "not found",
+            ));
+    }
+    context.warnings = crate::warnings::so_far();
     write_summary_and_report(
-        &o.out, &summary, &name, &fusion, &scanned, &surface, &run_views,
+        &o.out,
+        &summary,
+        &name,
+        &fusion,
+        &scanned,
+        &surface,
+        &run_views,
+        truth.as_deref(),
+        context,
     )?;
     Ok(summary)
 }
@@ -268,6 +302,7 @@ fn fuse_all(
                 light.position.x, light.position.y, light.position.z
             ),
             predicted_gain: None,
+            candidates: Vec::new(),
             frame_href: relative_href(out, &spec.image),
             stem,
         });
@@ -276,6 +311,7 @@ fn fuse_all(
 }
 
 /// `summary.json`, the plots and `report.html`.
+#[allow(clippy::too_many_arguments)]
 fn write_summary_and_report(
     out: &Path,
     summary: &FramesSummary,
@@ -284,20 +320,23 @@ fn write_summary_and_report(
     scanned: &[bool],
     surface: &Surface,
     run_views: &[RunView],
+    truth: Option<&[f64]>,
+    context: crate::report::run::RunContext,
 ) -> Result<(), FuseFramesError> {
     let io = |path: PathBuf| move |source| FuseFramesError::Io { path, source };
     let text =
         serde_json::to_string_pretty(summary).map_err(|e| FuseFramesError::Input(e.to_string()))?;
     std::fs::write(out.join("summary.json"), text).map_err(io(out.join("summary.json")))?;
-    let sigma = fusion.faces.sigma_ml();
+    let (sigma, albedo) = (fusion.faces.sigma_ml(), fusion.faces.rho_ml());
     let strategies = [RunStrategy {
         name,
         summary: &summary.strategies[name],
+        albedo: &albedo,
         sigma: &sigma,
         views: run_views,
     }];
-    let plots =
-        write_run_plots(out, &surface.mesh, scanned, &strategies).map_err(FuseError::from)?;
+    let plots = write_run_plots(out, &surface.mesh, scanned, &strategies, truth)
+        .map_err(FuseError::from)?;
     let header = RunHeader {
         title: "nbuv fuse --frames",
         subtitle: format!(
@@ -307,6 +346,7 @@ fn write_summary_and_report(
         camera_column: "camera m",
         light_column: "light m",
         links: vec![("summary.json", "summary.json")],
+        context,
     };
     write_run_report(out, &header, &strategies, &plots).map_err(io(out.join("report.html")))
 }

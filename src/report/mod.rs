@@ -17,9 +17,12 @@
 //! - [`write_fusion_outputs`]: all of the above (PLY as `STEM_faces.ply`)
 //!   from a [`crate::estimate::atlas::TexelFusion`] and per-face values.
 
+pub mod chart;
+pub mod context;
 pub mod maps;
 pub mod ply_faces;
 pub mod run;
+pub mod run_charts;
 pub mod textured_mesh;
 pub mod top_view;
 
@@ -94,6 +97,9 @@ pub enum ReportError {
         #[source]
         source: std::io::Error,
     },
+    /// A chart that plotters could not draw.
+    #[error("{}: cannot draw the chart: {message}", .path.display())]
+    Chart { path: PathBuf, message: String },
     /// An input that cannot be written as asked (wrong length, a value that
     /// is not finite, a bad file stem).
     #[error("{what}: {message}")]

@@ -76,9 +76,17 @@ fn an_exported_scan_fuses_from_its_frames_to_the_same_faces() {
             "path.png",
             "sigma_maps.png",
             "sigma_histogram.png",
+            "albedo_maps.png",
+            "error_maps.png",
+            "nbuv.log",
         ] {
             assert!(d.join(&out).join(f).exists(), "{out}/{f}");
         }
+        // frames from disk: the report says they are real, not simulated
+        let html = std::fs::read_to_string(d.join(&out).join("report.html")).unwrap();
+        assert!(html.contains("REAL: not simulated"), "{out}/report.html");
+        assert!(!html.contains("SIMULATED"), "{out}/report.html");
+        assert!(html.contains("frames from disk"), "{out}/report.html");
         for suffix in [
             ".obj",
             ".mtl",

@@ -12,6 +12,7 @@ mod calibrate_rig;
 mod frames;
 mod layers;
 mod mixed_rig_cli;
+mod report;
 mod scan;
 mod scan_cli;
 mod simulate;
