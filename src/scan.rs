@@ -590,6 +590,19 @@ impl Capture<'_, '_> {
             }
             crate::io::npy::write_npy(&path, frame.width, frame.height, &frame.data)
                 .map_err(|e| ScanError::Io(e.to_string()))?;
+            let max_dn = frame
+                .data
+                .iter()
+                .fold(f64::MIN, |m, &v| m.max(f64::from(v)));
+            tracing::info!(
+                target: crate::logging::CAPTURE_TARGET,
+                "{name} view {t}: {f} {}x{} px, exposure {} s, gain {}, {} frames averaged, max {max_dn} DN (saturation {sat_dn:.0} DN)",
+                frame.width,
+                frame.height,
+                frame.exposure_s,
+                frame.gain,
+                frame.frames_averaged
+            );
         }
         self.captured_now += 1;
         Ok(JournalEntry {

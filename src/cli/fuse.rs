@@ -71,7 +71,7 @@ pub fn fuse_frames_cmd(a: FuseArgs) -> Result<()> {
         mask: a.mask,
         render: crate::render::RenderSettings::fast(),
     };
-    if let Err(e) = crate::logging::log_to(&out.join("nbuv.log")) {
+    if let Err(e) = crate::logging::log_to(&out) {
         tracing::warn!("no run log in {}: {e}", out.display());
     }
     let summary = fuse_frames(&opts)

@@ -114,7 +114,7 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
             .with_context(|| format!("writing {}", record_path.display()))?;
     }
     if out.is_dir() {
-        if let Err(e) = crate::logging::log_to(&out.join("nbuv.log")) {
+        if let Err(e) = crate::logging::log_to(&out) {
             tracing::warn!("no run log in {}: {e}", out.display());
         }
     }

@@ -282,7 +282,7 @@ img{max-width:100%;height:auto}figure{margin:1em 0}figcaption{color:#555;font-si
 .ctx dd{margin-left:13em}.views img{width:340px}.kind{font-weight:bold}";
 
 /// The context block: date, version, rig, backends, calibration, warnings.
-fn context_html(c: &RunContext) -> String {
+pub(crate) fn context_html(c: &RunContext) -> String {
     let mut h =
         String::from("<section class=\"ctx\" id=\"context\"><h2>Context of the run</h2><dl>");
     h += &format!("<dt>date (UTC)</dt><dd>{}</dd>", esc(&c.date_utc));
@@ -417,9 +417,16 @@ pub fn write_run_report(
         html += &figure(c, &caption(c));
     }
     html += "<h2>Views</h2><p>";
+    let logs = [
+        ("nbuv.log", "log (nbuv.log)"),
+        ("serial.log", "serial transcript"),
+        ("captures.log", "camera captures"),
+    ];
     html += &header
         .links
         .iter()
+        .copied()
+        .chain(logs.into_iter().filter(|(f, _)| out.join(f).is_file()))
         .map(|(href, text)| format!("<a href=\"{href}\">{text}</a>"))
         .collect::<Vec<_>>()
         .join(" &middot; ");

@@ -208,6 +208,24 @@ fn the_report_names_nbuv_first_shows_the_albedo_context_and_warnings() {
         "{log}"
     );
     assert!(log.contains("version=nbuv 0.1.0"), "{log}");
+    // the serial transcript: lines sent and received, time-stamped
+    let serial = std::fs::read_to_string(d.join("serial.log")).unwrap();
+    assert!(
+        serial.lines().any(|l| l.contains("< Grbl 1.1h")),
+        "{serial}"
+    );
+    assert!(serial.lines().any(|l| l.contains("> $I")), "{serial}");
+    assert!(serial.lines().all(|l| l.starts_with("20")), "time stamps");
+    // every capture: 3 views x 2 strategies x (lit, dark)
+    let captures = std::fs::read_to_string(d.join("captures.log")).unwrap();
+    assert_eq!(captures.lines().count(), 12, "{captures}");
+    assert!(
+        captures.contains("nbuv view 2: frames/nbuv_002_lit.npy"),
+        "{captures}"
+    );
+    for f in ["serial.log", "captures.log", "nbuv.log"] {
+        assert!(html.contains(&format!("href=\"{f}\"")), "report links {f}");
+    }
 }
 
 /// Chromium's binary: `NBUV_CHROMIUM`, else `chromium` or

@@ -15,6 +15,23 @@ use super::protocol::{parse_line, Banner, GrblState, LineBuffer, RawLine, Reply,
 use super::transport::Transport;
 use crate::{ErrorKind, HwError};
 
+/// `tracing` target of the serial transcript: one debug event per line
+/// (or real-time byte) sent (`> ...`) and per line received (`< ...`).
+pub const TRANSCRIPT_TARGET: &str = "nbuv_serial";
+
+/// Bytes as a transcript shows them: text as is without its line end,
+/// control bytes as `<0xNN>`.
+fn printable(bytes: &[u8]) -> String {
+    let text = bytes.strip_suffix(b"\n").unwrap_or(bytes);
+    let text = text.strip_suffix(b"\r").unwrap_or(text);
+    text.iter()
+        .map(|&b| match b {
+            0x20..=0x7e => (b as char).to_string(),
+            _ => format!("<0x{b:02X}>"),
+        })
+        .collect()
+}
+
 /// Timing of the link (see [`super::GrblOptions`]).
 #[derive(Debug, Clone)]
 pub(crate) struct Timing {
@@ -143,6 +160,9 @@ impl Link {
         if !self.alive {
             return Err(self.err(ErrorKind::Disconnected, "port is closed"));
         }
+        // the serial transcript (the application writes it to the run
+        // directory): every line and real-time byte sent
+        tracing::debug!(target: TRANSCRIPT_TARGET, port = %self.name, "> {}", printable(bytes));
         self.t.write_all(bytes).map_err(|e| self.dead(e))
     }
 
@@ -175,6 +195,7 @@ impl Link {
                 }
                 RawLine::Line(l) => l,
             };
+            tracing::debug!(target: TRANSCRIPT_TARGET, port = %self.name, "< {}", printable(line.as_bytes()));
             match parse_line(&line) {
                 Ok(Reply::Empty) => {}
                 Ok(Reply::Status(s)) => {
@@ -580,5 +601,17 @@ impl Link {
         })();
         self.timing.interrupt = saved_interrupt;
         result
+    }
+}
+
+#[cfg(test)]
+mod transcript_tests {
+    #[test]
+    fn transcript_lines_show_control_bytes_and_drop_line_ends() {
+        assert_eq!(super::printable(b"G1 X10\n"), "G1 X10");
+        assert_eq!(super::printable(b"ok\r\n"), "ok");
+        assert_eq!(super::printable(b"?"), "?");
+        assert_eq!(super::printable(&[0x18]), "<0x18>");
+        assert_eq!(super::printable(&[0x85]), "<0x85>");
     }
 }

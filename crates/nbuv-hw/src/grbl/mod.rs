@@ -16,6 +16,7 @@ mod plotter;
 pub mod protocol;
 pub mod transport;
 
+pub use link::TRANSCRIPT_TARGET;
 pub use plotter::{
     AxisMap, AxisRef, GrblLight, GrblObserver, GrblOptions, GrblPlotter, LightChannel, PortSpec,
     SettingsProfile, GRBL_AXIS_ORDER,
