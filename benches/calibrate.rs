@@ -48,6 +48,7 @@ fn frames() -> (Sheet, Vec<SheetFrame>) {
                 saturated: e.saturated,
                 frames_averaged: 1,
                 relative_intensity: 1.0,
+                noise_var_e2: None,
             }
         })
         .collect();

@@ -537,6 +537,7 @@ impl Rig {
                 saturated,
                 frames_averaged: lit.frames_averaged as u32,
                 relative_intensity: 1.0,
+                noise_var_e2: None,
             });
         }
         Ok(frames)

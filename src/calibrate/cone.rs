@@ -227,6 +227,7 @@ mod tests {
                     saturated: e.saturated,
                     frames_averaged: 1,
                     relative_intensity: 1.0,
+                    noise_var_e2: None,
                 }
             })
             .collect();

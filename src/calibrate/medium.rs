@@ -76,6 +76,10 @@ pub struct SheetFrame {
     pub saturated: Vec<bool>,
     /// Frames averaged into `image_e` (its noise variance is divided by it).
     pub frames_averaged: u32,
+    /// Known noise variance of each pixel beyond the photon and read noise,
+    /// e-^2, row-major (e.g. a rendered frame's Monte Carlo variance);
+    /// `None`: none.
+    pub noise_var_e2: Option<Vec<f32>>,
 }
 
 /// How the single-scattering albedo omega enters the fit.
@@ -194,6 +198,10 @@ impl MediumFit {
 #[derive(Debug, Clone, Copy)]
 struct Sample {
     frame: usize,
+    /// Column and row of the pixel.
+    pixel: (u32, u32),
+    /// The sheet point lies inside the cone (by the margin).
+    lit: bool,
     point: Vec3,
     dir: Vec3,
     range_m: f64,
@@ -254,10 +262,29 @@ fn select_samples(
     frames: &[SheetFrame],
     opts: &MediumFitOptions,
 ) -> Result<Vec<Sample>, CalibrationError> {
+    select_samples_split(sheet, frames, opts, false)
+}
+
+/// [`select_samples`]; with `split_lit`, half of each frame's pixels come
+/// from inside the cone and half from outside it (where the light is all
+/// scattered), each half evenly spread.
+fn select_samples_split(
+    sheet: &Sheet,
+    frames: &[SheetFrame],
+    opts: &MediumFitOptions,
+    split_lit: bool,
+) -> Result<Vec<Sample>, CalibrationError> {
     let mut out = Vec::new();
     for (fi, f) in frames.iter().enumerate() {
         let k = &f.camera.intrinsics;
         let (w, h) = (k.width as usize, k.height as usize);
+        if let Some(v) = f.noise_var_e2.as_ref().filter(|v| v.len() != w * h) {
+            return Err(CalibrationError::Input(format!(
+                "frame {fi}: the noise variance has {} values, the camera {w} x {h} = {} pixels",
+                v.len(),
+                w * h
+            )));
+        }
         if f.image_e.len() != w * h || f.saturated.len() != w * h {
             return Err(CalibrationError::Input(format!(
                 "frame {fi}: image has {} values and the mask {}, the camera {w} x {h} = {} pixels",
@@ -272,7 +299,8 @@ fn select_samples(
             .max(0.0)
             .cos();
         let origin = f.camera.position();
-        let mut usable = Vec::new();
+        // usable pixels inside the cone, and outside it
+        let mut usable = [Vec::new(), Vec::new()];
         for j in 0..h {
             for i in 0..w {
                 let idx = j * w + i;
@@ -290,12 +318,19 @@ fn select_samples(
                 if cos_axis > cos_lo && cos_axis < cos_hi {
                     continue;
                 }
-                let var = pixel_variance_e2(y, opts.read_noise_e) / n_avg;
+                let extra = f
+                    .noise_var_e2
+                    .as_ref()
+                    .map_or(0.0, |v| f64::from(v[idx]).max(0.0));
+                let var = pixel_variance_e2(y, opts.read_noise_e) / n_avg + extra;
                 if y < opts.min_snr * var.sqrt() {
                     continue;
                 }
-                usable.push(Sample {
+                let lit = cos_axis >= cos_hi;
+                usable[usize::from(split_lit && lit)].push(Sample {
                     frame: fi,
+                    pixel: (i as u32, j as u32),
+                    lit,
                     point: p,
                     dir,
                     range_m: t,
@@ -304,16 +339,20 @@ fn select_samples(
                 });
             }
         }
-        if usable.is_empty() {
+        if usable.iter().all(|u| u.is_empty()) {
             return Err(CalibrationError::NotEnoughData(format!(
                 "frame {fi}: no pixel sees the sheet with usable light"
             )));
         }
-        let stride = (usable.len() as f64 / opts.pixels_per_frame.max(1) as f64).max(1.0);
-        let mut x = 0.0;
-        while (x as usize) < usable.len() {
-            out.push(usable[x as usize]);
-            x += stride;
+        let parts = if split_lit { 2 } else { 1 };
+        for part in usable.iter().filter(|u| !u.is_empty()) {
+            let want = (opts.pixels_per_frame / parts).max(1) as f64;
+            let stride = (part.len() as f64 / want).max(1.0);
+            let mut x = 0.0;
+            while (x as usize) < part.len() {
+                out.push(part[x as usize]);
+                x += stride;
+            }
         }
     }
     Ok(out)
@@ -533,12 +572,8 @@ fn levenberg_marquardt(
     Ok((beta, g, iterations))
 }
 
-/// Fit the medium to the sheet frames.
-pub fn fit_medium(
-    sheet: &Sheet,
-    frames: &[SheetFrame],
-    opts: &MediumFitOptions,
-) -> Result<MediumFit, CalibrationError> {
+/// The checks both fits make first.
+fn check_inputs(sheet: &Sheet, frames: &[SheetFrame]) -> Result<(), CalibrationError> {
     if frames.is_empty() {
         return Err(CalibrationError::Input("no sheet frames".into()));
     }
@@ -548,6 +583,16 @@ pub fn fit_medium(
             sheet.albedo
         )));
     }
+    Ok(())
+}
+
+/// Fit the medium to the sheet frames.
+pub fn fit_medium(
+    sheet: &Sheet,
+    frames: &[SheetFrame],
+    opts: &MediumFitOptions,
+) -> Result<MediumFit, CalibrationError> {
+    check_inputs(sheet, frames)?;
     let samples = select_samples(sheet, frames, opts)?;
     let n_lin = 1 + usize::from(opts.omega == OmegaFit::Fitted) + usize::from(opts.fit_offset);
     let n_par = 2 + n_lin;
@@ -569,8 +614,11 @@ pub fn fit_medium(
         let (_, lin) = projected(&samples, &p, opts)
             .ok_or_else(|| CalibrationError::Fit("singular linear sub-problem".into()))?;
         for (s, &pi) in samples.iter_mut().zip(&p) {
-            let n_avg = frames[s.frame].frames_averaged.max(1) as f64;
-            s.weight = n_avg / pixel_variance_e2(lin.model(pi), opts.read_noise_e);
+            let f = &frames[s.frame];
+            let n_avg = f.frames_averaged.max(1) as f64;
+            s.weight = 1.0
+                / (pixel_variance_e2(lin.model(pi), opts.read_noise_e) / n_avg
+                    + multiple::extra_var(f, s));
         }
         let (nb, ng, it) = levenberg_marquardt(sheet, frames, &samples, opts, beta, g)?;
         beta = nb;
@@ -778,6 +826,8 @@ pub fn model_image(
             };
             let s = Sample {
                 frame: 0,
+                pixel: (i as u32, j as u32),
+                lit: false,
                 point: p,
                 dir,
                 range_m: t,
@@ -789,6 +839,8 @@ pub fn model_image(
         })
         .collect()
 }
+
+pub mod multiple;
 
 #[cfg(test)]
 mod tests;

@@ -255,6 +255,7 @@ fn sheet_from_frames(path: &Path) -> Result<SheetInput> {
             saturated: img.saturated,
             frames_averaged: spec.frames_averaged,
             relative_intensity: spec.exposure_s / t0 * spec.light.relative_power,
+            noise_var_e2: None,
         });
     }
     Ok(SheetInput {

@@ -88,6 +88,7 @@ fn simulate_scaled(
                 saturated: on.saturated,
                 frames_averaged: 1,
                 relative_intensity: scale[k],
+                noise_var_e2: None,
             }
         })
         .collect()
@@ -225,6 +226,7 @@ fn noise_free_frames_with_empty_pixels_fit() {
                 image_e,
                 frames_averaged: 1,
                 relative_intensity: 1.0,
+                noise_var_e2: None,
             }
         })
         .collect();
@@ -318,6 +320,7 @@ fn model_image_reproduces_the_noise_free_render() {
         saturated: vec![false; f.clean.len()],
         frames_averaged: 1,
         relative_intensity: 1.0,
+        noise_var_e2: None,
     };
     let fit = MediumFit {
         beta_per_m: Estimate::new(3.0, 0.0),

@@ -51,6 +51,34 @@ impl FirstChoices {
     }
 }
 
+/// Receives the contributions of light paths with two or more scattering
+/// events, with what it takes to reweight each to another medium: a
+/// contribution's value scales by `(omega beta / (omega_0 beta_0))^n
+/// exp(-(beta - beta_0) L) prod P_g(cos_k) / P_g0(cos_k)` over its `n`
+/// water vertices (see [`super::reweight`]).
+pub trait Recorder {
+    /// Whether anything is recorded (a tracer without a recorder keeps no
+    /// path history).
+    const ACTIVE: bool;
+    /// One contribution: its value (as traced), the length of its light
+    /// path through the water from the light to the camera, m, and the
+    /// scattering cosines of its water vertices (`prefix` then `tail`).
+    fn record(&mut self, value: f64, length_m: f64, prefix: &[f64], tail: &[f64]);
+    /// A new path begins (its prefixes start empty again).
+    fn start_path(&mut self) {}
+    /// A pass of `paths` paths ended.
+    fn end_pass(&mut self, _paths: usize) {}
+}
+
+/// Records nothing.
+pub struct NoRecorder;
+
+impl Recorder for NoRecorder {
+    const ACTIVE: bool = false;
+    #[inline]
+    fn record(&mut self, _: f64, _: f64, _: &[f64], _: &[f64]) {}
+}
+
 /// One path's estimate of the radiance along a ray.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RadianceSample {
@@ -126,6 +154,20 @@ impl<'a> Tracer<'a> {
         first: FirstChoices,
         rng: &mut impl Rng,
     ) -> RadianceSample {
+        self.radiance_recorded(origin, dir, first, rng, &mut NoRecorder)
+    }
+
+    /// [`Tracer::radiance_stratified`], handing every contribution of a
+    /// light path with two or more scattering events to `rec` with what
+    /// reweighting it to another medium needs ([`Recorder`]).
+    pub fn radiance_recorded<R: Recorder>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        first: FirstChoices,
+        rng: &mut impl Rng,
+        rec: &mut R,
+    ) -> RadianceSample {
         let medium = self.link.medium;
         let beta = medium.beta_per_m;
         let mut out = RadianceSample::default();
@@ -134,6 +176,11 @@ impl<'a> Tracer<'a> {
         let mut from: Option<Leaving> = None;
         // scattering events on the path so far
         let mut events = 0usize;
+        // for the recorder: the path's length from the camera to `o`, and
+        // the scattering cosines of its water vertices up to `o` (`o`'s own,
+        // toward `d`, included)
+        let mut len_o = 0.0;
+        let mut cosines: Vec<f64> = Vec::new();
         loop {
             out.segments += 1;
             let hit = self.link.bvh.cast(&Ray::new(o, d), f64::INFINITY);
@@ -161,16 +208,20 @@ impl<'a> Tracer<'a> {
                     out.single = out.full;
                 }
                 Some(f) => {
-                    let c = weight
-                        * f.share
-                        * self.segment_light(
-                            o,
-                            d,
-                            t_hit,
-                            surface,
-                            Some(f.dir_pdf).filter(|_| f.connected),
-                            rng.gen(),
-                        );
+                    let k = weight * f.share;
+                    let c = k * self.segment_light(
+                        o,
+                        d,
+                        t_hit,
+                        surface,
+                        Some(f.dir_pdf).filter(|_| f.connected),
+                        rng.gen(),
+                        &mut |v, len, cos| {
+                            if R::ACTIVE {
+                                rec.record(k * v, len_o + len, &cosines, cos.as_slice());
+                            }
+                        },
+                    );
                     out.full += c;
                 }
             }
@@ -179,6 +230,7 @@ impl<'a> Tracer<'a> {
             }
             // the next vertex: water before the surface, or the surface
             let t = free_flight_at(beta, if events == 0 { first.flight } else { rng.gen() });
+            let len_x = len_o + t.min(t_hit);
             let (x, kind) = if t < t_hit {
                 weight *= medium.omega;
                 (
@@ -205,7 +257,19 @@ impl<'a> Tracer<'a> {
             let law = self.law_at(x, kind);
             let connected = self.connections && events <= CONNECTED_EVENTS;
             if connected {
-                let c = weight * self.link.connect(x, &law, self.normals, self.albedo, rng);
+                let c = weight
+                    * self.link.connect_each(
+                        x,
+                        &law,
+                        self.normals,
+                        self.albedo,
+                        rng,
+                        &mut |v, len, tail| {
+                            if R::ACTIVE {
+                                rec.record(weight * v, len_x + len, &cosines, tail);
+                            }
+                        },
+                    );
                 out.full += c;
             }
             // light gathered along glow directions (no path continues)
@@ -228,16 +292,22 @@ impl<'a> Tracer<'a> {
                     let n = self.normals[h.face as usize];
                     (p, n, self.albedo.at(p, h.face))
                 });
-                let c = weight
-                    * gw
-                    * self.segment_light(
-                        x,
-                        s.dir,
-                        t_hit,
-                        surface,
-                        Some(s.pdf_all).filter(|_| connected),
-                        rng.gen(),
-                    );
+                let k = weight * gw;
+                let cos_x = law.cos_in(s.dir);
+                let c = k * self.segment_light(
+                    x,
+                    s.dir,
+                    t_hit,
+                    surface,
+                    Some(s.pdf_all).filter(|_| connected),
+                    rng.gen(),
+                    &mut |v, len, cos| {
+                        if R::ACTIVE {
+                            let tail: Vec<f64> = cos_x.into_iter().chain(cos).collect();
+                            rec.record(k * v, len_x + len, &cosines, &tail);
+                        }
+                    },
+                );
                 out.full += c;
             }
             // the direction the path continues in, from the law
@@ -256,6 +326,10 @@ impl<'a> Tracer<'a> {
                 connected,
             });
             weight *= w;
+            if R::ACTIVE {
+                cosines.extend(law.cos_in(s.dir));
+                len_o = len_x;
+            }
             (o, d) = (x, s.dir);
         }
         out
@@ -267,6 +341,10 @@ impl<'a> Tracer<'a> {
     /// segment. `mis`: when light-side connections were made at the
     /// vertex, the summed density (per sr) of the segment's direction there,
     /// to weight these estimates against them.
+    /// Each part is also handed to `each` as `(value, length_m, cos)`: the
+    /// light path's length from the light to `o` and, for the water sample,
+    /// its scattering cosine.
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     fn segment_light(
         &self,
@@ -276,14 +354,25 @@ impl<'a> Tracer<'a> {
         surface: Option<(Vec3, Vec3, f64)>,
         mis: Option<f64>,
         u: f64,
+        each: &mut impl FnMut(f64, f64, Option<f64>),
     ) -> f64 {
-        let mut light = self
-            .link
-            .medium(o, d, t_hit, self.link.segment_samples, u, mis);
+        let mut light = self.link.medium_each(
+            o,
+            d,
+            t_hit,
+            self.link.segment_samples,
+            u,
+            mis,
+            &mut |v, len, cos| each(v, len, Some(cos)),
+        );
         if let Some((p, n, rho)) = surface {
             let mis = mis.map(|pdf| (pdf, t_hit, -n.dot(d)));
-            light +=
+            let v =
                 rho * self.link.surface(p, n, mis) * (-self.link.medium.beta_per_m * t_hit).exp();
+            if v != 0.0 {
+                each(v, t_hit + (self.link.light.position - p).norm(), None);
+            }
+            light += v;
         }
         light
     }

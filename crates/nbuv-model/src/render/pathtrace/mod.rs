@@ -114,11 +114,13 @@ pub mod integrator;
 pub mod nee;
 pub mod passes;
 pub mod reference;
+pub mod reweight;
 pub mod sampling;
 
 pub use camera_rays::PixelFilter;
-pub use integrator::{RadianceSample, Tracer};
+pub use integrator::{NoRecorder, RadianceSample, Recorder, Tracer};
 pub use passes::{render_full, PathTracedFrame};
+pub use reweight::{trace_tables, ReweightGrid, ReweightTable};
 
 /// Why a path-traced render was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]

@@ -113,6 +113,27 @@ impl<'a> LightLink<'a> {
         u: f64,
         mis: Option<f64>,
     ) -> f64 {
+        self.medium_each(origin, dir, t_max, samples, u, mis, &mut |_, _, _| {})
+    }
+
+    /// [`LightLink::medium`], also handing each equiangular sample's share
+    /// of the estimate to `each` as `(value, length_m, cos)`: the length of
+    /// the light's path from the light to `origin` through the sample
+    /// point (`t + |p - l|`) and the scattering cosine there, which is what
+    /// reweighting the estimate to another medium needs
+    /// ([`super::reweight`]).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn medium_each(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_max: f64,
+        samples: usize,
+        u: f64,
+        mis: Option<f64>,
+        each: &mut impl FnMut(f64, f64, f64),
+    ) -> f64 {
         let sigma_s = self.medium.scattering_per_m();
         if sigma_s <= 0.0 || self.light.c0 <= 0.0 {
             return 0.0;
@@ -122,6 +143,7 @@ impl<'a> LightLink<'a> {
         };
         let beta = self.medium.beta_per_m;
         let segment = EquiangularSegment::new(origin, dir, self.light.position, (a, b));
+        let scale = sigma_s * self.light.c0 / samples as f64;
         let mut total = 0.0;
         for m in 0..samples {
             let um = (m as f64 + u) / samples as f64;
@@ -132,7 +154,8 @@ impl<'a> LightLink<'a> {
                 continue;
             }
             // light travels along -to_light, then toward `origin` along -dir
-            let phase = self.medium.phase(to_light.dot(dir));
+            let cos = to_light.dot(dir);
+            let phase = self.medium.phase(cos);
             let mut v = phase * (-beta * (s.t + s.dist)).exp() * s.inv_pdf_over_dist2;
             if let Some(dir_pdf) = mis {
                 // p_light / p_this with p_this = dir_pdf pdf_eq(t) / t^2 and
@@ -142,9 +165,10 @@ impl<'a> LightLink<'a> {
                     / (self.cone_sr * dir_pdf * samples as f64);
                 v /= 1.0 + ratio;
             }
+            each(scale * v, s.t + s.dist, cos);
             total += v;
         }
-        sigma_s * self.light.c0 * total / samples as f64
+        scale * total
     }
 
     /// Radiance a Lambertian surface of unit albedo at `p` (unit normal `n`,

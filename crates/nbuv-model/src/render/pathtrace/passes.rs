@@ -13,7 +13,7 @@ use crate::geometry::{Camera, SpotLight};
 use crate::render::Scene;
 
 use super::camera_rays::CameraRays;
-use super::integrator::{FirstChoices, Tracer};
+use super::integrator::{FirstChoices, NoRecorder, Recorder, Tracer};
 use super::{PathTraceError, PathTraceSettings};
 
 /// A path-traced view. Images are row-major, `width` x `height`, row 0 at
@@ -42,22 +42,22 @@ pub struct PathTracedFrame {
 
 /// Running mean and spread of the pass means of one pixel (Welford).
 #[derive(Debug, Clone, Copy, Default)]
-struct PassStats {
+pub(crate) struct PassStats {
     n: f64,
-    mean: f64,
+    pub(crate) mean: f64,
     m2: f64,
 }
 
 impl PassStats {
     #[inline]
-    fn push(&mut self, x: f64) {
+    pub(crate) fn push(&mut self, x: f64) {
         self.n += 1.0;
         let delta = x - self.mean;
         self.mean += delta / self.n;
         self.m2 += delta * (x - self.mean);
     }
     /// Standard error of the mean of the passes.
-    fn std_error(&self) -> f64 {
+    pub(crate) fn std_error(&self) -> f64 {
         (self.m2 / (self.n - 1.0) / self.n).max(0.0).sqrt()
     }
 }
@@ -100,6 +100,60 @@ fn pixel_rng(base: &ChaCha8Rng, index: usize) -> ChaCha8Rng {
     rng
 }
 
+/// The samples of one pixel: pass statistics of its full and
+/// single-scatter radiance, and the segments traced.
+pub(crate) struct PixelSamples {
+    pub full: PassStats,
+    pub single: PassStats,
+    pub segments: u64,
+}
+
+/// Trace the `settings.spp` paths of pixel `(i, j)` from random stream
+/// `stream` of `base`, in `settings.passes` stratified passes, handing
+/// every multiple-scatter contribution to `rec`.
+pub(crate) fn trace_pixel<R: Recorder>(
+    tracer: &Tracer,
+    rays: &CameraRays,
+    base: &ChaCha8Rng,
+    (i, j): (usize, usize),
+    stream: usize,
+    settings: &PathTraceSettings,
+    rec: &mut R,
+) -> PixelSamples {
+    let per_pass = settings.spp / settings.passes;
+    let origin = rays.origin();
+    let mut rng = pixel_rng(base, stream);
+    let mut out = PixelSamples {
+        full: PassStats::default(),
+        single: PassStats::default(),
+        segments: 0,
+    };
+    let mut strata = Strata::new(per_pass);
+    for _ in 0..settings.passes {
+        let (mut f, mut s) = (0.0, 0.0);
+        strata.shuffle(&mut rng);
+        for k in 0..per_pass {
+            let [du, dv, eq, flight, pick, a, b] = strata.point(k, &mut rng);
+            if let Some(dir) = rays.sample_at(i, j, (du, dv)) {
+                let first = FirstChoices {
+                    equiangular: eq,
+                    flight,
+                    direction: [pick, a, b],
+                };
+                rec.start_path();
+                let r = tracer.radiance_recorded(origin, dir, first, &mut rng, rec);
+                f += r.full;
+                s += r.single;
+                out.segments += r.segments as u64;
+            }
+        }
+        out.full.push(f / per_pass as f64);
+        out.single.push(s / per_pass as f64);
+        rec.end_pass(per_pass);
+    }
+    out
+}
+
 /// Path trace one view of `scene` from `camera` with `light`.
 ///
 /// Each pixel gets `settings.spp` paths in `settings.passes` passes; the
@@ -136,35 +190,17 @@ pub fn render_full(
         settings,
     );
     let base = ChaCha8Rng::seed_from_u64(settings.seed);
-    let per_pass = settings.spp / settings.passes;
-    let origin = rays.origin();
-    // one pixel: (full stats, single stats, segments)
     let pixel = |index: usize| -> (PassStats, PassStats, u64) {
-        let (i, j) = (index % w, index / w);
-        let mut rng = pixel_rng(&base, index);
-        let (mut full, mut single, mut segments) = (PassStats::default(), PassStats::default(), 0);
-        let mut strata = Strata::new(per_pass);
-        for _ in 0..settings.passes {
-            let (mut f, mut s) = (0.0, 0.0);
-            strata.shuffle(&mut rng);
-            for k in 0..per_pass {
-                let [du, dv, eq, flight, pick, a, b] = strata.point(k, &mut rng);
-                if let Some(dir) = rays.sample_at(i, j, (du, dv)) {
-                    let first = FirstChoices {
-                        equiangular: eq,
-                        flight,
-                        direction: [pick, a, b],
-                    };
-                    let r = tracer.radiance_stratified(origin, dir, first, &mut rng);
-                    f += r.full;
-                    s += r.single;
-                    segments += r.segments as u64;
-                }
-            }
-            full.push(f / per_pass as f64);
-            single.push(s / per_pass as f64);
-        }
-        (full, single, segments)
+        let p = trace_pixel(
+            &tracer,
+            &rays,
+            &base,
+            (index % w, index / w),
+            index,
+            settings,
+            &mut NoRecorder,
+        );
+        (p.full, p.single, p.segments)
     };
     let rows: Vec<Vec<(PassStats, PassStats, u64)>> = (0..h)
         .into_par_iter()

@@ -170,6 +170,16 @@ fn ratio(f: f64, pdf: f64) -> f64 {
 }
 
 impl ScatterLaw {
+    /// The scattering cosine toward unit `dir` in the water (`w_in . dir`),
+    /// `None` on a surface.
+    #[inline]
+    pub fn cos_in(&self, dir: Vec3) -> Option<f64> {
+        match self.kind {
+            LawKind::Medium { w_in, .. } => Some(w_in.dot(dir)),
+            LawKind::Surface { .. } => None,
+        }
+    }
+
     /// The law's value `f(dir)` and the summed density `p_law + glow
     /// p_glow` at unit `dir`.
     #[inline]
