@@ -8,7 +8,8 @@ use anyhow::{bail, Context, Result};
 use crate::calibrate::cone::fit_cone;
 use crate::calibrate::files::read_sensor_file;
 use crate::calibrate::medium::{
-    fit_medium, model_image, MediumFit, MediumFitOptions, OmegaFit, Sheet, SheetFrame,
+    fit_medium, model_image, multiple::fit_medium_multiple, multiple::MultipleOptions, MediumFit,
+    MediumFitOptions, OmegaFit, Sheet, SheetFrame,
 };
 use crate::calibrate::ptc::{photon_transfer, PtcOptions, SensorCalibration};
 use crate::calibrate::Estimate;
@@ -43,6 +44,24 @@ pub struct CalibrateArgs {
     /// rig's).
     #[arg(long)]
     pub sheet_albedo: Option<f64>,
+    /// Medium fit: the image model. `single`: single scattering (fast; what
+    /// descattering uses today). `multiple`: every order of scattering,
+    /// path traced at the fitted pixels and reweighted (minutes; needed in
+    /// turbid water, where the single-scatter fit is far off and says so).
+    #[arg(long, value_enum, default_value_t = MediumModel::Single)]
+    pub model: MediumModel,
+    /// Medium fit with `--model multiple`: paths traced per fitted pixel.
+    #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(2..=1 << 20))]
+    pub spp: u64,
+}
+
+/// The image model a medium fit uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MediumModel {
+    /// Single scattering.
+    Single,
+    /// Every order of scattering.
+    Multiple,
 }
 
 #[derive(Debug, clap::Args)]
@@ -147,7 +166,18 @@ pub fn medium(a: CalibrateArgs) -> Result<()> {
         ..MediumFitOptions::default()
     };
     let out = a.out.clone().unwrap_or_else(|| input.default_out.clone());
-    fit_and_write(input, &opts, &out)
+    let model = match a.model {
+        MediumModel::Single => None,
+        MediumModel::Multiple => {
+            let spp = a.spp as usize;
+            Some(MultipleOptions {
+                spp,
+                first_spp: spp.min(MultipleOptions::default().first_spp),
+                ..MultipleOptions::default()
+            })
+        }
+    };
+    fit_and_write(input, &opts, model.as_ref(), &out)
 }
 
 /// The sheet frames captured on the rig of `rig_file`.
@@ -276,7 +306,14 @@ fn sheet_from_frames(path: &Path) -> Result<SheetInput> {
 /// Fit the LED cone and the medium to the sheet frames; write `out`
 /// (medium.toml), `medium_residual.exr`, `medium_profile.csv` and `.png`
 /// beside it, and print the result.
-fn fit_and_write(mut input: SheetInput, opts: &MediumFitOptions, out: &Path) -> Result<()> {
+/// Fit the medium (single-scatter model, or with `multiple` every order of
+/// scattering) and write `medium.toml`, the residual and the profile.
+fn fit_and_write(
+    mut input: SheetInput,
+    opts: &MediumFitOptions,
+    multiple: Option<&MultipleOptions>,
+    out: &Path,
+) -> Result<()> {
     let cone = fit_cone(&input.sheet, &input.frames, 6f64.to_radians());
     let half_angle = match &cone {
         Ok(c) => {
@@ -290,10 +327,28 @@ fn fit_and_write(mut input: SheetInput, opts: &MediumFitOptions, out: &Path) -> 
             None
         }
     };
-    let fit = fit_medium(&input.sheet, &input.frames, opts)?;
-    write_text(out, &medium_toml(&input, &fit, half_angle)?)?;
+    let fit = match multiple {
+        None => fit_medium(&input.sheet, &input.frames, opts)?,
+        Some(m) => {
+            println!(
+                "fitting with every order of scattering: {} paths at each of up to {} pixels per state, traced again as the fit moves",
+                m.spp, opts.pixels_per_frame
+            );
+            fit_medium_multiple(&input.sheet, &input.frames, opts, m)?
+        }
+    };
+    let model_name = if multiple.is_some() {
+        "multiple"
+    } else {
+        "single"
+    };
+    write_text(out, &medium_toml(&input, &fit, half_angle, model_name)?)?;
     let dir = out.parent().unwrap_or(Path::new(".")).to_path_buf();
-    write_residual_and_profile(&dir, &input, &fit, opts)?;
+    if multiple.is_none() {
+        write_residual_and_profile(&dir, &input, &fit, opts)?;
+    } else {
+        println!("(no residual image: it is drawn from the single-scatter model only)");
+    }
     print_fit(&input, &fit, half_angle);
     println!("wrote {}", out.display());
     Ok(())
@@ -304,6 +359,7 @@ fn medium_toml(
     input: &SheetInput,
     fit: &MediumFit,
     half_angle: Option<Estimate>,
+    model: &str,
 ) -> Result<String> {
     let medium_values = fit.medium();
     let mut medium = toml::map::Map::new();
@@ -348,6 +404,7 @@ fn medium_toml(
         input.source.0.into(),
         toml::Value::String(input.source.1.clone()),
     );
+    inputs.insert("model".into(), toml::Value::String(model.into()));
     inputs.insert(
         "states".into(),
         toml::Value::Integer(input.frames.len() as i64),

@@ -477,3 +477,59 @@ fn calibrate_medium_from_frames_recovers_the_medium() {
     assert!(!r.status.success());
     assert!(String::from_utf8_lossy(&r.stderr).contains("--omega"));
 }
+
+/// `--model multiple` reaches the multiple-scattering fit (its physics is
+/// tested on the Mitsuba frames in `src/calibrate/medium/multiple/tests.rs`):
+/// the file records the model, the figures are finite and in range, and a
+/// bad `--spp` is refused before anything is fitted.
+#[test]
+fn calibrate_medium_with_the_multiple_scattering_model() {
+    let dir = tempdir();
+    let d = dir.path();
+    let truth = Medium {
+        beta_per_m: 5.0,
+        g: 0.6,
+        omega: 0.9,
+    };
+    sheet_frames(d, truth, 2.0e4);
+    let out = ok(&nbuv(
+        d,
+        &[
+            "calibrate",
+            "medium",
+            "--frames",
+            "sheet.toml",
+            "--model",
+            "multiple",
+            "--spp",
+            "64",
+            "--fit-omega",
+            "--out",
+            "ms/medium.toml",
+        ],
+    ));
+    assert!(out.contains("every order of scattering"), "{out}");
+    let t = medium_toml(&d.join("ms/medium.toml"));
+    assert_eq!(t["inputs"]["model"].as_str(), Some("multiple"), "{t:?}");
+    let beta = t["medium"]["beta_per_m"].as_float().unwrap();
+    let omega = t["medium"]["omega"].as_float().unwrap();
+    assert!(beta.is_finite() && beta > 0.0, "{t:?}");
+    assert!((0.0..=1.0).contains(&omega), "{t:?}");
+    assert!(t["fit"]["reduced_chi2"].as_float().unwrap().is_finite());
+    let bad = nbuv(
+        d,
+        &[
+            "calibrate",
+            "medium",
+            "--frames",
+            "sheet.toml",
+            "--model",
+            "multiple",
+            "--spp",
+            "1",
+        ],
+    );
+    assert_eq!(bad.status.code(), Some(2), "{bad:?}");
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--spp"));
+    assert!(!d.join("calibration/medium.toml").exists());
+}

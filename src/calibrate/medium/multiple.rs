@@ -285,9 +285,12 @@ fn trace(
         bvh: &bvh,
         medium: reference,
     };
+    // 8 passes (2 below 16 paths) for the pooled error; paths rounded up to
+    // a multiple of them
+    let passes = if spp >= 16 { 8 } else { 2 };
     let settings = PathTraceSettings {
-        spp,
-        passes: PathTraceSettings::default_passes(spp).unwrap_or(2).min(8),
+        spp: spp.next_multiple_of(passes),
+        passes,
         seed: mopts.seed,
         filter: PixelFilter::Box,
         ..PathTraceSettings::default()
