@@ -74,23 +74,6 @@ impl From<HwError> for ScanError {
     }
 }
 
-impl ScanError {
-    /// Process exit code: 2 configuration, 3 hardware fault, 4 run
-    /// directory (and its journal), 5 computation, 6 no result, 130
-    /// interrupted (Ctrl-C).
-    pub fn exit_code(&self) -> u8 {
-        match self {
-            ScanError::Hardware(e) if e.kind() == crate::hw::ErrorKind::Interrupted => 130,
-            ScanError::Hardware(e) if e.kind() == crate::hw::ErrorKind::Config => 2,
-            ScanError::Hardware(_) => 3,
-            ScanError::Config(_) => 2,
-            ScanError::Io(_) | ScanError::Journal(_) => 4,
-            ScanError::Compute(_) => 5,
-            ScanError::NoResult(_) => 6,
-        }
-    }
-}
-
 fn io_err(path: &Path, e: impl std::fmt::Display) -> ScanError {
     ScanError::Io(format!("{}: {e}", path.display()))
 }

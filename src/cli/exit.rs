@@ -15,6 +15,8 @@ pub const CONFIG: u8 = 2;
 pub const HARDWARE: u8 = 3;
 /// Exit code: run directory or journal.
 pub const RUN_DIRECTORY: u8 = 4;
+/// Exit code: a computation failed.
+pub const COMPUTE: u8 = 5;
 /// Exit code: no result to report.
 pub const NO_RESULT: u8 = 6;
 /// Exit code: Ctrl-C.
@@ -31,22 +33,40 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
     e.chain().find_map(code_of).unwrap_or(1)
 }
 
+/// [`exit_code`] of a library error and its chain of sources.
+pub fn exit_code_of(e: &(dyn std::error::Error + 'static)) -> u8 {
+    std::iter::successors(Some(e), |e| e.source())
+        .find_map(code_of)
+        .unwrap_or(1)
+}
+
+/// A rig error: interrupted, a configuration refused, or a fault.
+fn hardware_code(h: &HwError) -> u8 {
+    match h.kind() {
+        ErrorKind::Interrupted => INTERRUPTED,
+        ErrorKind::Config => CONFIG,
+        _ => HARDWARE,
+    }
+}
+
 fn code_of(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
     if let Some(s) = e.downcast_ref::<ScanError>() {
-        return Some(s.exit_code());
+        return Some(match s {
+            ScanError::Hardware(h) => hardware_code(h),
+            ScanError::Config(_) => CONFIG,
+            ScanError::Io(_) | ScanError::Journal(_) => RUN_DIRECTORY,
+            ScanError::Compute(_) => COMPUTE,
+            ScanError::NoResult(_) => NO_RESULT,
+        });
     }
     if let Some(h) = e.downcast_ref::<HwError>() {
-        return Some(match h.kind() {
-            ErrorKind::Interrupted => INTERRUPTED,
-            ErrorKind::Config => CONFIG,
-            _ => HARDWARE,
-        });
+        return Some(hardware_code(h));
     }
     if let Some(f) = e.downcast_ref::<FuseFramesError>() {
         return Some(match f {
             FuseFramesError::NoResult(_) => NO_RESULT,
             FuseFramesError::Io { .. } => RUN_DIRECTORY,
-            FuseFramesError::Fuse(_) => 5,
+            FuseFramesError::Fuse(_) => COMPUTE,
             _ => CONFIG,
         });
     }

@@ -278,7 +278,7 @@ fn ctrl_c_during_a_100_s_settle_stops_the_scan_within_a_second() {
     let t0 = Instant::now();
     let e = scan(&c, &settings, Some(flag), |_, _, _, _| {}).expect_err("interrupted");
     let stopped = Instant::now();
-    assert_eq!(e.exit_code(), 130, "{e}");
+    assert_eq!(crate::util::exit_code(&e), 130, "{e}");
     let at = pressed.lock().unwrap().expect("Ctrl-C was pressed");
     let after = stopped.duration_since(at);
     assert!(
@@ -363,7 +363,7 @@ fn a_scan_whose_board_never_answers_stops_in_time_with_exit_3() {
     let t0 = Instant::now();
     let e = scan(&c, &settings, None, |_, _, _, _| {}).expect_err("no board answers");
     let took = t0.elapsed();
-    assert_eq!(e.exit_code(), 3, "{e}");
+    assert_eq!(crate::util::exit_code(&e), 3, "{e}");
     assert!(e.to_string().contains(&port), "{e}");
     // the banner wait (2.5 s), a soft reset and its banner wait (2 s)
     assert!(took < Duration::from_secs(8), "stopped after {took:?}: {e}");

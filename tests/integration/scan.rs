@@ -123,7 +123,7 @@ fn stop_and_resume_with(
     s.stop_after_views = stop_after;
     s.camera_timeout_at_capture = camera_timeout;
     let err: ScanError = scan(&config(), &s, None, |_, _, _, _| {}).expect_err("must stop");
-    assert_eq!(err.exit_code(), want_code, "{err}");
+    assert_eq!(crate::util::exit_code(&err), want_code, "{err}");
     let journal = std::fs::read_to_string(dir.path().join("journal.jsonl")).unwrap_or_default();
     let kept = journal.lines().count();
     assert!(kept < 8, "stopped before the end ({kept} views journalled)");
@@ -289,7 +289,7 @@ fn a_real_rig_without_calibration_files_is_refused_before_anything_moves() {
     };
     let dir = tempfile::tempdir().unwrap();
     let e = scan(&c, &settings(dir.path()), None, |_, _, _, _| {}).expect_err("refused");
-    assert_eq!(e.exit_code(), 2, "{e}");
+    assert_eq!(crate::util::exit_code(&e), 2, "{e}");
     let msg = e.to_string();
     assert!(
         msg.contains("/nonexistent/medium.toml") && msg.contains("nbuv calibrate medium"),
@@ -309,7 +309,7 @@ fn stopped_after(n: usize) -> tempfile::TempDir {
     let mut s = settings(dir.path());
     s.stop_after_views = Some(n);
     let e = scan(&config(), &s, None, |_, _, _, _| {}).expect_err("stops");
-    assert_eq!(e.exit_code(), 130, "{e}");
+    assert_eq!(crate::util::exit_code(&e), 130, "{e}");
     dir
 }
 
@@ -387,7 +387,7 @@ fn an_impossible_but_checksummed_entry_is_refused_by_line_and_field() {
     let first = nbuv::journal::encode(&replay.entries[0]);
     std::fs::write(&journal, first + &nbuv::journal::encode(&e)).unwrap();
     let err = resume(d).expect_err("refused");
-    assert_eq!(err.exit_code(), 4, "{err}");
+    assert_eq!(crate::util::exit_code(&err), 4, "{err}");
     let msg = err.to_string();
     assert!(
         msg.contains("line 2") && msg.contains("light_mm_reported") && msg.contains("envelope"),
@@ -410,7 +410,7 @@ fn a_recorded_frame_holding_nan_is_named_not_fused() {
     v[w + 3] = f32::NAN;
     nbuv::io::npy::write_npy(&lit, w, h, &v).unwrap();
     let err = resume(d).expect_err("refused");
-    assert_eq!(err.exit_code(), 4, "{err}");
+    assert_eq!(crate::util::exit_code(&err), 4, "{err}");
     let msg = err.to_string();
     assert!(
         msg.contains("nbuv_000_lit.npy") && msg.contains("NaN"),
@@ -422,7 +422,7 @@ fn a_recorded_frame_holding_nan_is_named_not_fused() {
     v[2 * w + 5] = -1e30;
     nbuv::io::npy::write_npy(&lit, w, h, &v).unwrap();
     let err = resume(d).expect_err("refused");
-    assert_eq!(err.exit_code(), 4, "{err}");
+    assert_eq!(crate::util::exit_code(&err), 4, "{err}");
     assert!(err.to_string().contains("index"), "{err}");
     assert!(!d.join("summary.json").exists());
 }
@@ -435,7 +435,7 @@ fn refusing_a_run_directory_without_a_scan_creates_nothing() {
     s.fuse_only = true;
     s.resume = true;
     let err = scan(&config(), &s, None, |_, _, _, _| {}).expect_err("refused");
-    assert_eq!(err.exit_code(), 4, "{err}");
+    assert_eq!(crate::util::exit_code(&err), 4, "{err}");
     assert!(err.to_string().contains("no scan recorded"), "{err}");
     assert!(!missing.exists(), "fuse must not create the directory");
 }
@@ -457,7 +457,7 @@ fn a_mesh_no_view_sees_gives_no_result_not_a_figure() {
     s.views = Some(2);
     s.strategies = vec![Strategy::Fixed];
     let err = scan(&c, &s, None, |_, _, _, _| {}).expect_err("no result");
-    assert_eq!(err.exit_code(), 6, "{err}");
+    assert_eq!(crate::util::exit_code(&err), 6, "{err}");
     assert!(err.to_string().contains("no face"), "{err}");
     assert!(!out.join("summary.json").exists());
 }
@@ -471,7 +471,7 @@ fn a_dark_frame_of_another_size_is_named_not_used() {
     // the same number of values, transposed shape
     nbuv::io::npy::write_npy(&dark, h, w, &v).unwrap();
     let err = resume(d).expect_err("refused");
-    assert_eq!(err.exit_code(), 4, "{err}");
+    assert_eq!(crate::util::exit_code(&err), 4, "{err}");
     assert!(err.to_string().contains("nbuv_000_dark.npy"), "{err}");
 }
 
@@ -487,7 +487,7 @@ fn a_board_vanishing_mid_scan_on_two_boards_stops_and_resumes() {
     let t0 = std::time::Instant::now();
     let err = scan(&c, &s, None, |_, _, _, _| {}).expect_err("must stop");
     eprintln!("stopped after {:.2} s: {err}", t0.elapsed().as_secs_f64());
-    assert_eq!(err.exit_code(), 3, "{err}");
+    assert_eq!(crate::util::exit_code(&err), 3, "{err}");
     // (On a loaded machine a stale status may be seen first; either way
     // the scan stops on the rig.)
     assert!(matches!(err, ScanError::Hardware(_)), "{err}");
@@ -514,7 +514,7 @@ fn a_feed_faster_than_the_boards_allow_is_refused_before_anything_moves() {
     c.plotter.feed_mm_per_min = 50_000.0; // the simulated boards' $110 is lower
     let dir = tempfile::tempdir().unwrap();
     let e = scan(&c, &settings(dir.path()), None, |_, _, _, _| {}).expect_err("refused");
-    assert_eq!(e.exit_code(), 2, "{e}");
+    assert_eq!(crate::util::exit_code(&e), 2, "{e}");
     let msg = e.to_string();
     assert!(
         msg.contains("feed_mm_per_min") && msg.contains("$110"),

@@ -16,3 +16,9 @@ pub fn nbuv(dir: &Path, args: &[&str]) -> Output {
 pub fn tempdir() -> tempfile::TempDir {
     tempfile::tempdir().expect("temp dir")
 }
+
+/// The process exit code the binary gives a failure `e` (the one map in
+/// `nbuv::cli::exit`).
+pub fn exit_code(e: &(dyn std::error::Error + 'static)) -> u8 {
+    nbuv::cli::exit::exit_code_of(e)
+}
