@@ -33,7 +33,7 @@ pub fn export_run(config: &RigConfig, run: &Path, out: &Path) -> Result<Vec<Path
     let journal_path = run.join("journal.jsonl");
     let replay = crate::journal::read(&journal_path, &journal_limits(config))?;
     for w in replay.warnings(&journal_path, None) {
-        eprintln!("warning: {w}");
+        crate::warnings::warn(w.to_string());
     }
     // the first record of each view (as a resumed scan uses it)
     let entries: Vec<JournalEntry> = replay

@@ -323,7 +323,9 @@ fn fit_and_write(
             Some(c.half_angle_rad)
         }
         Err(e) => {
-            eprintln!("warning: LED cone not fitted ({e}); using the configured half-angle");
+            crate::warnings::warn(format!(
+                "LED cone not fitted ({e}); using the configured half-angle"
+            ));
             None
         }
     };
@@ -527,7 +529,7 @@ fn print_fit(input: &SheetInput, fit: &MediumFit, half_angle: Option<Estimate>) 
         println!("  (simulated truth: {t})");
     }
     for w in &fit.warnings {
-        eprintln!("WARNING: {w}");
+        crate::warnings::warn(w.to_string());
     }
 }
 
@@ -667,7 +669,7 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
         );
     }
     for w in &cal.warnings {
-        eprintln!("WARNING: {w}");
+        crate::warnings::warn(w.to_string());
     }
     println!("wrote {}", out.display());
     Ok(())

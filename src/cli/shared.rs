@@ -21,7 +21,7 @@ pub fn interrupt_flag() -> Arc<AtomicBool> {
             eprintln!("\ninterrupted: stopping safely ...");
             g.store(true, Ordering::SeqCst);
         }) {
-            eprintln!("warning: no Ctrl-C handler ({e})");
+            crate::warnings::warn(format!("no Ctrl-C handler ({e})"));
         }
         f
     })
