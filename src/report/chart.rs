@@ -572,3 +572,124 @@ mod tests {
         assert!(d.rgb(1.0)[0] > d.rgb(1.0)[2] && d.rgb(-1.0)[2] > d.rgb(-1.0)[0]);
     }
 }
+
+/// Rasterise the mesh in perspective into `width x height` RGB pixels, as
+/// a camera at `eye` looking at `target` (z up) with a horizontal field of
+/// view of `hfov_rad` sees it: a depth buffer per pixel, each face
+/// coloured by `colour(face)` and shaded by the cosine between its normal
+/// and the direction to the camera (so that the relief shows).
+pub fn raster_perspective(
+    mesh: &Mesh,
+    (width, height): (u32, u32),
+    eye: crate::math::Vec3,
+    target: crate::math::Vec3,
+    hfov_rad: f64,
+    colour: &dyn Fn(usize) -> [u8; 3],
+) -> Vec<u8> {
+    use crate::math::Vec3;
+    let (w, h) = (width as i64, height as i64);
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
+    for px in rgb.chunks_mut(3) {
+        px.copy_from_slice(&BACKGROUND);
+    }
+    let mut depth = vec![f64::INFINITY; (w * h) as usize];
+    let fwd = (target - eye).normalized();
+    let right = fwd.cross(Vec3::new(0.0, 0.0, 1.0)).normalized();
+    let up = right.cross(fwd);
+    let f = width as f64 / 2.0 / (hfov_rad / 2.0).tan();
+    let (cx, cy) = (width as f64 / 2.0, height as f64 / 2.0);
+    let project = |p: Vec3| {
+        let d = p - eye;
+        let z = d.dot(fwd);
+        (cx + f * d.dot(right) / z, cy - f * d.dot(up) / z, z)
+    };
+    for face in 0..mesh.face_count() {
+        let t = mesh.triangle(face);
+        let q: Vec<(f64, f64, f64)> = t.iter().map(|&v| project(v)).collect();
+        if q.iter().any(|p| p.2 <= 1e-6) {
+            continue; // behind the camera
+        }
+        let n = mesh.normals()[face];
+        let to_eye = (eye - mesh.centroid(face)).normalized();
+        let cos = n.dot(to_eye);
+        if cos <= 0.0 {
+            continue; // seen from behind
+        }
+        let shade = 0.45 + 0.55 * cos;
+        let c = colour(face).map(|v| (v as f64 * shade).round().min(255.0) as u8);
+        let (xa, xb) = (
+            q.iter().map(|p| p.0).fold(f64::MAX, f64::min),
+            q.iter().map(|p| p.0).fold(f64::MIN, f64::max),
+        );
+        let (ya, yb) = (
+            q.iter().map(|p| p.1).fold(f64::MAX, f64::min),
+            q.iter().map(|p| p.1).fold(f64::MIN, f64::max),
+        );
+        let area = (q[1].0 - q[0].0) * (q[2].1 - q[0].1) - (q[2].0 - q[0].0) * (q[1].1 - q[0].1);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        for y in (ya.floor() as i64).max(0)..=(yb.ceil() as i64).min(h - 1) {
+            for x in (xa.floor() as i64).max(0)..=(xb.ceil() as i64).min(w - 1) {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let e = |a: (f64, f64, f64), b: (f64, f64, f64)| {
+                    ((b.0 - a.0) * (py - a.1) - (b.1 - a.1) * (px - a.0)) / area
+                };
+                // barycentric weights of the corners opposite each edge
+                let (l0, l1, l2) = (e(q[1], q[2]), e(q[2], q[0]), e(q[0], q[1]));
+                if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
+                    continue;
+                }
+                let z = l0 * q[0].2 + l1 * q[1].2 + l2 * q[2].2;
+                let i = (y * w + x) as usize;
+                if z < depth[i] {
+                    depth[i] = z;
+                    rgb[3 * i..3 * i + 3].copy_from_slice(&c);
+                }
+            }
+        }
+    }
+    rgb
+}
+
+#[cfg(test)]
+mod perspective_tests {
+    use super::*;
+    use crate::math::Vec3;
+
+    #[test]
+    fn a_square_seen_from_above_fills_the_middle_of_the_picture() {
+        let mesh = Mesh::new(
+            vec![
+                Vec3::new(-0.1, -0.1, 0.0),
+                Vec3::new(0.1, -0.1, 0.0),
+                Vec3::new(0.1, 0.1, 0.0),
+                Vec3::new(-0.1, 0.1, 0.0),
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+            "square",
+        )
+        .unwrap();
+        // 1 m above, looking down a hair off vertical (so that "right" is defined)
+        let rgb = raster_perspective(
+            &mesh,
+            (101, 101),
+            Vec3::new(0.0, -1e-3, 1.0),
+            Vec3::new(0.0, 0.0, 0.0),
+            60f64.to_radians(),
+            &|_| [200, 0, 0],
+        );
+        let at = |x: usize, y: usize| &rgb[3 * (y * 101 + x)..3 * (y * 101 + x) + 3];
+        // the square's half width 0.1 m at 1 m: 0.1 * f px, f = 50.5 / tan(30 deg)
+        let half_px = 0.1 * 50.5 / 30f64.to_radians().tan();
+        assert!((half_px - 8.75).abs() < 0.01);
+        assert_eq!(
+            at(50, 50)[0],
+            200,
+            "the centre is the square, facing the camera"
+        );
+        assert_eq!(at(50 + 7, 50)[0], 200);
+        assert_eq!(at(50 + 10, 50), &BACKGROUND, "outside the square");
+        assert_eq!(at(5, 5), &BACKGROUND);
+    }
+}

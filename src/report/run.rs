@@ -386,6 +386,7 @@ pub fn write_run_report(
     html += "<h2>The recovered albedo</h2>";
     let captions = [
         ("albedo_maps", "Fused albedo per face, seen from above (x, y in mm); the truth where known."),
+        ("albedo_perspective", "The same in an oblique perspective view of the relief (shaded by the view angle)."),
         ("error_maps", "Fused minus true albedo, and where NBUV is closer to the truth than the baseline."),
         ("sigma_maps", "Per-face sigma of the fused albedo, log colour scale up to the prior; NBUV minus the baseline."),
         ("path", "Camera stops (numbered by view) and lights over the surface, coloured by height."),

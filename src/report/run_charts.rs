@@ -11,7 +11,8 @@
 //!   run's smallest sigma to the prior; faces a strategy did not see in
 //!   grey-pink), and NBUV minus the fixed baseline;
 //! - `albedo_maps`: the fused albedo per strategy (and the truth, where
-//!   known), one grey scale with its colour bar;
+//!   known), one grey scale with its colour bar; `albedo_perspective` the
+//!   same in an oblique perspective view, shaded so that the relief shows;
 //! - `error_maps` (truth known): fused minus true albedo per strategy, and
 //!   |error| of NBUV minus |error| of the baseline;
 //! - per view with candidates `views/STEM_gains`: the candidate lights on
@@ -405,6 +406,45 @@ impl Draw for MapsChart<'_> {
     }
 }
 
+/// Oblique perspective views of the surface, one panel per
+/// `(caption, per-face albedo)`, shaded by the view angle.
+struct PerspectiveChart<'a> {
+    mesh: &'a Mesh,
+    panels: Vec<(String, Vec<Option<f64>>)>,
+    scale: ColourScale,
+}
+
+impl Draw for PerspectiveChart<'_> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        rasters: &mut Rasters,
+    ) -> Result<(), ChartError> {
+        use crate::math::Vec3;
+        let (cols, bars) = columns(root, self.panels.len(), 1, 110);
+        let (lo, hi) = self.mesh.bounds();
+        let centre = (lo + hi) * 0.5;
+        let diag = (hi - lo).norm().max(1e-6);
+        let hfov = 40f64.to_radians();
+        let dir = Vec3::new(0.3, -1.0, 0.9).normalized();
+        let eye = centre + dir * (0.5 * diag / (hfov / 2.0).tan() * 1.1);
+        for ((caption, values), area) in self.panels.iter().zip(&cols) {
+            let chart = ChartBuilder::on(area)
+                .caption(caption, font(15))
+                .margin(8)
+                .build_cartesian_2d(0f64..1f64, 0f64..1f64)?;
+            let (xr, yr) = chart.plotting_area().get_pixel_range();
+            let (w, h) = ((xr.end - xr.start) as u32, (yr.end - yr.start) as u32);
+            let scale = self.scale;
+            let colour = |f: usize| values[f].map_or(NO_DATA, |v| scale.rgb(v));
+            let rgb =
+                super::chart::raster_perspective(self.mesh, (w, h), eye, centre, hfov, &colour);
+            rasters.place(area, (xr.start, yr.start), (w, h), rgb)?;
+        }
+        colour_bar(&bars[0], "albedo", &self.scale, rasters)
+    }
+}
+
 /// Candidate lights of one view coloured by their predicted gain.
 struct CandidatesChart<'a> {
     mesh: &'a Mesh,
@@ -705,7 +745,7 @@ pub fn write_run_charts(
     if let Some(t) = truth {
         panels.push((
             "true albedo".to_string(),
-            t.iter().map(|&v| Some(v)).collect(),
+            t.iter().map(|&v| Some(v)).collect::<Vec<_>>(),
             0,
         ));
     }
@@ -721,6 +761,15 @@ pub fn write_run_charts(
             0,
         ));
     }
+    let perspective: Vec<(String, Vec<Option<f64>>)> = panels
+        .iter()
+        .map(|(c, v, _)| {
+            (
+                c.replace("fused albedo", "fused albedo, oblique view"),
+                v.clone(),
+            )
+        })
+        .collect();
     write_chart(
         out,
         "albedo_maps",
@@ -732,6 +781,20 @@ pub fn write_run_charts(
         },
     )?;
     charts.charts.push("albedo_maps".into());
+    write_chart(
+        out,
+        "albedo_perspective",
+        (
+            perspective.len() as u32 * panel_w + 110,
+            (panel_w as f64 * 0.75) as u32 + 40,
+        ),
+        &PerspectiveChart {
+            mesh,
+            panels: perspective,
+            scale: grey,
+        },
+    )?;
+    charts.charts.push("albedo_perspective".into());
 
     if let Some(t) = truth {
         let err = |s: &StrategyMaps, f: usize| (!unseen(s.sigma[f])).then(|| s.albedo[f] - t[f]);

@@ -123,6 +123,13 @@ fn every_png_of_a_run_decodes_and_every_chart_has_its_labels() {
                 "NBUV: fused albedo (grey-pink: not seen)",
             ],
         ),
+        (
+            "albedo_perspective",
+            &[
+                "albedo",
+                "NBUV: fused albedo, oblique view (grey-pink: not seen)",
+            ],
+        ),
         ("error_maps", &["albedo error", "|error| difference"]),
         (
             "views/nbuv_001_gains",
