@@ -181,6 +181,7 @@ fn the_report_names_nbuv_first_shows_the_albedo_context_and_warnings() {
     assert!(html.contains("entropy (nats)") && html.contains("albedo RMSE"));
     for img in [
         "albedo_maps.png",
+        "albedo_perspective.png",
         "error_maps.png",
         "sigma_maps.png",
         "path.png",
