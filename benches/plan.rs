@@ -183,6 +183,7 @@ fn path_cube(c: &mut Criterion) {
                 &env,
                 &ps,
                 &setup.cfg.predictor,
+                None,
             );
             r.evaluations
         })

@@ -8,9 +8,13 @@
 //! the calibration files and the white-sheet states, and the simulated
 //! rig's true medium and sensor (`[sim]`). See the commented `rig.toml`.
 
+mod clearance;
+
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+
+pub use clearance::ClearanceConfig;
 
 use crate::calibrate::medium::Sheet;
 use crate::fuse::PixelMask;
@@ -53,6 +57,7 @@ struct RawRig {
     calibration: RawCalibration,
     scan: Option<RawScan>,
     sim: Option<RawSim>,
+    clearance: Option<clearance::RawClearance>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -467,6 +472,9 @@ pub struct RigConfig {
     /// The scan; `None` if the file has no `[scan]` section.
     pub scan: Option<ScanConfig>,
     pub sim: Option<SimConfig>,
+    /// The housings and the clearance their moves keep; `None` if the
+    /// file has no `[clearance]` section (nothing is checked).
+    pub clearance: Option<ClearanceConfig>,
 }
 
 /// Fastest feed a rig file may ask for, mm/min (the boards' own `$110`-
@@ -991,6 +999,10 @@ impl RigConfig {
                     .into(),
             ));
         }
+        let clearance = match &raw.clearance {
+            None => None,
+            Some(c) => Some(clearance::check(c).map_err(|(f, m)| field(&f, m))?),
+        };
         Ok(RigConfig {
             path: path.to_path_buf(),
             name: raw.rig.name,
@@ -1001,6 +1013,7 @@ impl RigConfig {
             calibration,
             scan,
             sim,
+            clearance,
         })
     }
 }

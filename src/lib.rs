@@ -28,4 +28,6 @@ pub mod scene_file;
 pub mod warnings;
 
 pub use nbuv_hw as hw;
-pub use nbuv_model::{estimate, geometry, io, limits, math, optics, plan, render, scenes};
+pub use nbuv_model::{
+    clearance, estimate, geometry, io, limits, math, optics, plan, render, scenes,
+};

@@ -8,6 +8,8 @@
 //! the carriage positions the emulator's steppers reached, lit by the duty
 //! its PWM output holds.
 
+mod guard;
+
 use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -27,6 +29,7 @@ use crate::hw::{
 };
 use crate::math::Vec3;
 use crate::render::RenderSettings;
+pub use guard::{clearance_model, inside, mm_of, state_at, timing, ClearanceGuard};
 
 /// What the simulated camera sees in the tank.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -108,7 +111,8 @@ pub struct Rig {
     pub config: RigConfig,
     /// The plotter, limited to the configured envelope (the backend also
     /// checks it).
-    pub plotter: EnvelopeLimited<GrblPlotter>,
+    /// Every move checked for the housings' clearance first.
+    pub plotter: ClearanceGuard<EnvelopeLimited<GrblPlotter>>,
     pub light: Box<dyn Light>,
     pub camera: Box<dyn Camera>,
     /// The simulated boards (empty on a real rig), kept alive with the rig.
@@ -190,7 +194,7 @@ impl Rig {
         };
         let want = expected_settings(n_axes, self.config.plotter.homing);
         let mut out = Vec::new();
-        for (board, have) in self.plotter.inner().settings().iter().enumerate() {
+        for (board, have) in self.plotter.inner().inner().settings().iter().enumerate() {
             for (&number, &w) in &want.expected {
                 let h = have.get(&number).copied();
                 if h.is_none_or(|h| (h - w).abs() > want.tolerance) {
@@ -219,7 +223,10 @@ impl Rig {
                     .map(|d| (d.number, d.want))
                     .collect(),
             );
-            self.plotter.inner_mut().write_settings(b, &list)?;
+            self.plotter
+                .inner_mut()
+                .inner_mut()
+                .write_settings(b, &list)?;
         }
         Ok(())
     }
@@ -302,7 +309,13 @@ impl Rig {
         }
         let light: Box<dyn Light> = Box::new(grbl.light()?);
         let observer = grbl.observer();
-        let plotter = EnvelopeLimited::new(grbl, config.plotter.envelope);
+        let plotter = ClearanceGuard::new(
+            EnvelopeLimited::new(grbl, config.plotter.envelope),
+            clearance_model(config)?.map(Arc::new),
+            config.geometry.clone(),
+            timing(config),
+            |p| p.inner().is_homed(),
+        );
 
         let camera: Box<dyn Camera> = match &config.camera.backend {
             CameraBackend::Sim => {
@@ -441,10 +454,16 @@ impl Rig {
             Homing::None {
                 origin_camera_mm,
                 origin_light_mm,
-            } => self.plotter.inner_mut().set_origin(&RigPosition {
-                camera_xy_mm: origin_camera_mm,
-                light_xy_mm: origin_light_mm,
-            }),
+            } => {
+                self.plotter
+                    .inner_mut()
+                    .inner_mut()
+                    .set_origin(&RigPosition {
+                        camera_xy_mm: origin_camera_mm,
+                        light_xy_mm: origin_light_mm,
+                    })?;
+                self.plotter.set_parked()
+            }
         }
     }
 

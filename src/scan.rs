@@ -331,11 +331,18 @@ fn scan_with(
         .unwrap_or(plan.camera_path_mm.len())
         .min(plan.camera_path_mm.len());
     let cams: Vec<[f64; 2]> = plan.camera_path_mm[..n_views].to_vec();
+    let clearance = config
+        .clearance
+        .as_ref()
+        .map(|c| c.model(Some(&inp.surface.mesh)))
+        .transpose()
+        .map_err(|e| ScanError::Config(format!("{}: [clearance]: {e}", config.path.display())))?;
     let mut capture = Capture {
         config,
         settings,
         plan,
         inp: &inp,
+        clearance: clearance.as_ref(),
         interrupt,
         rig,
         seed,
@@ -357,7 +364,10 @@ fn scan_with(
                     )));
                 }
                 (None, Some(journal)) => {
-                    let e = capture.view(&setup.model, &fusion, strategy, si, t, cam_mm)?;
+                    let prev = entries
+                        .last()
+                        .map(|e: &JournalEntry| (e.camera_mm_commanded, e.light_mm_commanded));
+                    let e = capture.view(&setup.model, &fusion, strategy, si, (t, prev), cam_mm)?;
                     journal.append(&e)?;
                     e
                 }
@@ -498,6 +508,8 @@ struct Capture<'a, 'r> {
     settings: &'a ScanSettings,
     plan: &'a ScanConfig,
     inp: &'a Inputs,
+    /// The housings' clearance: candidates that collide are dropped.
+    clearance: Option<&'a crate::clearance::ClearanceModel>,
     interrupt: Option<Arc<std::sync::atomic::AtomicBool>>,
     rig: &'r mut Option<Rig>,
     seed: u64,
@@ -506,15 +518,18 @@ struct Capture<'a, 'r> {
 
 impl Capture<'_, '_> {
     /// Choose the light of view `t` of `strategy` (NBUV: by predicted gain
-    /// for the current `fusion`), move, capture lit and dark frames (lower
-    /// exposure while saturated), write them; the journal entry.
+    /// for the current `fusion`, among the candidates clear of collisions
+    /// in their pose and on the way from the previous view's commanded
+    /// `prev`), move, capture lit and dark frames (lower exposure while
+    /// saturated), write them; the journal entry.
+    #[allow(clippy::type_complexity)]
     fn view(
         &mut self,
         model: &ScanModel,
         fusion: &Fusion,
         strategy: Strategy,
         si: usize,
-        t: usize,
+        (t, prev): (usize, Option<([f64; 2], [f64; 2])>),
         cam_mm: [f64; 2],
     ) -> Result<JournalEntry, ScanError> {
         let (config, settings) = (self.config, self.settings);
@@ -528,7 +543,7 @@ impl Capture<'_, '_> {
             )));
         }
         let (light_mm, cands, gains, predicted) =
-            self.choose(model, fusion, strategy, t, cam_mm)?;
+            self.choose(model, fusion, strategy, (t, prev), cam_mm)?;
         if self.rig.is_none() {
             let r = Rig::open(
                 config,
@@ -618,7 +633,7 @@ impl Capture<'_, '_> {
         model: &ScanModel,
         fusion: &Fusion,
         strategy: Strategy,
-        t: usize,
+        (t, prev): (usize, Option<([f64; 2], [f64; 2])>),
         cam_mm: [f64; 2],
     ) -> Result<([f64; 2], Vec<[f64; 2]>, Vec<f64>, Option<f64>), ScanError> {
         let (geometry, plan) = (&self.config.geometry, self.plan);
@@ -651,9 +666,24 @@ impl Capture<'_, '_> {
             template,
             &light_env,
         );
+        let lights = match self.clearance {
+            None => lights,
+            Some(m) => {
+                let state = crate::rig::state_at(geometry, cam_mm, cam_mm);
+                let from = prev.map(|(c, l)| crate::rig::state_at(geometry, c, l));
+                crate::plan::candidates::clear_of_collisions(
+                    lights,
+                    state.camera,
+                    m,
+                    from.as_ref().map(|f| (f, false)),
+                    crate::rig::timing(self.config),
+                    &|s| crate::rig::inside(geometry, &self.config.plotter.envelope, s),
+                )
+            }
+        };
         if lights.is_empty() {
             return Err(ScanError::Compute(format!(
-                "no candidate light inside the envelope at view {t}"
+                "no candidate light inside the envelope and clear of collisions at view {t}"
             )));
         }
         let cam = View {

@@ -129,7 +129,7 @@ fn run_on_boards(homing_none: bool) {
             establish,
             "--carriage",
             "light",
-            "--by=-10,-20",
+            "--by=-60,-20",
         ],
     ));
     assert!(s.contains("light"), "{s}");

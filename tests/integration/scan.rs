@@ -272,7 +272,15 @@ fn a_mesh_file_and_a_configured_path_drive_the_scan() {
             assert!((e.light_mm_commanded[0] - want[0]).abs() < 1e-9, "{e:?}");
             assert!((e.light_mm_commanded[1] - want[1]).abs() < 1e-9, "{e:?}");
         } else {
-            assert_eq!(e.candidates_mm.len(), 40);
+            // of the 40, the 20 mm and 40 mm rings would hit the camera's
+            // housing (rig.toml's [clearance]: centres 50 mm apart at
+            // least), and a few more on the way from the previous view
+            let n = e.candidates_mm.len();
+            assert!((16..=24).contains(&n), "{n} candidates");
+            for l in &e.candidates_mm {
+                let d = (l[0] - e.camera_mm_commanded[0]).hypot(l[1] - e.camera_mm_commanded[1]);
+                assert!(d > 50.0, "candidate {l:?} {d} mm from the camera");
+            }
         }
     }
     let obj = nbuv::geometry::load_mesh(&out.join("nbuv.obj")).unwrap();

@@ -19,6 +19,9 @@ fn config() -> RigConfig {
     // small frames keep the rendered captures quick
     c.camera.intrinsics = nbuv::geometry::Intrinsics::from_hfov(160, 120, 60f64.to_radians());
     c.geometry.intrinsics = c.camera.intrinsics;
+    // these tests drive the serial link with both carriages anywhere; the
+    // housings' clearance is tested on its own (`clearance_*`)
+    c.clearance = None;
     c
 }
 
@@ -272,4 +275,61 @@ fn two_stock_three_axis_boards_carry_camera_and_light() {
     std::thread::sleep(Duration::from_millis(50));
     assert!(rig.emulators[0].snapshot().led_duty > 0.99);
     rig.light.off().unwrap();
+}
+
+/// With the default rig's `[clearance]` (camera housing 58 mm across, the
+/// LED's 32 mm, 5 mm clearance): a move that would take the LED through
+/// the camera's housing is refused before anything is sent; a move whose
+/// target is 20 mm beside the camera is refused; clear moves go through.
+#[test]
+fn clearance_refuses_moves_through_the_housings_with_nothing_sent() {
+    let mut c = config();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("rig.toml");
+    c.clearance = RigConfig::load(&path).unwrap().clearance;
+    assert!(c.clearance.is_some(), "rig.toml has [clearance]");
+    c.plotter.wiring = nbuv::config::Wiring::Single;
+    let mut rig = Rig::open(
+        &c,
+        RigOptions {
+            contents: TankContents::Model,
+            time_scale: Some(40.0),
+            ..RigOptions::default()
+        },
+    )
+    .unwrap();
+    let emu = rig.emulators[0].clone();
+    rig.plotter.home().unwrap();
+    // out of the parking corner (both carriages on the home switches)
+    rig.move_to([-300.0, -200.0], [-240.0, -200.0]).unwrap();
+    let before = emu.snapshot();
+    // a target 20 mm beside the camera: refused, nothing sent
+    let e = rig.move_to([-300.0, -200.0], [-280.0, -200.0]).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Collision, "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("camera and LED housings")
+            && msg.contains("(-280.0, -200.0) mm")
+            && msg.contains("at the target")
+            && msg.contains("nothing was sent"),
+        "{msg}"
+    );
+    let after = emu.snapshot();
+    assert_eq!(after.lines_received, before.lines_received, "no line sent");
+    assert_eq!(after.mpos_mm, before.mpos_mm);
+    // the LED to the camera's other side: straight through its housing,
+    // so it goes round in three legs and arrives
+    let p = rig.move_to([-300.0, -200.0], [-360.0, -200.0]).unwrap();
+    assert!((p.light_xy_mm[0] + 360.0).abs() < 0.02 && (p.light_xy_mm[1] + 200.0).abs() < 0.02);
+    let legs = emu.snapshot().lines_received - after.lines_received;
+    // each leg is its G1 line and a G4 P0 (a direct move would be 2 lines)
+    assert!(legs >= 6, "{legs} lines");
+    // the camera on to where the LED stands, which stays: no detour can
+    // end there, refused with nothing sent
+    let before = emu.snapshot();
+    let e = rig.move_to([-360.0, -200.0], [-360.0, -200.0]).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Collision, "{e}");
+    assert_eq!(emu.snapshot().lines_received, before.lines_received);
+    // both move 60 mm in x, the camera to where the LED was: clear
+    let p = rig.move_to([-360.0, -200.0], [-420.0, -200.0]).unwrap();
+    assert!((p.camera_xy_mm[0] + 360.0).abs() < 0.02);
 }

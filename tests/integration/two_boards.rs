@@ -24,6 +24,9 @@ fn config(homing: Homing) -> RigConfig {
     c.geometry.intrinsics = c.camera.intrinsics;
     c.plotter.wiring = Wiring::Two;
     c.plotter.homing = homing;
+    // these tests drive the serial link with both carriages anywhere; the
+    // housings' clearance is tested on its own (`clearance_*`)
+    c.clearance = None;
     c
 }
 
@@ -106,7 +109,7 @@ fn a_board_that_never_finishes_homing_is_reported_within_its_deadline() {
         duration: Duration::from_secs(60),
     };
     let mut rig = open(Homing::Switches, 20.0, vec![vec![stall], Vec::new()]);
-    let deadline = homing_deadline(&rig.plotter.inner().settings()[0], 20.0);
+    let deadline = homing_deadline(&rig.plotter.inner().inner().settings()[0], 20.0);
     let t0 = Instant::now();
     let e = rig.plotter.home().expect_err("a frozen board cannot home");
     let took = t0.elapsed();

@@ -36,6 +36,9 @@ pub enum ErrorKind {
     Unsupported,
     /// The operation was interrupted on purpose (safe stop, Ctrl-C).
     Interrupted,
+    /// A move refused on the host because the housings would collide (or
+    /// come closer than the configured clearance); nothing was sent.
+    Collision,
 }
 
 impl fmt::Display for ErrorKind {
@@ -52,6 +55,7 @@ impl fmt::Display for ErrorKind {
             ErrorKind::Config => "configuration error",
             ErrorKind::Unsupported => "unsupported",
             ErrorKind::Interrupted => "interrupted",
+            ErrorKind::Collision => "collision",
         };
         f.write_str(s)
     }

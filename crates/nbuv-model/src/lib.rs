@@ -8,6 +8,7 @@
 //! linear algebra ([`math`]) and the file formats (EXR, NumPy, PNG: [`io`]).
 //! Nothing here talks to a device; the only I/O is reading and writing files.
 
+pub mod clearance;
 pub mod estimate;
 pub mod geometry;
 pub mod io;

@@ -2,6 +2,7 @@
 //! camera's altitude, straight down or tilted, kept inside the rig's travel
 //! envelope.
 
+use crate::clearance::{route, ClearanceModel, DeviceState, RigState, Timing};
 use crate::geometry::SpotLight;
 use crate::math::{Mat3, Vec3};
 
@@ -137,9 +138,110 @@ pub fn rig_40(
     rings(camera_m, &radii_m, 8, -Vec3::Z, template, env)
 }
 
+/// The candidate lights that neither collide beside `camera` nor on the
+/// way from `from` (the rig's pose before the move; `parked`: the housings
+/// may stand closer than the clearance there, see
+/// [`crate::clearance::route`]): each as the state `camera` + light, its
+/// move checked with `timing` (legs and detours through `allowed`
+/// waypoints permitted).
+pub fn clear_of_collisions(
+    lights: Vec<SpotLight>,
+    camera: DeviceState,
+    model: &ClearanceModel,
+    from: Option<(&RigState, bool)>,
+    timing: Timing,
+    allowed: &dyn Fn(&RigState) -> bool,
+) -> Vec<SpotLight> {
+    lights
+        .into_iter()
+        .filter(|l| {
+            let to = RigState {
+                camera,
+                light: DeviceState {
+                    position_m: l.position,
+                    direction: l.direction,
+                },
+            };
+            match from {
+                None => model.check_pose(&to).is_ok(),
+                Some((from, parked)) => route(model, from, &to, timing, parked, allowed).is_ok(),
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn candidates_that_would_hit_the_camera_housing_are_dropped() {
+        // the default rig's housings: camera 58 mm across, LED 32 mm
+        // across, clearance 5 mm: centres at least 50 mm apart
+        let (cam_h, led_h) = crate::clearance::tests_support::default_housings();
+        let model = ClearanceModel::new(cam_h, led_h, None, None, 0.005).unwrap();
+        let t = LightTemplate {
+            half_angle_rad: 0.5,
+            c0: 1.0,
+        };
+        let c = Vec3::new(0.0, 0.0, 0.2);
+        let all = rig_40(
+            c,
+            [0.02, 0.04, 0.06, 0.08, 0.1],
+            t,
+            &TravelEnvelope::unbounded(),
+        );
+        let camera = DeviceState {
+            position_m: c,
+            direction: -Vec3::Z,
+        };
+        let anywhere = |_: &RigState| true;
+        let kept = clear_of_collisions(
+            all.clone(),
+            camera,
+            &model,
+            None,
+            Timing::Together,
+            &anywhere,
+        );
+        assert_eq!(kept.len(), 24, "the 20 mm and 40 mm rings are dropped");
+        assert!(kept.iter().all(|l| (l.position - c).norm() > 0.05));
+        // the light 2 cm beside the camera is among the dropped
+        let beside = all
+            .iter()
+            .find(|l| (l.position - (c + Vec3::new(0.02, 0.0, 0.0))).norm() < 1e-12)
+            .unwrap();
+        assert!(!kept.iter().any(|l| l.position == beside.position));
+        // from the light at +6 cm, the -6 cm candidate is straight through
+        // the camera, which stays: kept with a detour, dropped where the
+        // carriages may not leave the line y = 0
+        let from = RigState {
+            camera,
+            light: DeviceState {
+                position_m: c + Vec3::new(0.06, 0.0, 0.0),
+                direction: -Vec3::Z,
+            },
+        };
+        let behind = |ls: &[SpotLight]| {
+            ls.iter()
+                .any(|l| (l.position - (c - Vec3::new(0.06, 0.0, 0.0))).norm() < 1e-9)
+        };
+        let t = Timing::Together;
+        let reach = clear_of_collisions(
+            all.clone(),
+            camera,
+            &model,
+            Some((&from, false)),
+            t,
+            &anywhere,
+        );
+        assert_eq!(reach.len(), kept.len());
+        assert!(behind(&reach));
+        let on_line =
+            |s: &RigState| s.light.position_m.y.abs() + s.camera.position_m.y.abs() < 1e-9;
+        let reach = clear_of_collisions(all, camera, &model, Some((&from, false)), t, &on_line);
+        assert!(!behind(&reach));
+    }
 
     #[test]
     fn candidate_sets_have_the_papers_sizes_and_stay_inside() {

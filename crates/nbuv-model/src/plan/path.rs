@@ -18,6 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use crate::clearance::{ClearanceModel, DeviceState, RigState, Timing};
 use crate::math::{Mat3, Vec3};
 use crate::plan::candidates::{LightTemplate, TravelEnvelope};
 use crate::plan::model::{ScanModel, View};
@@ -129,8 +130,27 @@ fn from_vars(x: &[f64], template: LightTemplate) -> View {
     }
 }
 
+/// The rig's pose of a view (for the clearance checks).
+pub fn rig_state(v: &View) -> RigState {
+    RigState {
+        camera: DeviceState {
+            position_m: v.camera_position_m,
+            direction: v.camera_forward,
+        },
+        light: DeviceState {
+            position_m: v.light.position,
+            direction: v.light.direction,
+        },
+    }
+}
+
 /// Optimise `trivial` (the views after the ones already fused) starting
-/// from the fused quality `q_start` (per face, prior included).
+/// from the fused quality `q_start` (per face, prior included). With
+/// `clearance`, a polled state whose pose, or whose straight move from the
+/// previous view or to the next, brings the housings closer than the
+/// clearance (to each other, the mesh or the tank) is dropped before it is
+/// predicted; the start path is kept as given.
+#[allow(clippy::too_many_arguments)]
 pub fn optimise_path(
     model: &ScanModel,
     trivial: &[View],
@@ -139,6 +159,7 @@ pub fn optimise_path(
     env: &TravelEnvelope,
     s: &PathSearchSettings,
     predictor: &PredictorSettings,
+    clearance: Option<&ClearanceModel>,
 ) -> PathResult {
     let nv = trivial.len();
     let n = nv * DOF_PER_VIEW;
@@ -232,6 +253,19 @@ pub fn optimise_path(
                     yt[i] = yi;
                     let v = i / DOF_PER_VIEW;
                     let view = view_of(&yt, v);
+                    if let Some(m) = clearance {
+                        let st = rig_state(&view);
+                        let blocked = m.check_pose(&st).is_err()
+                            || (v > 0
+                                && m.check_move(&rig_state(&views[v - 1]), &st, Timing::Together)
+                                    .is_err())
+                            || (v + 1 < nv
+                                && m.check_move(&st, &rig_state(&views[v + 1]), Timing::Together)
+                                    .is_err());
+                        if blocked {
+                            return None;
+                        }
+                    }
                     let q = predict(&view);
                     let mut trial_qs: Vec<&[f64]> = qs.iter().map(|q| q.as_slice()).collect();
                     trial_qs[v] = &q;

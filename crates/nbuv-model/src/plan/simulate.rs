@@ -77,6 +77,9 @@ pub struct SimConfig {
     /// Travel-length penalty of greedy NBUV, nats per metre the light
     /// moves from its previous position (0: the paper's pure gain).
     pub travel_penalty_nats_per_m: f64,
+    /// The housings' clearance model: candidates and path states that
+    /// collide are dropped (None: points, as in the paper).
+    pub clearance: Option<crate::clearance::ClearanceModel>,
 }
 
 impl SimConfig {
@@ -131,6 +134,7 @@ impl SimConfig {
             greedy: true,
             travel_penalty_nats_per_m: 0.0,
             lookahead_top_k: 0,
+            clearance: None,
         })
     }
 
@@ -435,6 +439,20 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
             CandidateSet::Paper288(r) => paper_288(c, r, cfg.light, &cfg.envelope),
             CandidateSet::Rig40(r) => rig_40(c, r, cfg.light, &cfg.envelope),
         };
+        let lights = match &cfg.clearance {
+            None => lights,
+            Some(m) => crate::plan::candidates::clear_of_collisions(
+                lights,
+                crate::clearance::DeviceState {
+                    position_m: c,
+                    direction: down,
+                },
+                m,
+                None,
+                crate::clearance::Timing::Together,
+                &|_| true,
+            ),
+        };
         if lights.is_empty() {
             return Err(PlanError::NoCandidates(c.to_array()));
         }
@@ -528,6 +546,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
             &cfg.envelope,
             &ps,
             &cfg.predictor,
+            cfg.clearance.as_ref(),
         );
         plan_s += t0.elapsed().as_secs_f64();
         // per-view predicted gains in sequence
