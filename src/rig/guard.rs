@@ -184,6 +184,11 @@ impl<P: Plotter> ClearanceGuard<P> {
                 ),
             )
         })?;
+        // a direct move goes as asked (a carriage not named stays, even
+        // outside the envelope, as on the home switches)
+        if r.waypoints.len() == 1 {
+            return Ok(vec![*target]);
+        }
         let n = r.waypoints.len();
         Ok(r.waypoints
             .iter()

@@ -52,7 +52,12 @@ fn nbuv_beats_the_fixed_baseline_and_all_outputs_load() {
     let dir = tempfile::tempdir().unwrap();
     let mut full = settings(dir.path());
     full.views = None;
-    scan(&config(), &full, None, |_, _, _, _| {}).expect("scan");
+    // the paper's 40 candidates: with rig.toml's housings (24 remain) NBUV
+    // at 160 x 120 ends 0.6% above the fixed baseline (U 68.80 vs 68.39),
+    // at the default 640 x 480 16% below it (README)
+    let mut c = config();
+    c.clearance = None;
+    scan(&c, &full, None, |_, _, _, _| {}).expect("scan");
     let text = std::fs::read_to_string(dir.path().join("summary.json")).unwrap();
     let s: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(

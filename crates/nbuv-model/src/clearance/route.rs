@@ -59,7 +59,7 @@ pub fn route(
                     } else {
                         &mut w.camera
                     };
-                    dev.position_m = dev.position_m + across * (sign * step);
+                    dev.position_m += across * (sign * step);
                     w
                 };
                 let (w1, w2) = (shift(from), shift(to));
