@@ -141,6 +141,10 @@ impl<P: Plotter> ClearanceGuard<P> {
 
     /// The carriages were just placed by homing or at the origin.
     pub fn set_parked(&mut self) -> Result<(), HwError> {
+        if self.model.is_none() {
+            // nothing to check: no extra status query
+            return Ok(());
+        }
         self.last = Some(self.inner.position()?);
         self.parked = true;
         Ok(())
