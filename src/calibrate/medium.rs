@@ -219,33 +219,50 @@ fn pixel_parts(
     s: &Sample,
     opts: &MediumFitOptions,
 ) -> (f64, f64) {
-    let origin = frame.camera.position();
+    let (direct, b) = single_parts(sheet, frame, medium, s, opts);
     let unit = SpotLight {
         c0: frame.relative_intensity,
         ..frame.light
     };
-    let n = Vec3::Z;
-    let t = (-medium.beta_per_m * s.range_m).exp() / PI;
-    let d = direct_irradiance(&unit, medium, s.point, n, true);
     let a = ambient_irradiance(
         &unit,
         medium,
         &Unoccluded,
         &NoOccluder,
         s.point,
-        n,
+        Vec3::Z,
         opts.ambient,
     );
+    let t = (-medium.beta_per_m * s.range_m).exp() / PI;
+    (direct, sheet.albedo * a * t + b)
+}
+
+/// The single-scatter parts per unit C0 at one pixel: the direct surface
+/// term `rho D exp(-beta l) / pi` and the water's `B` along the camera ray
+/// (for `medium`'s omega).
+fn single_parts(
+    sheet: &Sheet,
+    frame: &SheetFrame,
+    medium: &Medium,
+    s: &Sample,
+    opts: &MediumFitOptions,
+) -> (f64, f64) {
+    let unit = SpotLight {
+        c0: frame.relative_intensity,
+        ..frame.light
+    };
+    let t = (-medium.beta_per_m * s.range_m).exp() / PI;
+    let d = direct_irradiance(&unit, medium, s.point, Vec3::Z, true);
     let b = inscattered_radiance(
         &unit,
         medium,
         &Unoccluded,
-        origin,
+        frame.camera.position(),
         s.dir,
         s.range_m,
         opts.backscatter,
     );
-    (sheet.albedo * d * t, sheet.albedo * a * t + b)
+    (sheet.albedo * d * t, b)
 }
 
 /// Noise variance of a lit-minus-dark pixel holding `signal_e`, e-^2:

@@ -23,8 +23,6 @@
 //! variance, so the reduced chi-square is 1 when the model describes the
 //! frames.
 
-use std::f64::consts::PI;
-
 use rayon::prelude::*;
 
 use nbuv_model::geometry::{Albedo, Bvh, Surface};
@@ -37,12 +35,12 @@ use nbuv_model::scenes::plane;
 use super::super::linalg::{inverse_spd, solve_spd};
 use super::super::{CalibrationError, Estimate};
 use super::{
-    pixel_variance_e2, select_samples_split, MediumFit, MediumFitOptions, OmegaFit, Sample, Sheet,
-    SheetFrame,
+    pixel_variance_e2, select_samples_split, single_parts, MediumFit, MediumFitOptions, OmegaFit,
+    Sample, Sheet, SheetFrame,
 };
 use crate::geometry::SpotLight;
 use crate::math::Vec3;
-use crate::optics::{direct_irradiance, inscattered_radiance, Medium, Unoccluded};
+use crate::optics::Medium;
 
 /// How the multiple-scattering fit traces its paths.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,13 +63,6 @@ pub struct MultipleOptions {
     pub max_traces: usize,
     /// Seed of the path tracer.
     pub seed: u64,
-    /// The traced multiple scattering of a fitted pixel is averaged with
-    /// that of the fitted pixels of the same frame and kind (lit or not)
-    /// within this radius, pixels, Gaussian weights (sigma half the
-    /// radius); 0: none (the default: 12 px left omega and C0 as far off on
-    /// the Mitsuba sheet at 1024 paths and raised the chi-square at the
-    /// truth from 1.21 to 1.27, its bias).
-    pub smoothing_radius_px: f64,
 }
 
 impl Default for MultipleOptions {
@@ -84,7 +75,6 @@ impl Default for MultipleOptions {
             beta_trust: 0.25,
             max_traces: 6,
             seed: 1,
-            smoothing_radius_px: 0.0,
         }
     }
 }
@@ -148,112 +138,36 @@ impl Theta {
     }
 }
 
-/// The single-scatter part per unit C0 at a pixel, and its traced
-/// multiple scattering (unsmoothed).
-fn pixel_parts_at(
-    sheet: &Sheet,
-    frames: &[SheetFrame],
-    p: &Pixel,
-    t: &Theta,
-    opts: &MediumFitOptions,
-) -> (f64, f64) {
-    let f = &frames[p.s.frame];
-    let unit = SpotLight {
-        c0: f.relative_intensity,
-        ..f.light
-    };
-    let m1 = Medium {
-        omega: 1.0,
-        ..t.medium()
-    };
-    let d = direct_irradiance(&unit, &m1, p.s.point, Vec3::Z, true) * (-t.beta * p.s.range_m).exp()
-        / PI;
-    let b = inscattered_radiance(
-        &unit,
-        &m1,
-        &Unoccluded,
-        f.camera.position(),
-        p.s.dir,
-        p.s.range_m,
-        opts.backscatter,
-    );
-    (sheet.albedo * d + t.omega * b, p.table.value(&t.medium()))
-}
-
 /// The model over all fitted pixels: the single-scatter part plus the
-/// traced multiple scattering, smoothed over nearby fitted pixels of the
-/// same frame and kind (the multiply-scattered light is smooth across the
-/// image; its Monte Carlo noise is not).
+/// traced multiple scattering. (Averaging the traced part over nearby
+/// pixels was tried: 12 px left omega and C0 as far off at 1024 paths and
+/// biased the chi-square at the truth from 1.21 to 1.27.)
 struct Model<'a> {
     sheet: &'a Sheet,
     frames: &'a [SheetFrame],
     pixels: &'a [Pixel],
     opts: &'a MediumFitOptions,
-    /// Per pixel: the pixels averaged into its multiple scattering, with
-    /// their normalised weights, and the factor its relative Monte Carlo
-    /// error shrinks by.
-    smooth: Vec<(Vec<(usize, f64)>, f64)>,
 }
 
-impl<'a> Model<'a> {
-    fn new(
-        sheet: &'a Sheet,
-        frames: &'a [SheetFrame],
-        pixels: &'a [Pixel],
-        opts: &'a MediumFitOptions,
-        radius_px: f64,
-    ) -> Self {
-        let smooth = pixels
-            .par_iter()
-            .map(|p| {
-                if radius_px <= 0.0 {
-                    return (vec![], 1.0);
-                }
-                let sigma2 = (radius_px / 2.0).powi(2);
-                let mut w: Vec<(usize, f64)> = pixels
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, q)| q.s.frame == p.s.frame && q.s.lit == p.s.lit)
-                    .filter_map(|(k, q)| {
-                        let dx = q.s.pixel.0 as f64 - p.s.pixel.0 as f64;
-                        let dy = q.s.pixel.1 as f64 - p.s.pixel.1 as f64;
-                        let r2 = dx * dx + dy * dy;
-                        (r2 <= radius_px * radius_px).then(|| (k, (-0.5 * r2 / sigma2).exp()))
-                    })
-                    .collect();
-                let total: f64 = w.iter().map(|x| x.1).sum();
-                w.iter_mut().for_each(|x| x.1 /= total);
-                let shrink = w.iter().map(|x| x.1 * x.1).sum::<f64>().sqrt();
-                (w, shrink)
-            })
-            .collect();
-        Model {
-            sheet,
-            frames,
-            pixels,
-            opts,
-            smooth,
-        }
-    }
-
+impl Model<'_> {
     /// Per pixel, the model per unit C0 and its Monte Carlo standard error.
     fn eval(&self, t: &Theta) -> Vec<(f64, f64)> {
-        let parts: Vec<(f64, f64)> = self
-            .pixels
-            .par_iter()
-            .map(|p| pixel_parts_at(self.sheet, self.frames, p, t, self.opts))
-            .collect();
+        let medium = t.medium();
         self.pixels
-            .iter()
-            .zip(&self.smooth)
-            .zip(&parts)
-            .map(|((p, (w, shrink)), &(ss, ms))| {
-                let ms = if w.is_empty() {
-                    ms
-                } else {
-                    w.iter().map(|&(k, x)| x * parts[k].1).sum()
-                };
-                (ss + ms, p.rel_se * shrink * ms.abs())
+            .par_iter()
+            .map(|p| {
+                let (direct, b) = single_parts(
+                    self.sheet,
+                    &self.frames[p.s.frame],
+                    &Medium {
+                        omega: 1.0,
+                        ..medium
+                    },
+                    &p.s,
+                    self.opts,
+                );
+                let ms = p.table.value(&medium);
+                (direct + t.omega * b + ms, p.rel_se * ms.abs())
             })
             .collect()
     }
@@ -488,7 +402,12 @@ pub fn fit_medium_multiple(
         let tables = trace(sheet, frames, &samples, reference, spp, mopts)?;
         traces += 1;
         let pixels = pixels_from(&samples, tables, frames.len());
-        let model = Model::new(sheet, frames, &pixels, opts, mopts.smoothing_radius_px);
+        let model = Model {
+            sheet,
+            frames,
+            pixels: &pixels,
+            opts,
+        };
         let mut data_var_e2: Vec<f64> = samples.iter().map(|s| 1.0 / s.weight).collect();
         let (glo, ghi) = pixels[0].table.g_range();
         let mut problem = Problem {
@@ -586,8 +505,7 @@ fn finish(
     let weight = |i: usize, se: f64| 1.0 / (data_var_e2[i] + (c0 * se).powi(2));
     let pixels = model.pixels;
     let at = |t: &Theta| -> Vec<f64> { model.eval(t).iter().map(|x| x.0).collect() };
-    let u0: Vec<f64> = at(&t);
-    let se0: Vec<f64> = model.eval(&t).iter().map(|x| x.1).collect();
+    let (u0, se0): (Vec<f64>, Vec<f64>) = model.eval(&t).into_iter().unzip();
     let mut names = vec!["beta_per_m".to_string(), "g".into(), "c0".into()];
     let omega_at_bound = omega_free && (t.omega <= 1e-6 || t.omega >= 1.0 - 1e-6);
     let mut steps: Vec<(usize, f64)> = vec![(0, 1e-4 * t.beta), (1, 1e-4)];

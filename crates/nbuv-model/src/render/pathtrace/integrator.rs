@@ -303,8 +303,12 @@ impl<'a> Tracer<'a> {
                     rng.gen(),
                     &mut |v, len, cos| {
                         if R::ACTIVE {
-                            let tail: Vec<f64> = cos_x.into_iter().chain(cos).collect();
-                            rec.record(k * v, len_x + len, &cosines, &tail);
+                            let (mut tail, mut n) = ([0.0; 2], 0);
+                            for c in [cos_x, cos].into_iter().flatten() {
+                                tail[n] = c;
+                                n += 1;
+                            }
+                            rec.record(k * v, len_x + len, &cosines, &tail[..n]);
                         }
                     },
                 );
