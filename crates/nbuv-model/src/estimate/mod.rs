@@ -8,11 +8,13 @@
 
 pub mod atlas;
 pub mod descatter;
+pub mod descatter_multiple;
 pub mod fusion;
 pub mod gain;
 pub mod quality;
 
 pub use descatter::{descatter, Conditioning, DescatterOptions, Descattered};
+pub use descatter_multiple::{descatter_multiple, MultipleDescatterOptions};
 pub use fusion::{AveragingFusion, FaceFusion, Q_PRIOR, RHO_PRIOR};
 pub use gain::{entropy_sum, information_gain, total_uncertainty};
 pub use quality::{patch_variance, FaceQuality, QualityParams, ViewQuality};

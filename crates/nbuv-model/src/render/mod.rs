@@ -10,6 +10,7 @@
 
 pub mod adaptive;
 pub mod light_map;
+pub mod multiple;
 pub mod pathtrace;
 pub mod primary;
 pub mod raster;

@@ -37,14 +37,15 @@ impl LightLink<'_> {
         albedo: &Albedo,
         rng: &mut impl Rng,
     ) -> f64 {
-        self.connect_each(x, law, normals, albedo, rng, &mut |_, _, _| {})
+        self.connect_each(x, law, normals, albedo, rng, &mut |_, _, _, _| {})
     }
 
     /// [`LightLink::connect`], also handing each connection's estimate to
-    /// `each` as `(value, length_m, cosines)`: the length of the light path
-    /// from the light to `x` and the scattering cosines at its water
-    /// vertices (`x` first if it is water, then the beam point), for
-    /// reweighting to another medium ([`super::reweight`]).
+    /// `each` as `(value, length_m, cosines, surface)`: the length of the
+    /// light path from the light to `x`, the scattering cosines at its
+    /// water vertices (`x` first if it is water, then the beam point), for
+    /// reweighting to another medium ([`super::reweight`]), and whether the
+    /// light-side point is the lit surface (not a beam point).
     pub fn connect_each(
         &self,
         x: Vec3,
@@ -52,7 +53,7 @@ impl LightLink<'_> {
         normals: &[Vec3],
         albedo: &Albedo,
         rng: &mut impl Rng,
-        each: &mut impl FnMut(f64, f64, &[f64]),
+        each: &mut impl FnMut(f64, f64, &[f64], bool),
     ) -> f64 {
         let light = self.light;
         if light.c0 <= 0.0 {
@@ -79,8 +80,8 @@ impl LightLink<'_> {
                 let (v, len, cos_x, cos_z) = self.connect_medium(x, law, w_light, r);
                 if v != 0.0 {
                     match cos_x {
-                        Some(c) => each(v, len, &[c, cos_z]),
-                        None => each(v, len, &[cos_z]),
+                        Some(c) => each(v, len, &[c, cos_z], false),
+                        None => each(v, len, &[cos_z], false),
                     }
                 }
                 total += v;
@@ -95,8 +96,8 @@ impl LightLink<'_> {
             let v = rho * v;
             if v != 0.0 {
                 match cos_x {
-                    Some(c) => each(v, len, &[c]),
-                    None => each(v, len, &[]),
+                    Some(c) => each(v, len, &[c], true),
+                    None => each(v, len, &[], true),
                 }
             }
             total += v;

@@ -89,6 +89,50 @@ pub struct RadianceSample {
     pub single: f64,
     /// Straight segments traced (a cost measure).
     pub segments: u32,
+    /// The part of `full` whose light never met a surface: the water's
+    /// light toward the camera, every order (the model's `B` and more).
+    pub water: f64,
+    /// The part of `full` whose camera ray met the surface first (no water
+    /// event between the camera and that surface point): that point's
+    /// radiance, attenuated along the ray, every order of its irradiance
+    /// (the model's `rho E` and more). Scales with that point's albedo.
+    pub surface_first: f64,
+    /// The part of `single` from the surface (`single - single_surface` is
+    /// the water's single scattering).
+    pub single_surface: f64,
+    /// Distance from the origin to the surface the ray meets first, m
+    /// (infinite when it meets none, or a face from behind).
+    pub first_hit_m: f64,
+}
+
+impl RadianceSample {
+    /// The part of `full` whose light met a surface but whose camera ray
+    /// scattered in the water before it: light of other surface points
+    /// scattered into the ray (the forward-scatter blur and the veil).
+    pub fn blurred(&self) -> f64 {
+        self.full - self.water - self.surface_first
+    }
+}
+
+/// Which part of a [`RadianceSample`] a contribution belongs to, from the
+/// camera path's history and the kind of its light-side end.
+#[derive(Debug, Clone, Copy, Default)]
+struct History {
+    /// The camera path's first vertex is the surface.
+    first_surface: bool,
+    /// A vertex of the camera path so far is on the surface.
+    touched: bool,
+}
+
+impl History {
+    #[inline]
+    fn add(&self, out: &mut RadianceSample, value: f64, lit_surface: bool) {
+        if self.first_surface {
+            out.surface_first += value;
+        } else if !(self.touched || lit_surface) {
+            out.water += value;
+        }
+    }
 }
 
 /// Traces paths in one scene for one light.
@@ -170,7 +214,11 @@ impl<'a> Tracer<'a> {
     ) -> RadianceSample {
         let medium = self.link.medium;
         let beta = medium.beta_per_m;
-        let mut out = RadianceSample::default();
+        let mut out = RadianceSample {
+            first_hit_m: f64::INFINITY,
+            ..RadianceSample::default()
+        };
+        let mut hist = History::default();
         let (mut o, mut d) = (origin, dir);
         let mut weight = 1.0;
         let mut from: Option<Leaving> = None;
@@ -194,18 +242,25 @@ impl<'a> Tracer<'a> {
             // or at the surface that ends it (through the whole segment)
             match from {
                 None => {
-                    let light = self.link.medium(
+                    let water = self.link.medium(
                         o,
                         d,
                         t_hit,
                         CAMERA_SEGMENT_NEE_SAMPLES,
                         first.equiangular,
                         None,
-                    ) + surface.map_or(0.0, |(p, n, rho)| {
+                    );
+                    let lit = surface.map_or(0.0, |(p, n, rho)| {
                         rho * self.link.surface(p, n, None) * (-beta * t_hit).exp()
                     });
-                    out.full += light;
+                    if surface.is_some() {
+                        out.first_hit_m = t_hit;
+                    }
+                    out.full += water + lit;
                     out.single = out.full;
+                    out.water = water;
+                    out.surface_first = lit;
+                    out.single_surface = lit;
                 }
                 Some(f) => {
                     let k = weight * f.share;
@@ -217,6 +272,7 @@ impl<'a> Tracer<'a> {
                         Some(f.dir_pdf).filter(|_| f.connected),
                         rng.gen(),
                         &mut |v, len, cos| {
+                            hist.add(&mut out, k * v, cos.is_none());
                             if R::ACTIVE {
                                 rec.record(k * v, len_o + len, &cosines, cos.as_slice());
                             }
@@ -247,6 +303,10 @@ impl<'a> Tracer<'a> {
                 break;
             };
             events += 1;
+            if let LawKind::Surface { .. } = kind {
+                hist.first_surface |= events == 1;
+                hist.touched = true;
+            }
             if events >= self.roulette_start {
                 let q = weight.min(MAX_SURVIVAL);
                 if unit_open(rng) > q {
@@ -264,7 +324,8 @@ impl<'a> Tracer<'a> {
                         self.normals,
                         self.albedo,
                         rng,
-                        &mut |v, len, tail| {
+                        &mut |v, len, tail, lit_surface| {
+                            hist.add(&mut out, weight * v, lit_surface);
                             if R::ACTIVE {
                                 rec.record(weight * v, len_x + len, &cosines, tail);
                             }
@@ -302,6 +363,7 @@ impl<'a> Tracer<'a> {
                     Some(s.pdf_all).filter(|_| connected),
                     rng.gen(),
                     &mut |v, len, cos| {
+                        hist.add(&mut out, k * v, cos.is_none());
                         if R::ACTIVE {
                             let (mut tail, mut n) = ([0.0; 2], 0);
                             for c in [cos_x, cos].into_iter().flatten() {

@@ -112,6 +112,7 @@ pub mod connect;
 pub mod equiangular;
 pub mod integrator;
 pub mod nee;
+pub mod parts;
 pub mod passes;
 pub mod reference;
 pub mod reweight;
@@ -119,6 +120,7 @@ pub mod sampling;
 
 pub use camera_rays::PixelFilter;
 pub use integrator::{NoRecorder, RadianceSample, Recorder, Tracer};
+pub use parts::{trace_parts, BlockParts, PartsGrid};
 pub use passes::{render_full, PathTracedFrame};
 pub use reweight::{trace_tables, ReweightGrid, ReweightTable};
 

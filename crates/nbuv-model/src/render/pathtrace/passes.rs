@@ -56,6 +56,10 @@ impl PassStats {
         self.mean += delta / self.n;
         self.m2 += delta * (x - self.mean);
     }
+    /// Passes pushed.
+    pub(crate) fn count(&self) -> f64 {
+        self.n
+    }
     /// Standard error of the mean of the passes.
     pub(crate) fn std_error(&self) -> f64 {
         (self.m2 / (self.n - 1.0) / self.n).max(0.0).sqrt()

@@ -1,0 +1,215 @@
+//! The multiple-scattering image model of one view.
+//!
+//! For Lambertian surfaces a pixel records
+//!
+//! `I = B_total + rho(y) E_total(y) exp(-beta l_SC) + blur[rho]`,
+//!
+//! with `y` the surface point its ray meets. The sharp terms come from the
+//! single-scattering renderer ([`super::render`]), exactly: the water's
+//! single scattering `B` and the direct irradiance `D` with its shadows.
+//! Everything smooth comes from the path tracer on a coarse grid of pixel
+//! blocks ([`super::pathtrace::parts`]), for a surface of one reference
+//! albedo, and is interpolated to every pixel:
+//!
+//! - `B_total = B + water`: the water's light of every order;
+//! - `E_total = D / pi + surface`: the radiance leaving `y` per unit albedo,
+//!   every order of its irradiance through the water (the single model's
+//!   ambient `A` is part of `surface`, and not counted again);
+//! - `blur[rho] ~ blur rho_bar`: the light of the neighbouring surface
+//!   points scattered into the ray, per unit albedo, times the albedo of
+//!   the neighbourhood (`rho_bar`, found by the descattering).
+//!
+//! What the traced parts leave out: light that met the surface twice is
+//! counted at the reference albedo for the second point; the blur is
+//! counted for the neighbourhood's mean albedo. Both are measured against
+//! the path tracer in the tests.
+
+use crate::geometry::{Camera, SpotLight};
+use crate::render::pathtrace::{trace_parts, PartsGrid, PathTraceError, PathTraceSettings};
+use crate::render::{Frame, Scene};
+
+/// How the traced parts of a view are made.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MultipleSettings {
+    /// Fine pixels per side of a traced block.
+    pub stride_px: usize,
+    /// Paths per block.
+    pub spp: usize,
+    /// Independent passes (for the standard errors).
+    pub passes: usize,
+    /// Seed of the traces.
+    pub seed: u64,
+    /// Albedo of the surface in the traces: the parts are per unit albedo
+    /// around this operating point. In (0, 1].
+    pub reference_albedo: f64,
+}
+
+impl Default for MultipleSettings {
+    fn default() -> Self {
+        MultipleSettings {
+            stride_px: 8,
+            spp: 256,
+            passes: 8,
+            seed: 1,
+            reference_albedo: 0.5,
+        }
+    }
+}
+
+/// The multiple-scattering model of one view, per pixel (row-major, the
+/// frame's size; e- like the frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MultipleView {
+    pub width: usize,
+    pub height: usize,
+    /// `B_total`: the water's light of every order.
+    pub backscatter: Vec<f64>,
+    /// Signal per unit albedo of the pixel's surface point, every order,
+    /// attenuated along the ray: `E_total exp(-beta l_SC)`.
+    pub signal: Vec<f64>,
+    /// Light of the neighbouring surface per unit albedo (scale by the
+    /// neighbourhood's albedo).
+    pub blur: Vec<f64>,
+    /// Monte Carlo variances of the three (their traced parts' standard
+    /// errors, interpolated, squared).
+    pub backscatter_var: Vec<f64>,
+    pub signal_var: Vec<f64>,
+    pub blur_var: Vec<f64>,
+    /// The traced grid it was built from.
+    pub grid: PartsGrid,
+}
+
+impl MultipleView {
+    /// The model's image for albedo `rho` at each pixel's point and
+    /// neighbourhood albedo `rho_bar`, e-.
+    pub fn image(&self, rho: &[f64], rho_bar: &[f64]) -> Vec<f64> {
+        (0..self.backscatter.len())
+            .map(|k| self.backscatter[k] + rho[k] * self.signal[k] + rho_bar[k] * self.blur[k])
+            .collect()
+    }
+}
+
+/// Build the multiple-scattering model of a view from its single-scatter
+/// frame (`frame`, rendered from `camera` with `light` in `scene`) and a
+/// trace of the smooth parts. The trace uses `scene`'s mesh and medium with
+/// a uniform albedo `settings.reference_albedo` (not the scene's albedo,
+/// which the model does not know).
+pub fn multiple_view(
+    scene: &Scene,
+    camera: &Camera,
+    light: &SpotLight,
+    frame: &Frame,
+    settings: &MultipleSettings,
+) -> Result<MultipleView, PathTraceError> {
+    let (w, h) = (frame.width, frame.height);
+    if (w, h)
+        != (
+            camera.intrinsics.width as usize,
+            camera.intrinsics.height as usize,
+        )
+    {
+        return Err(PathTraceError::Scene {
+            what: "frame",
+            message: format!(
+                "is {w} x {h}, the camera {} x {}",
+                camera.intrinsics.width, camera.intrinsics.height
+            ),
+        });
+    }
+    let pt = PathTraceSettings {
+        spp: settings.spp,
+        passes: settings.passes,
+        seed: settings.seed,
+        ..PathTraceSettings::default()
+    };
+    let grid = trace_parts(
+        scene.bvh,
+        scene.medium,
+        camera,
+        light,
+        settings.stride_px,
+        settings.reference_albedo,
+        &pt,
+    )?;
+    let beta = scene.medium.beta_per_m;
+    let forward = camera.pose.forward();
+    let n = w * h;
+    let mut view = MultipleView {
+        width: w,
+        height: h,
+        backscatter: Vec::with_capacity(n),
+        signal: Vec::with_capacity(n),
+        blur: Vec::with_capacity(n),
+        backscatter_var: Vec::with_capacity(n),
+        signal_var: Vec::with_capacity(n),
+        blur_var: Vec::with_capacity(n),
+        grid: PartsGrid {
+            blocks: Vec::new(),
+            ..grid
+        },
+    };
+    for j in 0..h {
+        for i in 0..w {
+            let k = j * w + i;
+            let p = interpolate(&grid, i, j);
+            view.backscatter.push(frame.backscatter[k] + p.water);
+            view.backscatter_var.push(p.water_se * p.water_se);
+            view.blur.push(p.blur);
+            view.blur_var.push(p.blur_se * p.blur_se);
+            let depth = frame.depth_m[k] as f64;
+            let attenuation = match camera.ray_dir(i as f64, j as f64) {
+                Some(d) if frame.face_id[k] >= 0 && depth.is_finite() => {
+                    let l = depth / d.dot(forward).max(1e-9);
+                    (-beta * l).exp()
+                }
+                _ => 0.0,
+            };
+            let direct = frame.direct[k] / std::f64::consts::PI;
+            view.signal.push((direct + p.surface) * attenuation);
+            view.signal_var
+                .push((p.surface_se * attenuation) * (p.surface_se * attenuation));
+        }
+    }
+    view.grid.blocks = grid.blocks;
+    Ok(view)
+}
+
+/// The traced parts at fine pixel `(i, j)`: bilinear between the centres of
+/// the four nearest blocks (the surface part only between blocks whose
+/// samples met a surface, weighted by how many did).
+fn interpolate(grid: &PartsGrid, i: usize, j: usize) -> crate::render::pathtrace::BlockParts {
+    let s = grid.stride as f64;
+    let fx = ((i as f64 + 0.5) / s - 0.5).clamp(0.0, (grid.cols - 1) as f64);
+    let fy = ((j as f64 + 0.5) / s - 0.5).clamp(0.0, (grid.rows - 1) as f64);
+    let (a0, b0) = (fx.floor() as usize, fy.floor() as usize);
+    let (a1, b1) = ((a0 + 1).min(grid.cols - 1), (b0 + 1).min(grid.rows - 1));
+    let (tx, ty) = (fx - a0 as f64, fy - b0 as f64);
+    let corners = [
+        (a0, b0, (1.0 - tx) * (1.0 - ty)),
+        (a1, b0, tx * (1.0 - ty)),
+        (a0, b1, (1.0 - tx) * ty),
+        (a1, b1, tx * ty),
+    ];
+    let mut out = crate::render::pathtrace::BlockParts::default();
+    let mut surface_w = 0.0;
+    for (a, b, wgt) in corners {
+        let c = &grid.blocks[b * grid.cols + a];
+        out.water += wgt * c.water;
+        out.water_se += wgt * c.water_se;
+        out.blur += wgt * c.blur;
+        out.blur_se += wgt * c.blur_se;
+        let ws = wgt * c.coverage;
+        out.surface += ws * c.surface;
+        out.surface_se += ws * c.surface_se;
+        surface_w += ws;
+        out.coverage += wgt * c.coverage;
+    }
+    if surface_w > 0.0 {
+        out.surface /= surface_w;
+        out.surface_se /= surface_w;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests;
