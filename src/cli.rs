@@ -146,7 +146,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Fuse(a) => match (a.frames.is_some(), a.run.clone()) {
             (true, _) => fuse::fuse_frames_cmd(a),
             (false, Some(run)) => scan::scan_cmd(ScanArgs {
-                rig: a.rig,
+                rig: Some(a.rig),
                 strategy: a.strategy,
                 out: Some(run.clone()),
                 resume: Some(run),

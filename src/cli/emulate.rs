@@ -24,6 +24,11 @@ pub struct EmulateArgs {
     /// steps/mm, 200 mm travel).
     #[arg(long, default_value = "rig", value_parser = ["rig", "no-switches", "stock"])]
     pub profile: String,
+    /// Write the board's transcript to this file (created or truncated):
+    /// every line and real-time byte received and every line sent, one a
+    /// line, time-stamped with the wall clock (s since 1970), unbuffered.
+    #[arg(long)]
+    pub transcript: Option<PathBuf>,
 }
 
 pub fn emulate_cmd(a: EmulateArgs) -> Result<()> {
@@ -33,6 +38,7 @@ pub fn emulate_cmd(a: EmulateArgs) -> Result<()> {
             link: Some(a.link.clone()),
             time_scale: a.time_scale,
             start_homed: a.start_homed,
+            transcript: a.transcript.clone(),
             profile: match a.profile.as_str() {
                 "stock" => nbuv_firmware::STOCK_GRBL_1_1H_PROFILE,
                 "no-switches" => nbuv_firmware::NO_SWITCHES_PROFILE,

@@ -21,9 +21,10 @@ fn default_out() -> PathBuf {
 
 #[derive(Debug, clap::Args)]
 pub struct ScanArgs {
-    /// The rig file.
-    #[arg(long, default_value = "rig.toml")]
-    pub rig: PathBuf,
+    /// The rig file [default: rig.toml; with --resume, the scan's own,
+    /// from its run.json].
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
     /// Strategies to run: nbuv, fixed, or both (NBUV first) [default: both;
     /// with --resume, the scan's own].
     #[arg(long, value_parser = ["nbuv", "fixed", "both"])]
@@ -81,10 +82,12 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
             a.width = a.width.or(r.width);
             a.views = a.views.or(r.views);
             a.strategy = a.strategy.or(Some(r.strategy));
+            a.rig = a.rig.or(Some(r.rig));
         }
     }
+    let rig = a.rig.clone().unwrap_or_else(|| PathBuf::from("rig.toml"));
     let strategy = a.strategy.clone().unwrap_or_else(|| "both".into());
-    let mut config = run_config(&a.rig, a.width)?;
+    let mut config = run_config(&rig, a.width)?;
     if let (Some(m), Some(plan)) = (a.mask, config.scan.as_mut()) {
         plan.mask = m;
     }
@@ -96,7 +99,7 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
         if !a.origin_here && !a.fuse_only {
             return Err(crate::scan::ScanError::Config(format!(
                 "{}: this rig has no home switches (plotter.homing = \"none\"): place the camera carriage at {c:?} mm and the light carriage at {l:?} mm, then confirm with --origin-here",
-                a.rig.display()
+                rig.display()
             ))
             .into());
         }
@@ -105,7 +108,7 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
     if !resume && !out.join("journal.jsonl").exists() {
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         let r = RunRecord {
-            rig: a.rig.clone(),
+            rig: rig.clone(),
             width: a.width,
             views: a.views,
             strategy: strategy.clone(),

@@ -7,6 +7,7 @@ mod render_full_cli;
 mod sim_rig;
 
 mod bad_values;
+mod board_loss;
 mod calibrate_cli;
 mod calibrate_rig;
 mod frames;

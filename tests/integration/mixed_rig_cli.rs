@@ -45,7 +45,12 @@ fn board(link: &Path, profile: &str) -> Board {
 }
 
 /// The default rig file with two boards; the plotter on `ports` if given.
-fn rig_file(d: &Path, name: &str, ports: Option<[&Path; 2]>, homing_none: bool) -> PathBuf {
+pub(crate) fn rig_file(
+    d: &Path,
+    name: &str,
+    ports: Option<[&Path; 2]>,
+    homing_none: bool,
+) -> PathBuf {
     let mut t = std::fs::read_to_string(RIG).unwrap();
     t = t.replacen("wiring = \"single\"", "wiring = \"two\"", 1);
     if let Some([a, b]) = ports {
@@ -68,7 +73,7 @@ fn rig_file(d: &Path, name: &str, ports: Option<[&Path; 2]>, homing_none: bool) 
     p
 }
 
-fn ok(o: &std::process::Output) -> String {
+pub(crate) fn ok(o: &std::process::Output) -> String {
     let (out, err) = (
         String::from_utf8_lossy(&o.stdout).to_string(),
         String::from_utf8_lossy(&o.stderr).to_string(),

@@ -15,6 +15,7 @@
 //! timeouts see), independent of `time_scale`.
 
 pub mod sim;
+mod transcript;
 
 use std::fs::File;
 use std::io::{Read, Write};
@@ -27,6 +28,7 @@ use std::time::{Duration, Instant};
 use std::vec::Vec;
 
 use crate::sim::{SimFirmware, SimRig, RAIL_MARGIN_MM};
+use crate::transcript::Transcript;
 use nbuv_firmware::machine::State;
 use nbuv_firmware::profile::{RigProfile, DEFAULT_PROFILE, N_AXIS};
 
@@ -48,6 +50,10 @@ pub struct EmulatorConfig {
     pub faults: Vec<Fault>,
     /// Start as if `$H` had just completed (carriages at the home position).
     pub start_homed: bool,
+    /// Write the board's own transcript here (created or truncated): every
+    /// line and real-time byte received and every line sent, time-stamped
+    /// (see the `transcript` module's format).
+    pub transcript: Option<PathBuf>,
 }
 
 impl Default for EmulatorConfig {
@@ -58,6 +64,7 @@ impl Default for EmulatorConfig {
             link: None,
             faults: Vec::new(),
             start_homed: false,
+            transcript: None,
         }
     }
 }
@@ -164,6 +171,14 @@ pub enum EmulatorError {
     #[error("symlink {path}: {source}")]
     Link {
         /// The link path.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The transcript file could not be created.
+    #[error("transcript {path}: {source}")]
+    Transcript {
+        /// The transcript's path.
         path: PathBuf,
         /// The OS error.
         source: std::io::Error,
@@ -313,6 +328,15 @@ impl Emulator {
         for f in &cfg.faults {
             check_fault(f)?;
         }
+        let transcript = match &cfg.transcript {
+            None => None,
+            Some(p) => Some(
+                Transcript::create(p).map_err(|source| EmulatorError::Transcript {
+                    path: p.clone(),
+                    source,
+                })?,
+            ),
+        };
         let (master, slave, slave_path) = open_pty()?;
         if let Some(link) = &cfg.link {
             make_link(link, &slave_path)?;
@@ -357,6 +381,7 @@ impl Emulator {
             stalled_until: None,
             limit_release: Vec::new(),
             sim_us: 0.0,
+            transcript,
         };
         let thread = std::thread::Builder::new()
             .name("nbuv-emulator".into())
@@ -516,6 +541,7 @@ struct Runner {
     stalled_until: Option<Instant>,
     limit_release: Vec<(usize, Instant)>,
     sim_us: f64,
+    transcript: Option<Transcript>,
 }
 
 /// Cap on output kept for a host that does not read, bytes.
@@ -685,6 +711,9 @@ impl Runner {
                 continue;
             }
             let b = if garble { raw ^ 0x08 } else { raw };
+            if let Some(t) = self.transcript.as_mut() {
+                t.received(b);
+            }
             match b {
                 b'!' => self.holds_resets[0] += 1,
                 0x18 => self.holds_resets[1] += 1,
@@ -742,6 +771,9 @@ impl Runner {
             let n = self.fw.drain_tx(&mut buf);
             if n == 0 {
                 break;
+            }
+            if let Some(t) = self.transcript.as_mut() {
+                t.sent(&buf[..n]);
             }
             self.tx_backlog.extend_from_slice(&buf[..n]);
         }

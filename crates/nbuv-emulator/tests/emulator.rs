@@ -104,6 +104,7 @@ fn spawn(start_homed: bool, faults: Vec<Fault>) -> (EmulatorHandle, Port) {
         link: None,
         faults,
         start_homed,
+        transcript: None,
     })
     .unwrap();
     let mut port = Port::open(emu.port_path());

@@ -2,7 +2,7 @@
 //! Ctrl-C, so that any GRBL sender (UGS, cncjs, pyserial) can talk to it.
 //!
 //! ```text
-//! nbuv-emulator [--link PATH] [--time-scale F] [--start-homed] [--axes 3|4|5] [--profile rig|no-switches|stock]
+//! nbuv-emulator [--link PATH] [--time-scale F] [--start-homed] [--axes 3|4|5] [--profile rig|no-switches|stock] [--transcript FILE]
 //! ```
 
 use std::path::PathBuf;
@@ -16,7 +16,8 @@ const USAGE: &str =
   --start-homed    start as if $H had completed\n\
   --axes N         axes X Y Z [A [B]] (default 5; 3 = a stock 3-axis GRBL board)\n\
   --profile P      settings at power-up: rig (default), no-switches (rig without\n\
-                   homing and limits) or stock (a fresh GRBL 1.1h board)";
+                   homing and limits) or stock (a fresh GRBL 1.1h board)\n\
+  --transcript F   write what the board received and sent to F, time-stamped";
 
 fn parse_args(args: &[String]) -> Result<(EmulatorConfig, usize), String> {
     let mut cfg = EmulatorConfig::default();
@@ -37,6 +38,11 @@ fn parse_args(args: &[String]) -> Result<(EmulatorConfig, usize), String> {
                 i += 1;
             }
             "--start-homed" => cfg.start_homed = true,
+            "--transcript" => {
+                let v = args.get(i + 1).ok_or("--transcript needs a path")?;
+                cfg.transcript = Some(PathBuf::from(v));
+                i += 1;
+            }
             "--profile" => {
                 let v = args.get(i + 1).ok_or("--profile needs rig or stock")?;
                 cfg.profile = match v.as_str() {

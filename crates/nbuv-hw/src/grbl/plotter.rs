@@ -724,6 +724,14 @@ impl Controller {
     }
 
     fn safe_stop(&mut self) -> Result<(), HwError> {
+        // After a fault every live board was stopped (held, then reset) and
+        // motion has been locked since: stopping again (e.g. the scan's
+        // shutdown after the error) would hold and reset the boards a
+        // second time. The reset switched the LED's PWM off.
+        if self.fault.is_some() {
+            self.light_duty = 0.0;
+            return Ok(());
+        }
         let mut kept = true;
         let mut errors = Vec::new();
         for l in self.links.iter_mut().filter(|l| l.alive) {

@@ -438,6 +438,10 @@ fn stalled_motion_trips_the_progress_watchdog() {
     // Held, then reset; a stall makes the position untrustworthy anyway.
     assert_eq!(realtime(&h), vec![b'!', 0x18]);
     assert!(!p.is_homed());
+    // A safe stop after the fault (the scan's shutdown) stops nothing
+    // again: the board was held and reset once.
+    p.safe_stop().unwrap();
+    assert_eq!(realtime(&h), vec![b'!', 0x18]);
     assert_eq!(p.clear_alarm().unwrap_err().kind(), ErrorKind::NotHomed);
 }
 

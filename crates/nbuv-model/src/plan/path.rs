@@ -325,4 +325,126 @@ mod tests {
         // straight down
         assert!((direction_from_tilts(0.0, 0.0) + Vec3::Z).norm() < 1e-15);
     }
+
+    /// Whether every pose of `views`, and every straight move from one to
+    /// the next, keeps the clearance.
+    fn all_clear(m: &ClearanceModel, views: &[View]) -> bool {
+        views.iter().all(|v| m.check_pose(&rig_state(v)).is_ok())
+            && views.windows(2).all(|w| {
+                m.check_move(&rig_state(&w[0]), &rig_state(&w[1]), Timing::Together)
+                    .is_ok()
+            })
+    }
+
+    /// The search moves the cube's views out of a tank fitted tightly
+    /// around the start path when nothing stops it; with the clearance
+    /// model it keeps every pose and move inside (and so fails if the
+    /// check on polled states is removed).
+    #[test]
+    fn polled_states_that_collide_are_dropped() {
+        use crate::clearance::{Housing, HousingShape, Tank};
+        use crate::estimate::{FaceFusion, QualityParams};
+        use crate::geometry::Bvh;
+        use crate::optics::{Medium, Sensor};
+        use crate::plan::frames::{frame_quality, render_view};
+        use crate::plan::model::r_min_from_nadir;
+        use crate::plan::simulate::SimConfig;
+
+        let scene = crate::scenes::builtin("cube").unwrap();
+        let bvh = Bvh::new(&scene.surface.mesh);
+        let mut cfg = SimConfig::for_scene("cube").unwrap();
+        (cfg.width, cfg.height) = (40, 30);
+        let k = cfg.intrinsics();
+        let setup = &scene.setup;
+        let model = ScanModel::new(
+            &scene.surface,
+            &bvh,
+            Medium::new(scene.medium.0, scene.medium.1),
+            Sensor::default(),
+            k,
+            cfg.rho_bar,
+            QualityParams::new(r_min_from_nadir(&k, setup.altitude_m, cfg.r_min_fraction)),
+        );
+        let view_at = |c: Vec3, offset: Vec3| View {
+            camera_position_m: c,
+            camera_forward: -Vec3::Z,
+            camera_up: Vec3::Y,
+            light: cfg.light.at(c + offset, -Vec3::Z),
+        };
+        // the fused quality after v(0), as the scan plans from it
+        let v0 = view_at(setup.camera_positions_m[0], setup.initial_baseline_m);
+        let frame = render_view(&model, &v0, &cfg.render);
+        let (_, q) = frame_quality(&model, &frame, None).unwrap();
+        let mut fusion = FaceFusion::new(model.lambda.clone());
+        fusion.add_view(&q).unwrap();
+        let q_start = fusion.q_ml();
+        let trivial: Vec<View> = setup.camera_positions_m[1..3]
+            .iter()
+            .map(|&c| view_at(c, setup.fixed_baseline_m))
+            .collect();
+
+        // Small housings; tank walls 3 cm outside the start path's devices.
+        let housing = Housing {
+            shape: HousingShape::Cylinder {
+                radius_m: 0.005,
+                length_m: 0.01,
+            },
+            offset_m: Vec3::ZERO,
+            tilt_rad: [0.0, 0.0],
+        };
+        let points: Vec<Vec3> = trivial
+            .iter()
+            .flat_map(|v| [v.camera_position_m, v.light.position])
+            .collect();
+        let lo = points
+            .iter()
+            .fold(Vec3::splat(f64::INFINITY), |a, &p| a.min(p));
+        let hi = points
+            .iter()
+            .fold(Vec3::splat(f64::NEG_INFINITY), |a, &p| a.max(p));
+        let margin_m = 0.03;
+        let tank = Tank {
+            min_m: Vec3::new(lo.x - margin_m, lo.y - margin_m, -10.0),
+            max_m: [hi.x + margin_m, hi.y + margin_m],
+        };
+        let clearance = ClearanceModel::new(housing, housing, None, Some(tank), 0.005).unwrap();
+        assert!(all_clear(&clearance, &trivial), "the start path is clear");
+
+        let ps = PathSearchSettings {
+            iterations: 4,
+            ..cfg.path.unwrap()
+        };
+        let env = TravelEnvelope::unbounded();
+        let run = |m: Option<&ClearanceModel>| {
+            optimise_path(
+                &model,
+                &trivial,
+                &q_start,
+                cfg.light,
+                &env,
+                &ps,
+                &cfg.predictor,
+                m,
+            )
+        };
+        let free = run(None);
+        assert!(free.gain > free.initial_gain);
+        assert!(
+            !all_clear(&clearance, &free.views),
+            "the unchecked search stayed inside the tank: the test shows nothing"
+        );
+        let checked = run(Some(&clearance));
+        assert!(
+            all_clear(&clearance, &checked.views),
+            "a colliding state was kept: {:?}",
+            checked
+                .views
+                .iter()
+                .map(|v| clearance.check_pose(&rig_state(v)))
+                .collect::<Vec<_>>()
+        );
+        // Dropped states are not predicted.
+        assert!(checked.evaluations < free.evaluations);
+        assert!(checked.gain >= checked.initial_gain);
+    }
 }
