@@ -1,6 +1,8 @@
 //! Renderer benchmarks on the built-in `tank` scene at 640 x 480:
-//! the full D + A + B + E render, and the geometry pass (primary face ids
-//! plus surface shadows: distance map and exact rays where it is ambiguous).
+//! the full D + A + B + E render, the geometry pass (primary face ids
+//! plus surface shadows: distance map and exact rays where it is ambiguous),
+//! and the multiple-scattering model of the view (the render plus the
+//! traced parts on 40 x 30 blocks of 16 px, 256 paths each).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nbuv::geometry::{Bvh, Camera, Intrinsics, Pose, SpotLight};
@@ -50,6 +52,28 @@ fn bench(c: &mut Criterion) {
             let primary = PrimaryVisibility::compute(&cam, &bvh);
             render_with_primary(&scene, &cam, &primary, &light, &settings)
                 .clean
+                .len()
+        })
+    });
+    let ms_scene = Scene {
+        medium: Medium {
+            omega: 0.9,
+            ..Medium::new(beta, g)
+        },
+        ..scene
+    };
+    let ms = nbuv::render::multiple::MultipleSettings {
+        stride_px: 16,
+        spp: 256,
+        ..Default::default()
+    };
+    group.bench_function("multiple_model", |b| {
+        b.iter(|| {
+            let primary = PrimaryVisibility::compute(&cam, &bvh);
+            let frame = render_with_primary(&ms_scene, &cam, &primary, &light, &settings);
+            nbuv::render::multiple::multiple_view(&ms_scene, &cam, &light, &frame, &ms)
+                .expect("valid settings")
+                .signal
                 .len()
         })
     });

@@ -109,6 +109,11 @@ pub struct Descattered {
     pub variance: Vec<f32>,
     /// False for saturated, unlit or unseen pixels.
     pub valid: Vec<bool>,
+    /// The part of `variance` from the image model's own error (0 where
+    /// none is counted). It is shared by the pixels of a face in one view,
+    /// so it does not average down over them as the noise does
+    /// ([`super::ViewQuality::from_frame`]).
+    pub model_variance: Vec<f32>,
 }
 
 /// Per-pixel variance of the descattered albedo for signal `e` and
@@ -168,6 +173,7 @@ pub fn descatter(
         rho_hat,
         variance,
         valid,
+        model_variance: vec![0.0; n],
     })
 }
 

@@ -155,15 +155,20 @@ pub fn descatter_multiple(
     let mut rho_hat = vec![0f32; n];
     let mut variance = vec![f32::INFINITY; n];
     let mut valid = vec![false; n];
+    let mut model_variance = vec![0f32; n];
     let rn2 = base.read_noise_e * base.read_noise_e;
     for k in (0..n).filter(|&k| usable[k]) {
         let e = view.signal[k];
         let veil = view.backscatter[k] + view.blur[k] * rho_bar[k];
         let photons = base.rho_bar * e + veil.max(0.0) + rn2;
         let r = rho[k];
-        let model_image = veil + r.clamp(0.0, 1.5) * e;
+        // at the operating point, not at this pixel's estimate: a variance
+        // that followed the estimate would weight low estimates up and bias
+        // the fusion
+        let op = base.rho_bar;
+        let model_image = veil + op * e;
         let mc = view.backscatter_var[k]
-            + r * r * view.signal_var[k]
+            + op * op * view.signal_var[k]
             + rho_bar[k] * rho_bar[k] * view.blur_var[k];
         let model = mc + (opts.model_rel_error * model_image).powi(2);
         if model.sqrt() / e > opts.max_model_sigma {
@@ -173,6 +178,7 @@ pub fn descatter_multiple(
         if r.is_finite() && v.is_finite() && (v as f32).is_finite() {
             rho_hat[k] = r as f32;
             variance[k] = v as f32;
+            model_variance[k] = (model / (e * e)) as f32;
             valid[k] = true;
         }
     }
@@ -182,6 +188,7 @@ pub fn descatter_multiple(
         rho_hat,
         variance,
         valid,
+        model_variance,
     })
 }
 

@@ -114,6 +114,7 @@ impl ViewQuality {
         let mut count = vec![0u32; nf];
         let mut sum_rho = vec![0f64; nf];
         let mut sum_var = vec![0f64; nf];
+        let mut sum_model = vec![0f64; nf];
         for (k, &f) in face_id.iter().enumerate() {
             if f < 0 || !d.valid[k] {
                 continue;
@@ -128,10 +129,20 @@ impl ViewQuality {
             }
             count[f] += 1;
             sum_rho[f] += d.rho_hat[k] as f64;
-            sum_var[f] += d.variance[k] as f64;
+            let model = d.model_variance.get(k).map_or(0.0, |&m| m as f64);
+            sum_var[f] += d.variance[k] as f64 - model;
+            sum_model[f] += model;
         }
         let faces = (0..nf)
-            .map(|f| Self::face(count[f], sum_rho[f], sum_var[f], areas_m2[f], params))
+            .map(|f| {
+                let mut q = Self::face(count[f], sum_rho[f], sum_var[f], areas_m2[f], params);
+                if q.q > 0.0 && sum_model[f] > 0.0 {
+                    // the model's error is one error for the whole face
+                    let v = 1.0 / q.q + sum_model[f] / count[f] as f64;
+                    q.q = 1.0 / v;
+                }
+                q
+            })
             .collect();
         Ok(ViewQuality { faces })
     }
@@ -224,6 +235,7 @@ mod tests {
                 f32::INFINITY,
             ],
             valid: vec![true, true, true, true, true, false, false, false],
+            model_variance: vec![0.0; 8],
         };
         let p = QualityParams::new(1e4); // 1 px per cm^2
         let v = ViewQuality::from_frame(&face_id, &d, &[1e-4, 1e-4, 1e-4], &p).unwrap();
@@ -239,5 +251,19 @@ mod tests {
         assert!((f1.q - 250.0).abs() < 1e-3);
         assert_eq!(v.faces[2].q, 0.0);
         assert!(ViewQuality::from_frame(&face_id, &d, &[1e-4], &p).is_err());
+        // the same pixels, half of each variance the model's error: the
+        // noise half averages over the 4 pixels, the model's does not
+        let mut d = d;
+        for k in 0..8 {
+            d.model_variance[k] = d.variance[k] / 2.0;
+        }
+        let v = ViewQuality::from_frame(&face_id, &d, &[1e-4, 1e-4, 1e-4], &p).unwrap();
+        // 1e-3 / 4 + 1e-3
+        let want = 1.0 / (1e-3 / 4.0 + 1e-3);
+        assert!(
+            (v.faces[0].q - want).abs() < 1e-6 * want,
+            "{}",
+            v.faces[0].q
+        );
     }
 }

@@ -25,7 +25,9 @@
 //! the path tracer in the tests.
 
 use crate::geometry::{Camera, SpotLight};
-use crate::render::pathtrace::{trace_parts, PartsGrid, PathTraceError, PathTraceSettings};
+use crate::render::pathtrace::{
+    trace_parts, BlockParts, PartsGrid, PathTraceError, PathTraceSettings,
+};
 use crate::render::{Frame, Scene};
 
 /// How the traced parts of a view are made.
@@ -175,38 +177,57 @@ pub fn multiple_view(
 }
 
 /// The traced parts at fine pixel `(i, j)`: bilinear between the centres of
-/// the four nearest blocks (the surface part only between blocks whose
-/// samples met a surface, weighted by how many did).
-fn interpolate(grid: &PartsGrid, i: usize, j: usize) -> crate::render::pathtrace::BlockParts {
+/// the four nearest blocks, extrapolated linearly beyond the outermost
+/// centres (the parts vary on the scale of the beam, a few blocks, so
+/// holding the border blocks' values would be off by a good part of a
+/// block's change). The surface part is only taken from blocks whose
+/// samples met a surface, weighted by how many did; where a corner has
+/// none it is not extrapolated.
+fn interpolate(grid: &PartsGrid, i: usize, j: usize) -> BlockParts {
     let s = grid.stride as f64;
-    let fx = ((i as f64 + 0.5) / s - 0.5).clamp(0.0, (grid.cols - 1) as f64);
-    let fy = ((j as f64 + 0.5) / s - 0.5).clamp(0.0, (grid.rows - 1) as f64);
-    let (a0, b0) = (fx.floor() as usize, fy.floor() as usize);
-    let (a1, b1) = ((a0 + 1).min(grid.cols - 1), (b0 + 1).min(grid.rows - 1));
-    let (tx, ty) = (fx - a0 as f64, fy - b0 as f64);
+    let axis = |p: usize, n: usize| -> (usize, usize, f64) {
+        let f = (p as f64 + 0.5) / s - 0.5;
+        if n < 2 {
+            return (0, 0, 0.0);
+        }
+        let a0 = (f.floor().max(0.0) as usize).min(n - 2);
+        (a0, a0 + 1, f - a0 as f64)
+    };
+    let (a0, a1, tx) = axis(i, grid.cols);
+    let (b0, b1, ty) = axis(j, grid.rows);
     let corners = [
         (a0, b0, (1.0 - tx) * (1.0 - ty)),
         (a1, b0, tx * (1.0 - ty)),
         (a0, b1, (1.0 - tx) * ty),
         (a1, b1, tx * ty),
     ];
-    let mut out = crate::render::pathtrace::BlockParts::default();
-    let mut surface_w = 0.0;
-    for (a, b, wgt) in corners {
-        let c = &grid.blocks[b * grid.cols + a];
+    let block = |a: usize, b: usize| &grid.blocks[b * grid.cols + a];
+    let mut out = BlockParts::default();
+    for &(a, b, wgt) in &corners {
+        let c = block(a, b);
         out.water += wgt * c.water;
-        out.water_se += wgt * c.water_se;
         out.blur += wgt * c.blur;
-        out.blur_se += wgt * c.blur_se;
-        let ws = wgt * c.coverage;
-        out.surface += ws * c.surface;
-        out.surface_se += ws * c.surface_se;
-        surface_w += ws;
         out.coverage += wgt * c.coverage;
+        // errors: interpolated, never extrapolated below a corner's own
+        out.water_se += wgt.abs() * c.water_se;
+        out.blur_se += wgt.abs() * c.blur_se;
     }
-    if surface_w > 0.0 {
-        out.surface /= surface_w;
-        out.surface_se /= surface_w;
+    let covered = corners.iter().all(|&(a, b, _)| block(a, b).coverage > 0.0);
+    let (mut sum, mut se, mut wsum) = (0.0, 0.0, 0.0);
+    for &(a, b, wgt) in &corners {
+        let c = block(a, b);
+        let wgt = if covered {
+            wgt
+        } else {
+            wgt.clamp(0.0, 1.0) * c.coverage
+        };
+        sum += wgt * c.surface;
+        se += wgt.abs() * c.surface_se;
+        wsum += wgt;
+    }
+    if wsum.abs() > 1e-12 {
+        out.surface = sum / wsum;
+        out.surface_se = se / wsum.abs();
     }
     out
 }

@@ -73,7 +73,19 @@ struct Case {
 }
 
 fn case(albedo: Albedo, medium: Medium, width: u32, spp: usize) -> Case {
-    let surface = Surface::new(plane(Vec3::ZERO, 2.0, 2.0, 1, 1), albedo);
+    let mesh = plane(Vec3::ZERO, 2.0, 2.0, 1, 1);
+    case_on(mesh, albedo, medium, width, spp, 0.0)
+}
+
+fn case_on(
+    mesh: crate::geometry::Mesh,
+    albedo: Albedo,
+    medium: Medium,
+    width: u32,
+    spp: usize,
+    x: f64,
+) -> Case {
+    let surface = Surface::new(mesh, albedo);
     let bvh = Bvh::new(&surface.mesh);
     let scene = Scene {
         surface: &surface,
@@ -82,9 +94,14 @@ fn case(albedo: Albedo, medium: Medium, width: u32, spp: usize) -> Case {
     };
     let camera = Camera::new(
         Intrinsics::from_hfov(width, width, 60f64.to_radians()),
-        Pose::looking(Vec3::new(0.0, 0.0, 0.2), -Vec3::Z, Vec3::Y),
+        Pose::looking(Vec3::new(x, 0.0, 0.2), -Vec3::Z, Vec3::Y),
     );
-    let light = SpotLight::new(Vec3::new(0.04, 0.0, 0.2), -Vec3::Z, 30f64.to_radians(), 1.0);
+    let light = SpotLight::new(
+        Vec3::new(x + 0.04, 0.0, 0.2),
+        -Vec3::Z,
+        30f64.to_radians(),
+        1.0,
+    );
     let truth = render_full(
         &scene,
         &camera,
@@ -192,4 +209,38 @@ fn the_model_image_agrees_with_the_path_tracer_on_a_sheet_and_a_checker() {
         lit > 5.0,
         "checker, blur of the pixel's own albedo: chi2 lit {lit:.2}"
     );
+}
+
+#[test]
+#[ignore = "experiment: prints figures"]
+fn experiment_relief_image() {
+    for beta in [3.0, 6.0] {
+        let medium = Medium {
+            beta_per_m: beta,
+            ..WATER
+        };
+        let mesh = crate::scenes::heightfield(
+            -0.25,
+            -0.15,
+            0.5,
+            0.3,
+            40,
+            24,
+            crate::scenes::tank_height,
+            "relief",
+        );
+        let c = case_on(mesh, Albedo::Uniform(0.55), medium, 48, 1024, 0.0);
+        let [cl, rl, cu, ru] = chi2(&c, &vec![0.55; c.frame.albedo.len()]);
+        // mean relative difference, lit
+        let f = &c.frame;
+        let model = c.view.image(&f.albedo, &vec![0.55; f.albedo.len()]);
+        let (mut s, mut n) = (0.0, 0.0);
+        for (k, m) in model.iter().enumerate() {
+            if f.face_id[k] >= 0 && f.lit[k] {
+                s += (m - c.truth.image[k]) / c.truth.image[k];
+                n += 1.0;
+            }
+        }
+        eprintln!("relief beta {beta}: chi2 lit {cl:.2} unlit {cu:.2}; rel RMS lit {rl:.4} unlit {ru:.4}; mean rel lit {:+.4}", s / n);
+    }
 }
