@@ -173,9 +173,20 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
                 let _ = std::fs::remove_dir_all(&out);
             }
             if matches!(e, crate::scan::ScanError::Hardware(_)) && !a.fuse_only {
+                // the resumed scan connects anew and homes (or takes the
+                // confirmed origin): no `--home` of the rig commands
+                let next = match config.plotter.homing {
+                    crate::config::Homing::None { .. } => format!(
+                        "place the carriages at the origin and continue with `nbuv scan --resume {} --origin-here` (it connects anew and takes that position as the origin)",
+                        out.display()
+                    ),
+                    crate::config::Homing::Switches => format!(
+                        "continue with `nbuv scan --resume {}` (it connects anew and homes)",
+                        out.display()
+                    ),
+                };
                 eprintln!(
-                    "the scan stopped; the journal in {} is flushed: continue with `nbuv scan --resume {}`",
-                    out.display(),
+                    "the scan stopped; the journal in {} is flushed: when the rig is ready again (the error below says what failed), {next}",
                     out.display()
                 );
             }

@@ -216,7 +216,10 @@ fn lose_a_board_mid_move(victim: usize, after_views: usize) {
         err.contains("disconnected") || err.contains("EIO") || err.contains("closed"),
         "{err}"
     );
-    assert!(err.contains("--resume"), "{err}");
+    assert!(
+        err.contains("continue with `nbuv scan --resume run` (it connects anew and homes)"),
+        "{err}"
+    );
 
     // The survivor: `!`, `?` until Hold:0, then 0x18, each exactly once in
     // the whole run, after the kill (the board's own transcript) ...

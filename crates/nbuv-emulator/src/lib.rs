@@ -328,7 +328,7 @@ impl Emulator {
         for f in &cfg.faults {
             check_fault(f)?;
         }
-        let transcript = match &cfg.transcript {
+        let mut transcript = match &cfg.transcript {
             None => None,
             Some(p) => Some(
                 Transcript::create(p).map_err(|source| EmulatorError::Transcript {
@@ -354,6 +354,9 @@ impl Emulator {
             tx_backlog.extend_from_slice(b"\r\n");
             tx_backlog.extend_from_slice(nbuv_firmware::machine::BANNER.as_bytes());
             tx_backlog.extend_from_slice(b"\r\n");
+        }
+        if let Some(t) = transcript.as_mut() {
+            t.sent(&tx_backlog);
         }
         let shared = Arc::new(Shared {
             snapshot: Mutex::new(snapshot_of(&fw, &rig, 0, 0, 0.0, true, [0, 0, 0])),
