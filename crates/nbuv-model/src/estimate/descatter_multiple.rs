@@ -8,10 +8,11 @@
 //! descattering a small inverse problem per frame, solved by a fixed-point
 //! iteration: from a first `rho_bar` (the frame's mean albedo), `rho_hat =
 //! (I - B_total - blur rho_bar) / E_total`, then `rho_bar` again as the
-//! signal-weighted Gaussian average of `rho_hat` (clamped to [0, 1.5], so
-//! shadows and outliers cannot run away) over the blur's angular width.
-//! Shadows weigh little in `rho_bar` (their signal is small), so the
-//! iteration stays stable there and at depth edges.
+//! average of `rho_hat` (signal-weighted per block, clamped to [0, 1.5], so
+//! shadows and outliers cannot run away) over the blocks the traced blur
+//! came from ([`MultipleView::neighbourhood`]). Shadows weigh little in
+//! `rho_bar` (their signal is small), so the iteration stays stable there
+//! and at depth edges.
 //!
 //! The per-pixel variance counts photon and read noise (at the operating
 //! point, as [`super::descatter`]), the Monte Carlo noise of the traced
@@ -21,7 +22,7 @@
 //! model's own uncertainty above [`MultipleDescatterOptions::max_model_sigma`]
 //! in albedo) are masked, not fused.
 
-use super::descatter::{masked_blur, DescatterOptions, Descattered};
+use super::descatter::{DescatterOptions, Descattered};
 use super::{check_len, EstimateError};
 use crate::render::multiple::MultipleView;
 
@@ -31,8 +32,6 @@ pub struct MultipleDescatterOptions {
     /// Operating point, read noise and the unlit threshold, as the single
     /// model's descattering.
     pub base: DescatterOptions,
-    /// Standard deviation of the blur's neighbourhood in the image, px.
-    pub blur_sigma_px: f64,
     /// Fixed-point iterations.
     pub iterations: usize,
     /// Relative error of the model's image (from the calibration residual).
@@ -43,12 +42,11 @@ pub struct MultipleDescatterOptions {
 }
 
 impl MultipleDescatterOptions {
-    /// Defaults around `base`: an 8-pixel neighbourhood, 8 iterations, no
+    /// Defaults around `base`: 8 iterations, no
     /// model error, masking at an albedo uncertainty of 0.25.
     pub fn new(base: DescatterOptions) -> Self {
         MultipleDescatterOptions {
             base,
-            blur_sigma_px: 8.0,
             iterations: 8,
             model_rel_error: 0.0,
             max_model_sigma: 0.25,
@@ -63,13 +61,6 @@ impl MultipleDescatterOptions {
                 message,
             })
         };
-        if !(self.blur_sigma_px.is_finite() && (0.0..=256.0).contains(&self.blur_sigma_px)) {
-            return bad(
-                "blur_sigma_px",
-                self.blur_sigma_px,
-                "must be in [0, 256] pixels",
-            );
-        }
         if self.iterations > 100 {
             return bad("iterations", self.iterations as f64, "must be at most 100");
         }
@@ -139,18 +130,7 @@ pub fn descatter_multiple(
                 0.0
             };
         }
-        let clamped: Vec<f64> = rho.iter().map(|r| r.clamp(0.0, 1.5)).collect();
-        let weighted: Vec<f64> = clamped.iter().zip(&weight).map(|(r, w)| r * w).collect();
-        let mask: Vec<bool> = weight.iter().map(|&w| w > 0.0).collect();
-        let num = masked_blur(width, height, &weighted, &mask, opts.blur_sigma_px);
-        let den = masked_blur(width, height, &weight, &mask, opts.blur_sigma_px);
-        for k in 0..n {
-            rho_bar[k] = if den[k] > 0.0 && num[k].is_finite() {
-                num[k] / den[k]
-            } else {
-                mean
-            };
-        }
+        rho_bar = view.neighbourhood(&rho, &weight, mean);
     }
     let mut rho_hat = vec![0f32; n];
     let mut variance = vec![f32::INFINITY; n];

@@ -91,6 +91,63 @@ impl MultipleView {
     }
 }
 
+impl MultipleView {
+    /// The albedo of each pixel's neighbourhood as its blurred light sees
+    /// it: per block, the `weight`-weighted mean of `rho` (clamped to [0,
+    /// 1.5]); per block again, the mean of those over the blocks its blurred
+    /// light came from, weighted by their shares (`outside` for surface
+    /// outside the image, and for blocks without weight); interpolated
+    /// bilinearly to the pixels.
+    pub fn neighbourhood(&self, rho: &[f64], weight: &[f64], outside: f64) -> Vec<f64> {
+        let g = &self.grid;
+        let nb = g.cols * g.rows;
+        let (mut num, mut den) = (vec![0.0; nb], vec![0.0; nb]);
+        for (k, (&r, &w)) in rho.iter().zip(weight).enumerate() {
+            if w > 0.0 && r.is_finite() {
+                let b = (k / self.width / g.stride) * g.cols + (k % self.width) / g.stride;
+                num[b] += w * r.clamp(0.0, 1.5);
+                den[b] += w;
+            }
+        }
+        let block_rho: Vec<f64> = (0..nb)
+            .map(|b| {
+                if den[b] > 0.0 {
+                    num[b] / den[b]
+                } else {
+                    outside
+                }
+            })
+            .collect();
+        let seen: Vec<f64> = g
+            .blur_sources
+            .iter()
+            .map(|src| {
+                if src.is_empty() {
+                    return outside;
+                }
+                src.iter()
+                    .map(|&(b, f)| f as f64 * block_rho.get(b as usize).copied().unwrap_or(outside))
+                    .sum()
+            })
+            .collect();
+        let s = g.stride as f64;
+        let at = |p: usize, n: usize| -> (usize, usize, f64) {
+            let f = ((p as f64 + 0.5) / s - 0.5).clamp(0.0, (n - 1) as f64);
+            let a0 = f.floor() as usize;
+            ((a0), (a0 + 1).min(n - 1), f - a0 as f64)
+        };
+        (0..self.width * self.height)
+            .map(|k| {
+                let (a0, a1, tx) = at(k % self.width, g.cols);
+                let (b0, b1, ty) = at(k / self.width, g.rows);
+                let v = |a: usize, b: usize| seen[b * g.cols + a];
+                (1.0 - ty) * ((1.0 - tx) * v(a0, b0) + tx * v(a1, b0))
+                    + ty * ((1.0 - tx) * v(a0, b1) + tx * v(a1, b1))
+            })
+            .collect()
+    }
+}
+
 /// Build the multiple-scattering model of a view from its single-scatter
 /// frame (`frame`, rendered from `camera` with `light` in `scene`) and a
 /// trace of the smooth parts. The trace uses `scene`'s mesh and medium with
@@ -147,6 +204,7 @@ pub fn multiple_view(
         blur_var: Vec::with_capacity(n),
         grid: PartsGrid {
             blocks: Vec::new(),
+            blur_sources: Vec::new(),
             ..grid
         },
     };
@@ -173,6 +231,7 @@ pub fn multiple_view(
         }
     }
     view.grid.blocks = grid.blocks;
+    view.grid.blur_sources = grid.blur_sources;
     Ok(view)
 }
 

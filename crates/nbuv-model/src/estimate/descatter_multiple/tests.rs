@@ -149,7 +149,6 @@ fn run(
         )
         .unwrap();
         let opts = MultipleDescatterOptions {
-            blur_sigma_px: 8.0 * width as f64 / 48.0,
             model_rel_error,
             ..MultipleDescatterOptions::new(base)
         };

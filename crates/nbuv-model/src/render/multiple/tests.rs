@@ -173,6 +173,11 @@ fn experiment_sheet_uniform_and_checker() {
     ] {
         let c = case(albedo, WATER, 48, 1024);
         let f = &c.frame;
+        let rb = c.view.neighbourhood(&f.albedo, &c.view.signal, 0.5);
+        let [cl, rl, cu, ru] = chi2(&c, &rb);
+        eprintln!(
+            "{name} traced kernel: chi2 lit {cl:.2} unlit {cu:.2}; rel RMS lit {rl:.4} unlit {ru:.4}"
+        );
         for sigma in [0.0, 2.0, 4.0, 8.0, 16.0, 1e3] {
             let rb = neighbourhood(&f.albedo, &c.view.signal, f.width, f.height, sigma);
             let [cl, rl, cu, ru] = chi2(&c, &rb);
@@ -183,11 +188,11 @@ fn experiment_sheet_uniform_and_checker() {
     }
 }
 
-/// On a white-and-grey sheet the model's image agrees with the path
-/// tracer's (independent paths, every pixel traced) within their Monte
-/// Carlo noise, lit and unlit; on a fine checker too when the blur takes
-/// the neighbourhood's albedo, and not when it takes the pixel's own
-/// (which shows the blur is a real part of the image).
+/// On a grey sheet the model's image agrees with the path tracer's
+/// (independent paths, every pixel traced) within their Monte Carlo noise,
+/// lit and unlit; on checkers of 2 and 8 cm too when the blur takes the
+/// albedo of the blocks its traced light came from, and not when it takes
+/// the pixel's own (which shows the blur is a real part of the image).
 #[test]
 fn the_model_image_agrees_with_the_path_tracer_on_a_sheet_and_a_checker() {
     let c = case(Albedo::Uniform(0.5), WATER, 32, 512);
@@ -196,19 +201,21 @@ fn the_model_image_agrees_with_the_path_tracer_on_a_sheet_and_a_checker() {
         lit < 2.0 && unlit < 2.5,
         "uniform: chi2 lit {lit:.2} unlit {unlit:.2}"
     );
-    let c = case(checker(0.02, 0.2, 0.8), WATER, 32, 512);
-    let f = &c.frame;
-    let wide = neighbourhood(&f.albedo, &c.view.signal, f.width, f.height, 8.0);
-    let [lit, _, unlit, _] = chi2(&c, &wide);
-    assert!(
-        lit < 2.0 && unlit < 2.5,
-        "checker: chi2 lit {lit:.2} unlit {unlit:.2}"
-    );
-    let [lit, ..] = chi2(&c, &f.albedo);
-    assert!(
-        lit > 5.0,
-        "checker, blur of the pixel's own albedo: chi2 lit {lit:.2}"
-    );
+    for size_m in [0.02, 0.08] {
+        let c = case(checker(size_m, 0.2, 0.8), WATER, 32, 512);
+        let f = &c.frame;
+        let traced = c.view.neighbourhood(&f.albedo, &c.view.signal, 0.5);
+        let [lit, _, unlit, _] = chi2(&c, &traced);
+        assert!(
+            lit < 2.0 && unlit < 2.5,
+            "checker {size_m} m: chi2 lit {lit:.2} unlit {unlit:.2}"
+        );
+        let [lit, ..] = chi2(&c, &f.albedo);
+        assert!(
+            lit > 5.0,
+            "checker {size_m} m, blur of the pixel's own albedo: chi2 lit {lit:.2}"
+        );
+    }
 }
 
 #[test]

@@ -44,8 +44,8 @@ impl LightLink<'_> {
     /// `each` as `(value, length_m, cosines, surface)`: the length of the
     /// light path from the light to `x`, the scattering cosines at its
     /// water vertices (`x` first if it is water, then the beam point), for
-    /// reweighting to another medium ([`super::reweight`]), and whether the
-    /// light-side point is the lit surface (not a beam point).
+    /// reweighting to another medium ([`super::reweight`]), and the
+    /// light-side point when it is the lit surface (`None`: a beam point).
     pub fn connect_each(
         &self,
         x: Vec3,
@@ -53,7 +53,7 @@ impl LightLink<'_> {
         normals: &[Vec3],
         albedo: &Albedo,
         rng: &mut impl Rng,
-        each: &mut impl FnMut(f64, f64, &[f64], bool),
+        each: &mut impl FnMut(f64, f64, &[f64], Option<Vec3>),
     ) -> f64 {
         let light = self.light;
         if light.c0 <= 0.0 {
@@ -80,8 +80,8 @@ impl LightLink<'_> {
                 let (v, len, cos_x, cos_z) = self.connect_medium(x, law, w_light, r);
                 if v != 0.0 {
                     match cos_x {
-                        Some(c) => each(v, len, &[c, cos_z], false),
-                        None => each(v, len, &[cos_z], false),
+                        Some(c) => each(v, len, &[c, cos_z], None),
+                        None => each(v, len, &[cos_z], None),
                     }
                 }
                 total += v;
@@ -96,8 +96,8 @@ impl LightLink<'_> {
             let v = rho * v;
             if v != 0.0 {
                 match cos_x {
-                    Some(c) => each(v, len, &[c], true),
-                    None => each(v, len, &[], true),
+                    Some(c) => each(v, len, &[c], Some(y)),
+                    None => each(v, len, &[], Some(y)),
                 }
             }
             total += v;

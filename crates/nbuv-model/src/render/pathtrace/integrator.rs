@@ -64,6 +64,12 @@ pub trait Recorder {
     /// path through the water from the light to the camera, m, and the
     /// scattering cosines of its water vertices (`prefix` then `tail`).
     fn record(&mut self, value: f64, length_m: f64, prefix: &[f64], tail: &[f64]);
+    /// A contribution whose light met a surface but whose camera ray
+    /// scattered in the water before it ([`RadianceSample::blurred`]), with
+    /// the surface point whose light it is (the camera path's first surface
+    /// vertex, or the lit surface point its light-side end reached).
+    #[inline]
+    fn blurred(&mut self, _value: f64, _source: Vec3) {}
     /// A new path begins (its prefixes start empty again).
     fn start_path(&mut self) {}
     /// A pass of `paths` paths ended.
@@ -120,16 +126,26 @@ impl RadianceSample {
 struct History {
     /// The camera path's first vertex is the surface.
     first_surface: bool,
-    /// A vertex of the camera path so far is on the surface.
-    touched: bool,
+    /// The camera path's first surface vertex so far.
+    touched: Option<Vec3>,
 }
 
 impl History {
+    /// Count `value` in its part; `lit_surface`: the lit surface point its
+    /// light-side end reached, if any.
     #[inline]
-    fn add(&self, out: &mut RadianceSample, value: f64, lit_surface: bool) {
+    fn add<R: Recorder>(
+        &self,
+        out: &mut RadianceSample,
+        rec: &mut R,
+        value: f64,
+        lit_surface: Option<Vec3>,
+    ) {
         if self.first_surface {
             out.surface_first += value;
-        } else if !(self.touched || lit_surface) {
+        } else if let Some(source) = self.touched.or(lit_surface) {
+            rec.blurred(value, source);
+        } else {
             out.water += value;
         }
     }
@@ -272,7 +288,12 @@ impl<'a> Tracer<'a> {
                         Some(f.dir_pdf).filter(|_| f.connected),
                         rng.gen(),
                         &mut |v, len, cos| {
-                            hist.add(&mut out, k * v, cos.is_none());
+                            let lit = if cos.is_none() {
+                                surface.map(|s| s.0)
+                            } else {
+                                None
+                            };
+                            hist.add(&mut out, rec, k * v, lit);
                             if R::ACTIVE {
                                 rec.record(k * v, len_o + len, &cosines, cos.as_slice());
                             }
@@ -305,7 +326,7 @@ impl<'a> Tracer<'a> {
             events += 1;
             if let LawKind::Surface { .. } = kind {
                 hist.first_surface |= events == 1;
-                hist.touched = true;
+                hist.touched = hist.touched.or(Some(x));
             }
             if events >= self.roulette_start {
                 let q = weight.min(MAX_SURVIVAL);
@@ -325,7 +346,7 @@ impl<'a> Tracer<'a> {
                         self.albedo,
                         rng,
                         &mut |v, len, tail, lit_surface| {
-                            hist.add(&mut out, weight * v, lit_surface);
+                            hist.add(&mut out, rec, weight * v, lit_surface);
                             if R::ACTIVE {
                                 rec.record(weight * v, len_x + len, &cosines, tail);
                             }
@@ -363,7 +384,12 @@ impl<'a> Tracer<'a> {
                     Some(s.pdf_all).filter(|_| connected),
                     rng.gen(),
                     &mut |v, len, cos| {
-                        hist.add(&mut out, k * v, cos.is_none());
+                        let lit = if cos.is_none() {
+                            surface.map(|s| s.0)
+                        } else {
+                            None
+                        };
+                        hist.add(&mut out, rec, k * v, lit);
                         if R::ACTIVE {
                             let (mut tail, mut n) = ([0.0; 2], 0);
                             for c in [cos_x, cos].into_iter().flatten() {

@@ -16,9 +16,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::geometry::{Albedo, Bvh, Camera, SpotLight};
+use crate::math::Vec3;
 use crate::optics::Medium;
 
-use super::integrator::{FirstChoices, RadianceSample, Tracer};
+use super::integrator::{FirstChoices, RadianceSample, Recorder, Tracer};
 use super::passes::PassStats;
 use super::{PathTraceError, PathTraceSettings};
 
@@ -44,6 +45,58 @@ pub struct BlockParts {
     pub coverage: f64,
 }
 
+/// Where a block's blurred light comes from: `(block, fraction)` pairs, the
+/// block that the source surface point projects into (row-major index) and
+/// its share of the block's blurred light; the index `cols * rows` stands
+/// for surface outside the image (or behind the camera). Shares sum to 1
+/// (an empty list: no blurred light was traced).
+pub type BlurSources = Vec<(u32, f32)>;
+
+/// Collects the blurred contributions of a block's paths by the block
+/// their source point projects into.
+struct BlurRecorder<'a> {
+    camera: &'a Camera,
+    stride: f64,
+    cols: usize,
+    rows: usize,
+    sums: Vec<f64>,
+}
+
+impl Recorder for BlurRecorder<'_> {
+    const ACTIVE: bool = false;
+    fn record(&mut self, _: f64, _: f64, _: &[f64], _: &[f64]) {}
+    fn blurred(&mut self, value: f64, source: Vec3) {
+        let outside = self.cols * self.rows;
+        let bin = self
+            .camera
+            .project(source)
+            .map(|(u, v)| {
+                (
+                    ((u + 0.5) / self.stride).floor(),
+                    ((v + 0.5) / self.stride).floor(),
+                )
+            })
+            .filter(|&(a, b)| a >= 0.0 && b >= 0.0 && a < self.cols as f64 && b < self.rows as f64)
+            .map_or(outside, |(a, b)| b as usize * self.cols + a as usize);
+        self.sums[bin] += value;
+    }
+}
+
+impl BlurRecorder<'_> {
+    fn sources(&self) -> BlurSources {
+        let total: f64 = self.sums.iter().sum();
+        if !(total > 0.0 && total.is_finite()) {
+            return Vec::new();
+        }
+        self.sums
+            .iter()
+            .enumerate()
+            .filter(|(_, &v)| v != 0.0)
+            .map(|(k, &v)| (k as u32, (v / total) as f32))
+            .collect()
+    }
+}
+
 /// The traced parts of a view on its block grid, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartsGrid {
@@ -53,6 +106,8 @@ pub struct PartsGrid {
     pub cols: usize,
     pub rows: usize,
     pub blocks: Vec<BlockParts>,
+    /// Per block, where its blurred light comes from.
+    pub blur_sources: Vec<BlurSources>,
     /// Straight segments traced (a cost measure).
     pub segments: u64,
 }
@@ -113,7 +168,7 @@ pub fn trace_parts(
     let origin = camera.position();
     let base = ChaCha8Rng::seed_from_u64(settings.seed);
     let per_pass = settings.spp / settings.passes;
-    let block = |index: usize| -> (BlockParts, u64) {
+    let block = |index: usize| -> (BlockParts, BlurSources, u64) {
         let (a, b) = (index % cols, index / cols);
         let (x0, y0) = ((a * stride) as f64 - 0.5, (b * stride) as f64 - 0.5);
         let (bw, bh) = (
@@ -129,6 +184,13 @@ pub fn trace_parts(
             PassStats::default(),
         );
         let (mut hits, mut segments) = (0usize, 0u64);
+        let mut rec = BlurRecorder {
+            camera,
+            stride: stride as f64,
+            cols,
+            rows,
+            sums: vec![0.0; cols * rows + 1],
+        };
         for _ in 0..settings.passes {
             let mut s = PassSums::default();
             for _ in 0..per_pass {
@@ -137,7 +199,8 @@ pub fn trace_parts(
                     continue;
                 };
                 let first = FirstChoices::random(&mut rng);
-                let r: RadianceSample = tracer.radiance_stratified(origin, dir, first, &mut rng);
+                let r: RadianceSample =
+                    tracer.radiance_recorded(origin, dir, first, &mut rng, &mut rec);
                 segments += r.segments as u64;
                 s.water += r.water - (r.single - r.single_surface);
                 s.blur += r.blurred();
@@ -166,15 +229,23 @@ pub fn trace_parts(
                 blur_se: se(&blur),
                 coverage: hits as f64 / (per_pass * settings.passes) as f64,
             },
+            rec.sources(),
             segments,
         )
     };
-    let out: Vec<(BlockParts, u64)> = (0..cols * rows).into_par_iter().map(block).collect();
-    Ok(PartsGrid {
+    let out: Vec<(BlockParts, BlurSources, u64)> =
+        (0..cols * rows).into_par_iter().map(block).collect();
+    let mut grid = PartsGrid {
         stride,
         cols,
         rows,
-        segments: out.iter().map(|o| o.1).sum(),
-        blocks: out.into_iter().map(|o| o.0).collect(),
-    })
+        segments: out.iter().map(|o| o.2).sum(),
+        blocks: Vec::with_capacity(out.len()),
+        blur_sources: Vec::with_capacity(out.len()),
+    };
+    for (b, s, _) in out {
+        grid.blocks.push(b);
+        grid.blur_sources.push(s);
+    }
+    Ok(grid)
 }
