@@ -143,6 +143,24 @@ impl Default for MediumFitOptions {
     }
 }
 
+/// The relative model error behind a fit's residual: from `(residual,
+/// noise variance, model value)` per pixel, `sqrt(max(0, sum (r^2 -
+/// sigma^2)) / sum model^2)` (see [`MediumFit::model_rel_error`]).
+pub fn model_rel_error(pixels: impl Iterator<Item = (f64, f64, f64)>) -> f64 {
+    let (mut excess, mut norm) = (0.0, 0.0);
+    for (r, var, m) in pixels {
+        if r.is_finite() && var.is_finite() && m.is_finite() {
+            excess += r * r - var;
+            norm += m * m;
+        }
+    }
+    if norm > 0.0 {
+        (excess.max(0.0) / norm).sqrt()
+    } else {
+        0.0
+    }
+}
+
 /// The fitted medium and how far to trust it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MediumFit {
@@ -171,6 +189,13 @@ pub struct MediumFit {
     /// Weighted sum of squared residuals per degree of freedom (1 when the
     /// residual is noise).
     pub reduced_chi2: f64,
+    /// The model's relative error that the residual shows beyond the noise:
+    /// `epsilon^2 = max(0, sum (r^2 - sigma^2)) / sum I_model^2` over the
+    /// pixels used (0 when the residual is noise). The descattering adds
+    /// `(epsilon I_model)^2` to each pixel's variance, so that the albedo's
+    /// sigma also counts what the model gets wrong.
+    #[serde(default)]
+    pub model_rel_error: f64,
     /// Pixels the fit used.
     pub pixels_used: usize,
     /// Levenberg–Marquardt iterations taken.
@@ -734,6 +759,10 @@ fn errors_at_solution(
         .sum::<f64>()
         / n)
         .sqrt();
+    let model_rel_error = model_rel_error(samples.iter().zip(&residuals).map(|(s, &r)| {
+        let model = s.y_e - r;
+        (r, 1.0 / s.weight, model)
+    }));
     let warnings = fit_warnings(
         opts,
         (beta, g),
@@ -760,6 +789,7 @@ fn errors_at_solution(
         residual_rms_e,
         residual_rms_relative,
         reduced_chi2,
+        model_rel_error,
         pixels_used: samples.len(),
         iterations: 0,
         warnings,

@@ -520,10 +520,12 @@ fn print_fit(input: &SheetInput, fit: &MediumFit, half_angle: Option<Estimate>) 
         );
     }
     println!(
-        "  residual RMS {:.1} e- ({:.2}%), reduced chi-square {:.2}",
+        "  residual RMS {:.1} e- ({:.2}%), reduced chi-square {:.2}, model error beyond the \
+         noise {:.2}%",
         fit.residual_rms_e,
         100.0 * fit.residual_rms_relative,
-        fit.reduced_chi2
+        fit.reduced_chi2,
+        100.0 * fit.model_rel_error
     );
     if let Some(t) = &input.truth {
         println!("  (simulated truth: {t})");

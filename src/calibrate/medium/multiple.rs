@@ -532,6 +532,7 @@ fn finish(
     let n_par = names.len();
     let mut jtwj = vec![0.0; n_par * n_par];
     let (mut chi2, mut sum_r2, mut sum_rel2) = (0.0, 0.0, 0.0);
+    let mut excess = Vec::with_capacity(pixels.len());
     for (i, p) in pixels.iter().enumerate() {
         let w = weight(i, se0[i]);
         let mut row: Vec<f64> = vec![derivs[0][i], derivs[1][i], u0[i]];
@@ -543,6 +544,7 @@ fn finish(
         }
         let r = p.s.y_e - c0 * u0[i];
         chi2 += w * r * r;
+        excess.push((r, 1.0 / w, c0 * u0[i]));
         sum_r2 += r * r;
         sum_rel2 += (r / p.s.y_e).powi(2);
     }
@@ -614,6 +616,7 @@ fn finish(
         residual_rms_e,
         residual_rms_relative,
         reduced_chi2,
+        model_rel_error: super::model_rel_error(excess.into_iter()),
         pixels_used: n,
         iterations,
         warnings,

@@ -334,6 +334,7 @@ fn model_image_reproduces_the_noise_free_render() {
         residual_rms_e: 0.0,
         residual_rms_relative: 0.0,
         reduced_chi2: 1.0,
+        model_rel_error: 0.0,
         pixels_used: 0,
         iterations: 0,
         warnings: vec![],

@@ -159,4 +159,20 @@ fn the_mitsuba_sheet_frames_give_the_true_medium() {
         single.reduced_chi2
     );
     assert!(!single.warnings.is_empty());
+    // the model error behind the residual: small for the model that fits,
+    // large for the one that does not
+    eprintln!(
+        "model error: multiple {:.4}, single {:.4}",
+        fit.model_rel_error, single.model_rel_error
+    );
+    assert!(
+        fit.model_rel_error < 0.02,
+        "multiple: model error {}",
+        fit.model_rel_error
+    );
+    assert!(
+        single.model_rel_error > 0.05,
+        "single: model error {}",
+        single.model_rel_error
+    );
 }
