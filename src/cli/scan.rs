@@ -189,6 +189,11 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
                     "the scan stopped; the journal in {} is flushed: when the rig is ready again (the error below says what failed), {next}",
                     out.display()
                 );
+                // the hardware error's own remedy speaks of the rig
+                // commands (--home, --origin): the line above replaces it
+                if let crate::scan::ScanError::Hardware(h) = e {
+                    return Err(crate::scan::ScanError::Hardware(h.without_remedy()).into());
+                }
             }
             return Err(e.into());
         }

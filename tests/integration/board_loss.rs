@@ -220,6 +220,11 @@ fn lose_a_board_mid_move(victim: usize, after_views: usize) {
         err.contains("continue with `nbuv scan --resume run` (it connects anew and homes)"),
         "{err}"
     );
+    // No rig-command hint contradicts it (the hardware error's own
+    // "home again (--home)" is left out after a scan stop).
+    for hint in ["--home", "--origin", "motion is locked"] {
+        assert!(!err.contains(hint), "{hint:?} in {err}");
+    }
 
     // The survivor: `!`, `?` until Hold:0, then 0x18, each exactly once in
     // the whole run, after the kill (the board's own transcript) ...

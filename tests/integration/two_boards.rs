@@ -121,9 +121,14 @@ fn a_board_that_never_finishes_homing_is_reported_within_its_deadline() {
     assert_eq!(e.kind(), ErrorKind::Timeout, "{e}");
     assert!(e.message().contains("\"$H\""), "{e}");
     assert!(took >= deadline, "{took:?} < {deadline:?}");
-    // Detected at the deadline; then the frozen board gets its reset and
-    // 2 s (the banner time-out) to answer it.
-    assert!(took < deadline + Duration::from_millis(2800), "{took:?}");
+    // Detected at the deadline; the frozen board, known not to answer,
+    // gets its reset and only DEAD_BANNER_WAIT (0.3 s) to answer it, the
+    // live board its hold and reset: reported within 0.5 s of the deadline.
+    assert!(
+        took < deadline + Duration::from_millis(500),
+        "{took:?} (deadline {deadline:?})"
+    );
+    assert!(e.message().contains("did not answer the soft reset"), "{e}");
     // Board 1 was never asked to home, and was stopped once.
     let b = rig.emulators[1].snapshot();
     assert!(!b.homed);

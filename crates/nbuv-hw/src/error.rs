@@ -61,13 +61,27 @@ impl fmt::Display for ErrorKind {
     }
 }
 
-/// A hardware failure: its [`ErrorKind`] and a message for the operator.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{kind}: {message}")]
+/// A hardware failure: its [`ErrorKind`], a message for the operator, and
+/// optionally what to do next in terms of the rig commands (the
+/// [`HwError::remedy`], printed after the message).
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct HwError {
     kind: ErrorKind,
     message: String,
+    remedy: Option<String>,
 }
+
+impl fmt::Display for HwError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.kind, self.message)?;
+        if let Some(r) = &self.remedy {
+            write!(f, "; {r}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for HwError {}
 
 impl HwError {
     /// A new error of `kind` with an operator-language `message`.
@@ -75,6 +89,30 @@ impl HwError {
         HwError {
             kind,
             message: message.into(),
+            remedy: None,
+        }
+    }
+
+    /// The same error with what to do next (phrased for the rig commands,
+    /// e.g. "home again (--home)").
+    pub fn with_remedy(self, remedy: impl Into<String>) -> Self {
+        HwError {
+            remedy: Some(remedy.into()),
+            ..self
+        }
+    }
+
+    /// What to do next, if the error says (not part of [`HwError::message`]).
+    pub fn remedy(&self) -> Option<&str> {
+        self.remedy.as_deref()
+    }
+
+    /// The same error without its remedy: for a caller that says what to
+    /// do next in its own terms (a stopped scan says how to resume it).
+    pub fn without_remedy(self) -> Self {
+        HwError {
+            remedy: None,
+            ..self
         }
     }
 
@@ -111,8 +149,8 @@ impl HwError {
     /// Prefix the message with context (e.g. the device path), keeping the kind.
     pub fn context(self, ctx: impl fmt::Display) -> Self {
         HwError {
-            kind: self.kind,
             message: format!("{ctx}: {}", self.message),
+            ..self
         }
     }
 }

@@ -109,11 +109,19 @@ pub(crate) struct Link {
     /// A `$H` was sent and neither its `ok` nor a stop followed (the board
     /// may still be in its silent cycle, even after the wait failed).
     in_homing_cycle: bool,
+    /// The board stopped answering (a reply, homing or status time-out):
+    /// its safe stop waits only [`Link::DEAD_BANNER_WAIT`] for the banner.
+    unresponsive: bool,
 }
 
 impl Link {
     /// Unanswered `?` in a row that make the status stale.
     pub const MAX_UNANSWERED_POLLS: u32 = 3;
+
+    /// Longest wait for the banner after soft-resetting a board already
+    /// known not to answer (a live GRBL answers 0x18 within milliseconds):
+    /// the margin between a dead board's deadline and the user's error.
+    pub const DEAD_BANNER_WAIT: Duration = Duration::from_millis(300);
 
     pub fn new(t: Box<dyn Transport>, timing: Timing) -> Link {
         let name = t.name();
@@ -140,6 +148,7 @@ impl Link {
             outstanding: None,
             stopping: false,
             in_homing_cycle: false,
+            unresponsive: false,
         }
     }
 
@@ -355,10 +364,18 @@ impl Link {
     /// outstanding line: `Some(output)` once its `ok` arrived.
     pub fn step(&mut self, read_wait: Duration) -> Result<Option<Vec<Reply>>, HwError> {
         let r = self.step_inner(read_wait);
-        if r.is_err() {
+        if let Err(e) = &r {
             self.outstanding = None;
+            self.note_timeout(e);
         }
         r
+    }
+
+    /// Remember that the board stopped answering (see `unresponsive`).
+    fn note_timeout(&mut self, e: &HwError) {
+        if e.kind() == ErrorKind::Timeout {
+            self.unresponsive = true;
+        }
     }
 
     fn check_deadlines(&mut self, o: (&str, Wait, Instant, Instant)) -> Result<(), HwError> {
@@ -448,6 +465,14 @@ impl Link {
     /// an alarm, a banner, a stale status or a vanished port is an error.
     /// With `motion`, an `Alarm` state is an error too.
     pub fn watch(&mut self, motion: bool, read_wait: Duration) -> Result<(), HwError> {
+        let r = self.watch_inner(motion, read_wait);
+        if let Err(e) = &r {
+            self.note_timeout(e);
+        }
+        r
+    }
+
+    fn watch_inner(&mut self, motion: bool, read_wait: Duration) -> Result<(), HwError> {
         self.check_interrupt()?;
         self.service_poll()?;
         self.pump(read_wait)?;
@@ -471,6 +496,14 @@ impl Link {
     /// A status report requested after this call started (respecting the
     /// rate limit and the one-outstanding rule).
     pub fn fresh_status(&mut self) -> Result<StatusReport, HwError> {
+        let r = self.fresh_status_inner();
+        if let Err(e) = &r {
+            self.note_timeout(e);
+        }
+        r
+    }
+
+    fn fresh_status_inner(&mut self) -> Result<StatusReport, HwError> {
         self.check_interrupt()?;
         let asked_after = Instant::now();
         loop {
@@ -529,6 +562,7 @@ impl Link {
                 match r {
                     Reply::Banner(b) => {
                         self.banner = Some(b.clone());
+                        self.unresponsive = false;
                         // Messages right after the banner belong to it.
                         return Ok(Some(b));
                     }
@@ -558,17 +592,24 @@ impl Link {
         if !homing {
             self.write(b"!")?;
         }
+        // A board that stopped answering gets no hold wait (the hold is
+        // sent all the same) and a short banner wait: the user hears of it
+        // within its deadline plus [`Link::DEAD_BANNER_WAIT`].
+        let mut dead = std::mem::take(&mut self.unresponsive);
         let start = Instant::now();
         let mut held = false;
         self.last_alarm = None;
         let saved_interrupt = self.timing.interrupt.take();
         let result = (|| {
-            while !homing && start.elapsed() < self.timing.hold_timeout {
+            while !homing && !dead && start.elapsed() < self.timing.hold_timeout {
                 let s = match self.fresh_status() {
                     Ok(s) => s,
                     Err(e) if matches!(e.kind(), ErrorKind::Alarm | ErrorKind::Reset) => continue,
                     // Not answering: reset anyway (position counted as lost).
-                    Err(e) if e.kind() == ErrorKind::Timeout => break,
+                    Err(e) if e.kind() == ErrorKind::Timeout => {
+                        dead = true;
+                        break;
+                    }
                     Err(e) => return Err(e),
                 };
                 if matches!(
@@ -587,9 +628,25 @@ impl Link {
             self.queue.clear();
             self.poll_sent_at = None;
             self.last_poll_at = None;
-            let banner = self.wait_banner(self.timing.reset_banner_timeout)?;
+            let wait = if dead {
+                self.timing.reset_banner_timeout.min(Self::DEAD_BANNER_WAIT)
+            } else {
+                self.timing.reset_banner_timeout
+            };
+            let banner = self.wait_banner(wait)?;
             if banner.is_none() {
-                return Err(self.err(ErrorKind::Timeout, "no startup banner after the soft reset"));
+                let why = if dead {
+                    format!(
+                        "it did not answer the soft reset either (waited {:.1} s for its banner)",
+                        wait.as_secs_f64()
+                    )
+                } else {
+                    format!(
+                        "no startup banner within {:.1} s of the soft reset",
+                        wait.as_secs_f64()
+                    )
+                };
+                return Err(self.err(ErrorKind::Timeout, why));
             }
             self.queue.clear();
             Ok(StopOutcome {

@@ -428,14 +428,12 @@ impl Controller {
             message.push_str("; ");
             message.push_str(&n);
         }
-        message.push_str("; ");
-        message.push_str(&remedy);
         self.fault = Some(Fault {
             kind,
-            message: message.clone(),
+            message: format!("{message}; {remedy}"),
             position_kept: kept,
         });
-        HwError::new(kind, message)
+        HwError::new(kind, message).with_remedy(remedy)
     }
 
     fn refuse_if_faulted(&self) -> Result<(), HwError> {

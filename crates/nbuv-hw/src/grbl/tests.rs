@@ -277,7 +277,7 @@ fn hard_limit_alarm_mid_move_needs_rehoming() {
     assert_eq!(e.kind(), ErrorKind::Alarm);
     assert!(e.message().contains("ALARM:1 (Hard limit"), "{e}");
     assert!(
-        e.message()
+        e.to_string()
             .contains("the position is lost; home again (--home)"),
         "{e}"
     );
