@@ -20,14 +20,14 @@ use crate::scan::{entry_relative_power, inputs, journal_limits, Inputs, JournalE
 pub const TRUTH_TEXELS_PER_M2: f64 = 2.0e6;
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> ScanError + '_ {
-    move |e| ScanError::Io(format!("{}: {e}", path.display()))
+    move |e| ScanError::io_from(path.display().to_string(), e)
 }
 
 /// Export the scan recorded in `run` (with the rig `config` it ran with)
 /// into `out`; returns the manifests written.
 pub fn export_run(config: &RigConfig, run: &Path, out: &Path) -> Result<Vec<PathBuf>, ScanError> {
     let plan = config.scan.as_ref().ok_or_else(|| {
-        ScanError::Config(format!("{}: no [scan] section", config.path.display()))
+        ScanError::config(format!("{}: no [scan] section", config.path.display()))
     })?;
     let inp = inputs(config, plan)?;
     let journal_path = run.join("journal.jsonl");
@@ -43,7 +43,7 @@ pub fn export_run(config: &RigConfig, run: &Path, out: &Path) -> Result<Vec<Path
         .cloned()
         .collect();
     if entries.is_empty() {
-        return Err(ScanError::Config(format!(
+        return Err(ScanError::config(format!(
             "{}: no journalled view: not a recorded scan",
             run.join("journal.jsonl").display()
         )));
@@ -93,7 +93,7 @@ pub fn export_run(config: &RigConfig, run: &Path, out: &Path) -> Result<Vec<Path
              # (lit and dark), camera and light at the positions the controller reported.\n\
              # Re-fuse with `nbuv fuse --frames {name}.toml --out DIR`.\n{}",
             run.display(),
-            toml::to_string(&doc).map_err(|e| ScanError::Io(e.to_string()))?
+            toml::to_string(&doc).map_err(|e| ScanError::io_from(format!("{name}.toml"), e))?
         );
         let path = out.join(format!("{name}.toml"));
         std::fs::write(&path, text).map_err(io(&path))?;
@@ -111,14 +111,14 @@ fn export_view(
     e: &JournalEntry,
 ) -> Result<toml::Value, ScanError> {
     for file in [&e.lit_file, &e.dark_file] {
-        let (w, h, dn) =
-            crate::io::read_npy::<f32>(run.join(file)).map_err(|x| ScanError::Io(x.to_string()))?;
+        let (w, h, dn) = crate::io::read_npy::<f32>(run.join(file))
+            .map_err(|x| ScanError::io_from("frame", x))?;
         let electrons: Vec<f32> = dn
             .iter()
             .map(|&v| (v as f64 * inp.e_per_dn) as f32)
             .collect();
         crate::io::write_npy(out.join(file), w, h, &electrons)
-            .map_err(|x| ScanError::Io(x.to_string()))?;
+            .map_err(|x| ScanError::io_from("exported frame", x))?;
     }
     let g = &config.geometry;
     let pose = View {
@@ -220,10 +220,10 @@ fn write_mesh(inp: &Inputs, out: &Path) -> Result<(String, Option<String>), Scan
     let mesh = &inp.surface.mesh;
     if inp.albedo_is_truth {
         let atlas = Atlas::build(mesh, TRUTH_TEXELS_PER_M2)
-            .map_err(|e| ScanError::Compute(format!("truth texture atlas: {e}")))?;
+            .map_err(|e| ScanError::compute_from("truth texture atlas", e))?;
         let albedo = crate::report::surface_texels(&inp.surface, &atlas);
         let files = crate::report::write_textured_obj(out, "truth", mesh, &atlas, &albedo)
-            .map_err(|e| ScanError::Io(e.to_string()))?;
+            .map_err(|e| ScanError::io_from("truth texture", e))?;
         let name = |p: &Path| {
             p.file_name()
                 .map_or_else(String::new, |n| n.to_string_lossy().into())
@@ -231,7 +231,7 @@ fn write_mesh(inp: &Inputs, out: &Path) -> Result<(String, Option<String>), Scan
         Ok((name(&files.obj), Some(name(&files.texture))))
     } else {
         let p = out.join("mesh.obj");
-        crate::geometry::save_mesh(mesh, &p).map_err(|e| ScanError::Io(e.to_string()))?;
+        crate::geometry::save_mesh(mesh, &p).map_err(|e| ScanError::io_from("mesh.obj", e))?;
         Ok(("mesh.obj".into(), None))
     }
 }

@@ -7,7 +7,7 @@ fn main() -> ExitCode {
     match nbuv::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", nbuv::cli::exit::message(&e));
             ExitCode::from(nbuv::cli::exit::exit_code(&e))
         }
     }

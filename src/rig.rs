@@ -15,7 +15,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Duration;
 
-use nbuv_emulator::{Emulator, EmulatorConfig, EmulatorHandle, Fault};
+use nbuv_emulator::{Emulator, EmulatorConfig, EmulatorHandle};
 use nbuv_firmware::profile::{RigProfile, DEFAULT_PROFILE, NO_SWITCHES_PROFILE};
 
 use crate::calibrate::medium::SheetFrame;
@@ -49,7 +49,8 @@ pub struct RigOptions {
     /// What the simulated camera sees.
     pub contents: TankContents,
     /// Faults armed in each simulated board at spawn (tests).
-    pub faults: Vec<Vec<Fault>>,
+    #[cfg(feature = "fault-injection")]
+    pub faults: Vec<Vec<nbuv_emulator::Fault>>,
     /// Set by a Ctrl-C handler: waits abort and the plotter stops safely.
     pub interrupt: Option<Arc<AtomicBool>>,
     /// Renderer settings of the simulated camera.
@@ -58,16 +59,19 @@ pub struct RigOptions {
     pub time_scale: Option<f64>,
     /// The camera times out at this capture (counted from 1; tests of a
     /// camera fault on the simulated rig).
+    #[cfg(feature = "fault-injection")]
     pub camera_timeout_at_capture: Option<usize>,
 }
 
 /// A camera that times out at one capture (fault injection).
+#[cfg(feature = "fault-injection")]
 struct FaultyCamera {
     inner: Box<dyn Camera>,
     captures: usize,
     fail_at: usize,
 }
 
+#[cfg(feature = "fault-injection")]
 impl Camera for FaultyCamera {
     fn capture(&mut self, n_average: usize) -> Result<CapturedFrame, HwError> {
         self.captures += 1;
@@ -97,10 +101,12 @@ impl Default for RigOptions {
     fn default() -> Self {
         RigOptions {
             contents: TankContents::Model,
+            #[cfg(feature = "fault-injection")]
             faults: Vec::new(),
             interrupt: None,
             render: RenderSettings::default(),
             time_scale: None,
+            #[cfg(feature = "fault-injection")]
             camera_timeout_at_capture: None,
         }
     }
@@ -247,8 +253,11 @@ impl Rig {
                 machine_time_scale = ts;
                 let mut ports = Vec::new();
                 for b in 0..n_boards {
+                    #[cfg(not(feature = "fault-injection"))]
+                    let _ = b; // the board's faults are armed with the feature
                     let cfg = EmulatorConfig {
                         time_scale: ts,
+                        #[cfg(feature = "fault-injection")]
                         faults: opts.faults.get(b).cloned().unwrap_or_default(),
                         profile: board_profile(homing),
                         ..EmulatorConfig::default()
@@ -427,6 +436,7 @@ impl Rig {
                 opts.interrupt.clone(),
             )?,
         };
+        #[cfg(feature = "fault-injection")]
         let camera: Box<dyn Camera> = match opts.camera_timeout_at_capture {
             Some(n) => Box::new(FaultyCamera {
                 inner: camera,

@@ -24,7 +24,7 @@ use crate::estimate::QualityParams;
 pub use crate::fuse::StrategySummary;
 use crate::fuse::{scanned_faces, FuseError, FuseSetup, Fusion, ViewFrame, SATURATION_FRACTION};
 use crate::geometry::{Albedo, Bvh, SpotLight, Surface};
-use crate::hw::HwError;
+use crate::hw::{CapturedFrame, HwError};
 pub use crate::journal::JournalEntry;
 use crate::journal::{EntryLimits, Journal, JournalError};
 use crate::math::Vec3;
@@ -36,21 +36,40 @@ use crate::render::RenderSettings;
 use crate::report::run::{write_run_plots, write_run_report, RunHeader, RunStrategy, RunView};
 use crate::rig::{Rig, RigOptions, TankContents};
 
-/// Why a scan stopped.
+/// The error underneath a [`ScanError`] (a mesh, calibration, output or
+/// estimation error), kept as its [`source`](std::error::Error::source).
+pub type Cause = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// Why a scan stopped. Each kind says what to do (and which exit code the
+/// binary returns); `what` names the file, field or view, `source` is the
+/// error underneath, if any (its text ends the message).
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ScanError {
     /// The rig failed (alarm, reset, vanished port, time-out, Ctrl-C).
     #[error("rig: {0}")]
-    Hardware(HwError),
-    /// Bad configuration or run directory.
-    #[error("{0}")]
-    Config(String),
+    Hardware(#[source] HwError),
+    /// Bad configuration, input file or run directory for this command.
+    #[error("{what}{}", quote(source))]
+    Config {
+        what: String,
+        #[source]
+        source: Option<Cause>,
+    },
     /// Reading or writing the run directory failed.
-    #[error("run directory: {0}")]
-    Io(String),
+    #[error("run directory: {what}{}", quote(source))]
+    Io {
+        what: String,
+        #[source]
+        source: Option<Cause>,
+    },
     /// Estimation or planning rejected its input.
-    #[error("{0}")]
-    Compute(String),
+    #[error("{what}{}", quote(source))]
+    Compute {
+        what: String,
+        #[source]
+        source: Option<Cause>,
+    },
     /// The journal could not be read or written, or holds an impossible
     /// view.
     #[error("journal: {0}")]
@@ -61,30 +80,87 @@ pub enum ScanError {
     NoResult(String),
 }
 
+/// `": cause"`, or nothing.
+fn quote(source: &Option<Cause>) -> String {
+    source
+        .as_ref()
+        .map(|s| format!(": {s}"))
+        .unwrap_or_default()
+}
+
+impl ScanError {
+    /// A configuration error with nothing underneath.
+    pub fn config(what: impl Into<String>) -> Self {
+        ScanError::Config {
+            what: what.into(),
+            source: None,
+        }
+    }
+
+    /// A configuration error caused by `source`.
+    pub fn config_from(what: impl Into<String>, source: impl Into<Cause>) -> Self {
+        ScanError::Config {
+            what: what.into(),
+            source: Some(source.into()),
+        }
+    }
+
+    /// A run-directory error with nothing underneath.
+    pub fn io(what: impl Into<String>) -> Self {
+        ScanError::Io {
+            what: what.into(),
+            source: None,
+        }
+    }
+
+    /// A run-directory error caused by `source` (`what`: the file).
+    pub fn io_from(what: impl Into<String>, source: impl Into<Cause>) -> Self {
+        ScanError::Io {
+            what: what.into(),
+            source: Some(source.into()),
+        }
+    }
+
+    /// A computation error with nothing underneath.
+    pub fn compute(what: impl Into<String>) -> Self {
+        ScanError::Compute {
+            what: what.into(),
+            source: None,
+        }
+    }
+
+    /// A computation error caused by `source`.
+    pub fn compute_from(what: impl Into<String>, source: impl Into<Cause>) -> Self {
+        ScanError::Compute {
+            what: what.into(),
+            source: Some(source.into()),
+        }
+    }
+}
+
 /// A configuration error of the rig (a refused combination, boards whose
-/// settings do not match) is a configuration error of the scan (exit 2);
-/// the message is not repeated as a source, so it is printed once.
+/// settings do not match) is a configuration error of the scan (exit 2).
 impl From<HwError> for ScanError {
     fn from(e: HwError) -> Self {
         if e.kind() == crate::hw::ErrorKind::Config {
-            ScanError::Config(format!("rig configuration: {}", e.message()))
+            ScanError::config_from("rig configuration", e)
         } else {
             ScanError::Hardware(e)
         }
     }
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> ScanError {
-    ScanError::Io(format!("{}: {e}", path.display()))
+fn io_err(path: &Path, e: impl std::error::Error + Send + Sync + 'static) -> ScanError {
+    ScanError::io_from(path.display().to_string(), e)
 }
 
 impl From<FuseError> for ScanError {
     fn from(e: FuseError) -> Self {
         match e {
             FuseError::Output(_) | FuseError::Report(_) | FuseError::FrameSize { .. } => {
-                ScanError::Io(e.to_string())
+                ScanError::io_from("fusion output", e)
             }
-            e => ScanError::Compute(e.to_string()),
+            e => ScanError::compute_from("fusion", e),
         }
     }
 }
@@ -116,6 +192,7 @@ pub struct ScanSettings {
     /// Continue the run in `out` (its journal) instead of starting anew.
     pub resume: bool,
     /// Stop after this many newly captured views (tests of resume).
+    #[cfg(feature = "fault-injection")]
     pub stop_after_views: Option<usize>,
     /// Views of the path to take (default: all).
     pub views: Option<usize>,
@@ -124,11 +201,13 @@ pub struct ScanSettings {
     /// Renderer settings for the model's E and B (and the simulated camera).
     pub render: RenderSettings,
     /// Faults armed in the simulated boards (tests).
+    #[cfg(feature = "fault-injection")]
     pub faults: Vec<Vec<nbuv_emulator::Fault>>,
     /// Only re-fuse the recorded frames (`nbuv fuse`): never open the rig;
     /// a view missing from the journal is an error.
     pub fuse_only: bool,
     /// The simulated camera times out at this capture (tests).
+    #[cfg(feature = "fault-injection")]
     pub camera_timeout_at_capture: Option<usize>,
 }
 
@@ -167,17 +246,17 @@ pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, Sc
     let (surface, albedo_is_truth) = match &scan.surface {
         ScanSurface::Builtin(name) => {
             let scene = crate::scenes::builtin(name)
-                .ok_or_else(|| ScanError::Config(format!("unknown scene {name:?}")))?;
+                .ok_or_else(|| ScanError::config(format!("unknown scene {name:?}")))?;
             (scene.surface, sim.is_some_and(|s| &s.scene == name))
         }
         ScanSurface::File { path, albedo } => {
             let mesh = crate::geometry::load_mesh(path).map_err(|e| {
-                ScanError::Config(format!("{}: scan.mesh: {e}", config.path.display()))
+                ScanError::config_from(format!("{}: scan.mesh", config.path.display()), e)
             })?;
             (Surface::new(mesh, Albedo::Uniform(*albedo)), false)
         }
     };
-    let bad = |e: crate::calibrate::CalibrationError| ScanError::Config(e.to_string());
+    let bad = |e: crate::calibrate::CalibrationError| ScanError::config_from("calibration", e);
     let (medium, c0) = match (read_medium_file(&config.calibration.medium).map_err(bad)?, sim) {
         (Some(m), _) => (m.medium, m.c0),
         (None, Some(sim)) => {
@@ -188,7 +267,7 @@ pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, Sc
             (sim.medium, sim.c0)
         }
         (None, None) => {
-            return Err(ScanError::Config(format!(
+            return Err(ScanError::config(format!(
                 "{} not found: the scan needs the water's beta and g and the LED's C0; run `nbuv calibrate medium` first",
                 config.calibration.medium.display()
             )))
@@ -210,7 +289,7 @@ pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, Sc
             sim.sensor
         }
         (None, None) => {
-            return Err(ScanError::Config(format!(
+            return Err(ScanError::config(format!(
                 "{} not found: the scan needs the sensor's gain, read noise and full well; run `nbuv calibrate sensor` first",
                 config.calibration.sensor.display()
             )))
@@ -267,6 +346,10 @@ pub fn scan(
     result
 }
 
+/// The scan in named steps: open the run directory and replay its journal,
+/// build the model, then for each strategy and view either take the view
+/// from the journal or plan, move, capture and journal it; fuse it; write
+/// the outputs.
 fn scan_with(
     config: &RigConfig,
     settings: &ScanSettings,
@@ -274,26 +357,87 @@ fn scan_with(
     mut progress: impl FnMut(&str, usize, usize, Option<f64>),
     rig: &mut Option<Rig>,
 ) -> Result<ScanSummary, ScanError> {
-    let plan = config.scan.as_ref().ok_or_else(|| {
-        ScanError::Config(format!(
+    let plan = scan_section(config)?;
+    let inp = inputs(config, plan)?;
+    let mut run = open_run(config, settings)?;
+    let bvh = Bvh::new(&inp.surface.mesh);
+    let setup = fuse_setup(config, settings, plan, &inp, &bvh)?;
+    let clearance = clearance_model(config, &inp)?;
+    let n_views = settings
+        .views
+        .unwrap_or(plan.camera_path_mm.len())
+        .min(plan.camera_path_mm.len());
+    let cams = &plan.camera_path_mm[..n_views];
+    let mut capture = Capture {
+        config,
+        settings,
+        plan,
+        inp: &inp,
+        clearance: clearance.as_ref(),
+        interrupt,
+        rig,
+        seed: config.sim.as_ref().map_or(0, |s| s.seed),
+        captured_now: 0,
+    };
+    let mut results: Vec<(&str, Fusion, Vec<JournalEntry>)> = Vec::new();
+    for (si, &strategy) in settings.strategies.iter().enumerate() {
+        let name = strategy.name();
+        let mut fusion = Fusion::new(&setup);
+        let mut entries: Vec<JournalEntry> = Vec::new();
+        for (t, &cam_mm) in cams.iter().enumerate() {
+            let prev = entries
+                .last()
+                .map(|e| (e.camera_mm_commanded, e.light_mm_commanded));
+            let entry = run.view(
+                &mut capture,
+                &setup.model,
+                &fusion,
+                (strategy, si),
+                (t, prev),
+                cam_mm,
+            )?;
+            fuse_entry(config, &inp, &setup, &mut fusion, &entry, &settings.out)?;
+            progress(name, t, cams.len(), entry.predicted_gain);
+            entries.push(entry);
+        }
+        results.push((name, fusion, entries));
+    }
+    finish(config, &inp, &setup, &settings.out, results)
+}
+
+/// The `[scan]` section the scan needs.
+fn scan_section(config: &RigConfig) -> Result<&ScanConfig, ScanError> {
+    config.scan.as_ref().ok_or_else(|| {
+        ScanError::config(format!(
             "{}: no [scan] section: the scan needs the mesh (`surface` or `mesh`), `altitude_m`, `camera_path_mm`, the light offsets and `candidate_radii_mm` (see the default rig.toml)",
             config.path.display()
         ))
-    })?;
-    let seed = config.sim.as_ref().map_or(0, |s| s.seed);
-    let inp = inputs(config, plan)?;
+    })
+}
+
+/// The run directory: its journal (`None` when only re-fusing) and the
+/// views it already holds.
+struct Run {
+    journal_path: PathBuf,
+    journal: Option<Journal>,
+    recorded: crate::journal::Replay,
+}
+
+/// Open the run directory and replay its journal: a new run must not
+/// overwrite a scan, a re-fusion needs one.
+fn open_run(config: &RigConfig, settings: &ScanSettings) -> Result<Run, ScanError> {
     let out = &settings.out;
     let journal_path = out.join("journal.jsonl");
     if journal_path.exists() && !settings.resume {
-        return Err(ScanError::Config(format!(
+        return Err(ScanError::config(format!(
             "{} already holds a scan; pass --resume to continue it, or choose another --out",
             out.display()
         )));
     }
     let limits = journal_limits(config);
-    let (mut journal, recorded) = if settings.fuse_only {
+    let (journal, recorded) = if settings.fuse_only {
         if !journal_path.is_file() {
-            return Err(ScanError::Io(format!(
+            return Err(ScanError::io(format!(
                 "{}: no scan recorded here (no journal.jsonl)",
                 out.display()
             )));
@@ -311,74 +455,77 @@ fn scan_with(
         }
         (Some(journal), replay)
     };
+    Ok(Run {
+        journal_path,
+        journal,
+        recorded,
+    })
+}
 
-    let bvh = Bvh::new(&inp.surface.mesh);
+impl Run {
+    /// View `t` of `strategy`: from the journal if it holds it, else
+    /// planned, moved to, captured and journalled (before it is fused).
+    #[allow(clippy::type_complexity)]
+    fn view(
+        &mut self,
+        capture: &mut Capture<'_, '_>,
+        model: &ScanModel,
+        fusion: &Fusion,
+        (strategy, si): (Strategy, usize),
+        (t, prev): (usize, Option<([f64; 2], [f64; 2])>),
+        cam_mm: [f64; 2],
+    ) -> Result<JournalEntry, ScanError> {
+        let name = strategy.name();
+        match (self.recorded.find(name, t), self.journal.as_mut()) {
+            (Some(e), _) => Ok(e.clone()),
+            (None, None) => Err(ScanError::config(format!(
+                "{}: view {t} of {name} is not in the journal; `nbuv fuse` needs a complete scan (continue it with `nbuv scan --resume`)",
+                self.journal_path.display()
+            ))),
+            (None, Some(journal)) => {
+                let e = capture.view(model, fusion, strategy, si, (t, prev), cam_mm)?;
+                journal.append(&e)?;
+                Ok(e)
+            }
+        }
+    }
+}
+
+/// The model of the scan (mesh, medium, sensor, camera; texture
+/// resolution from the altitude) and what fusing a view needs.
+fn fuse_setup<'a>(
+    config: &RigConfig,
+    settings: &ScanSettings,
+    plan: &ScanConfig,
+    inp: &'a Inputs,
+    bvh: &'a Bvh,
+) -> Result<FuseSetup<'a>, ScanError> {
     let k = config.camera.intrinsics;
     let r_min = r_min_from_nadir(&k, plan.altitude_m, 0.25);
     let model = ScanModel::new(
         &inp.surface,
-        &bvh,
+        bvh,
         inp.medium,
         inp.sensor,
         k,
         0.5,
         QualityParams::new(r_min),
     );
-    let setup = FuseSetup::new(model, settings.render, plan.mask)
-        .map_err(|e| ScanError::Compute(format!("texture atlas: {e}")))?;
-    let n_views = settings
-        .views
-        .unwrap_or(plan.camera_path_mm.len())
-        .min(plan.camera_path_mm.len());
-    let cams: Vec<[f64; 2]> = plan.camera_path_mm[..n_views].to_vec();
-    let clearance = config
+    FuseSetup::new(model, settings.render, plan.mask)
+        .map_err(|e| ScanError::compute_from("texture atlas", e))
+}
+
+/// The housings' clearance model with the scan's mesh, if configured.
+fn clearance_model(
+    config: &RigConfig,
+    inp: &Inputs,
+) -> Result<Option<crate::clearance::ClearanceModel>, ScanError> {
+    config
         .clearance
         .as_ref()
         .map(|c| c.model(Some(&inp.surface.mesh)))
         .transpose()
-        .map_err(|e| ScanError::Config(format!("{}: [clearance]: {e}", config.path.display())))?;
-    let mut capture = Capture {
-        config,
-        settings,
-        plan,
-        inp: &inp,
-        clearance: clearance.as_ref(),
-        interrupt,
-        rig,
-        seed,
-        captured_now: 0,
-    };
-    let geometry = &config.geometry;
-    let mut results: Vec<(&str, Fusion, Vec<JournalEntry>)> = Vec::new();
-    for (si, &strategy) in settings.strategies.iter().enumerate() {
-        let name = strategy.name();
-        let mut fusion = Fusion::new(&setup);
-        let mut entries = Vec::new();
-        for (t, &cam_mm) in cams.iter().enumerate() {
-            let entry = match (recorded.find(name, t), journal.as_mut()) {
-                (Some(e), _) => e.clone(),
-                (None, None) => {
-                    return Err(ScanError::Config(format!(
-                        "{}: view {t} of {name} is not in the journal; `nbuv fuse` needs a complete scan (continue it with `nbuv scan --resume`)",
-                        journal_path.display()
-                    )));
-                }
-                (None, Some(journal)) => {
-                    let prev = entries
-                        .last()
-                        .map(|e: &JournalEntry| (e.camera_mm_commanded, e.light_mm_commanded));
-                    let e = capture.view(&setup.model, &fusion, strategy, si, (t, prev), cam_mm)?;
-                    journal.append(&e)?;
-                    e
-                }
-            };
-            fuse_entry(config, &inp, &setup, &mut fusion, &entry, out)?;
-            progress(name, t, cams.len(), entry.predicted_gain);
-            entries.push(entry);
-        }
-        results.push((name, fusion, entries));
-    }
-    finish(config, &inp, &setup, out, results, geometry)
+        .map_err(|e| ScanError::config_from(format!("{}: [clearance]", config.path.display()), e))
 }
 
 /// Fuse the journalled view `entry` (its frames on disk, the positions the
@@ -393,11 +540,11 @@ fn fuse_entry(
 ) -> Result<(), ScanError> {
     let geometry = &config.geometry;
     let (w, h, lit) = crate::io::npy::read_npy::<f32>(out.join(&entry.lit_file))
-        .map_err(|e| ScanError::Io(e.to_string()))?;
+        .map_err(|e| ScanError::io_from("lit frame", e))?;
     let (dw, dh, dark) = crate::io::npy::read_npy::<f32>(out.join(&entry.dark_file))
-        .map_err(|e| ScanError::Io(e.to_string()))?;
+        .map_err(|e| ScanError::io_from("dark frame", e))?;
     if (dw, dh) != (w, h) {
-        return Err(ScanError::Io(format!(
+        return Err(ScanError::io(format!(
             "{}: {dw} x {dh} pixels, the lit frame {} is {w} x {h}",
             entry.dark_file, entry.lit_file
         )));
@@ -405,7 +552,7 @@ fn fuse_entry(
     check_frame_values(&entry.lit_file, &lit, inp)?;
     check_frame_values(&entry.dark_file, &dark, inp)?;
     if dark.len() != lit.len() {
-        return Err(ScanError::Io(format!(
+        return Err(ScanError::io(format!(
             "{}: {} values, the lit frame {} has {}",
             entry.dark_file,
             dark.len(),
@@ -453,7 +600,7 @@ fn check_frame_values(file: &str, frame: &[f32], inp: &Inputs) -> Result<(), Sca
         .position(|v| !v.is_finite() || (*v as f64).abs() > max_dn)
     {
         None => Ok(()),
-        Some(k) => Err(ScanError::Io(format!(
+        Some(k) => Err(ScanError::io(format!(
             "{file}: value {} at index {k} is not a possible reading (finite, |v| <= {max_dn:.0} DN)",
             frame[k]
         ))),
@@ -532,42 +679,20 @@ impl Capture<'_, '_> {
         (t, prev): (usize, Option<([f64; 2], [f64; 2])>),
         cam_mm: [f64; 2],
     ) -> Result<JournalEntry, ScanError> {
-        let (config, settings) = (self.config, self.settings);
-        if settings
-            .stop_after_views
-            .is_some_and(|n| self.captured_now >= n)
-        {
-            return Err(ScanError::Hardware(HwError::new(
-                crate::hw::ErrorKind::Interrupted,
-                format!("stopped after {} new views (as asked)", self.captured_now),
-            )));
-        }
+        #[cfg(feature = "fault-injection")]
+        self.stop_if_asked()?;
         let (light_mm, cands, gains, predicted) =
             self.choose(model, fusion, strategy, (t, prev), cam_mm)?;
-        if self.rig.is_none() {
-            let r = Rig::open(
-                config,
-                RigOptions {
-                    contents: TankContents::Model,
-                    interrupt: self.interrupt.clone(),
-                    render: settings.render,
-                    time_scale: settings.time_scale,
-                    faults: settings.faults.clone(),
-                    camera_timeout_at_capture: settings.camera_timeout_at_capture,
-                },
-            )?;
-            *self.rig = Some(r);
-            self.rig.as_mut().expect("just set").establish_position()?;
-        }
-        let r = self.rig.as_mut().expect("opened above");
-        let pos = r.move_to(cam_mm, light_mm)?;
-        let base = self
+        let config = self.config;
+        let seed = self
             .seed
             .wrapping_mul(1_000_003)
             .wrapping_add((si * 1000 + t) as u64 * 2);
         let sat_dn = SATURATION_FRACTION * self.inp.sensor.full_well_e / self.inp.e_per_dn;
-        let lit = capture_unsaturated(r, config.camera.exposure_s, sat_dn, base)?;
-        r.camera.reseed(base + 1);
+        let r = self.open_rig()?;
+        let pos = r.move_to(cam_mm, light_mm)?;
+        let lit = capture_unsaturated(r, config.camera.exposure_s, sat_dn, seed)?;
+        r.camera.reseed(seed + 1);
         let dark = r.capture_dark()?;
         r.camera.set_exposure_s(config.camera.exposure_s)?;
         let name = strategy.name();
@@ -575,32 +700,7 @@ impl Capture<'_, '_> {
         let lit_file = format!("frames/{stem}_lit.npy");
         let dark_file = format!("frames/{stem}_dark.npy");
         for (f, frame) in [(&lit_file, &lit), (&dark_file, &dark)] {
-            let path = settings.out.join(f);
-            // a frame without a journal line (its line was torn): kept aside
-            if let Some(aside) =
-                crate::journal::set_aside_orphan(&path).map_err(|e| io_err(&path, e))?
-            {
-                crate::warnings::warn(format!(
-                    "{} had no journal line; kept as {}",
-                    path.display(),
-                    aside.display()
-                ));
-            }
-            crate::io::npy::write_npy(&path, frame.width, frame.height, &frame.data)
-                .map_err(|e| ScanError::Io(e.to_string()))?;
-            let max_dn = frame
-                .data
-                .iter()
-                .fold(f64::MIN, |m, &v| m.max(f64::from(v)));
-            tracing::info!(
-                target: crate::logging::CAPTURE_TARGET,
-                "{name} view {t}: {f} {}x{} px, exposure {} s, gain {}, {} frames averaged, max {max_dn} DN (saturation {sat_dn:.0} DN)",
-                frame.width,
-                frame.height,
-                frame.exposure_s,
-                frame.gain,
-                frame.frames_averaged
-            );
+            self.write_frame(f, frame, (name, t), sat_dn)?;
         }
         self.captured_now += 1;
         Ok(JournalEntry {
@@ -621,6 +721,85 @@ impl Capture<'_, '_> {
             predicted_gain: predicted,
             time: crate::io::time::now_utc(),
         })
+    }
+
+    /// A scan asked to stop after some new views (tests of resume) stops
+    /// as if interrupted.
+    #[cfg(feature = "fault-injection")]
+    fn stop_if_asked(&self) -> Result<(), ScanError> {
+        if self
+            .settings
+            .stop_after_views
+            .is_some_and(|n| self.captured_now >= n)
+        {
+            return Err(ScanError::Hardware(HwError::new(
+                crate::hw::ErrorKind::Interrupted,
+                format!("stopped after {} new views (as asked)", self.captured_now),
+            )));
+        }
+        Ok(())
+    }
+
+    /// The rig, opened (and its position established) at the first view
+    /// captured.
+    fn open_rig(&mut self) -> Result<&mut Rig, ScanError> {
+        if self.rig.is_none() {
+            let settings = self.settings;
+            let r = Rig::open(
+                self.config,
+                RigOptions {
+                    contents: TankContents::Model,
+                    interrupt: self.interrupt.clone(),
+                    render: settings.render,
+                    time_scale: settings.time_scale,
+                    #[cfg(feature = "fault-injection")]
+                    faults: settings.faults.clone(),
+                    #[cfg(feature = "fault-injection")]
+                    camera_timeout_at_capture: settings.camera_timeout_at_capture,
+                },
+            )?;
+            *self.rig = Some(r);
+            self.rig.as_mut().expect("just set").establish_position()?;
+        }
+        Ok(self.rig.as_mut().expect("opened above"))
+    }
+
+    /// Write frame `f` of view `t` of strategy `name` into the run
+    /// directory (a frame left there without a journal line is kept
+    /// aside) and log it.
+    fn write_frame(
+        &self,
+        f: &str,
+        frame: &CapturedFrame,
+        (name, t): (&str, usize),
+        sat_dn: f64,
+    ) -> Result<(), ScanError> {
+        let path = self.settings.out.join(f);
+        if let Some(aside) =
+            crate::journal::set_aside_orphan(&path).map_err(|e| io_err(&path, e))?
+        {
+            crate::warnings::warn(format!(
+                "{} had no journal line; kept as {}",
+                path.display(),
+                aside.display()
+            ));
+        }
+        crate::io::npy::write_npy(&path, frame.width, frame.height, &frame.data)
+            .map_err(|e| ScanError::io_from("frame", e))?;
+        let max_dn = frame
+            .data
+            .iter()
+            .fold(f64::MIN, |m, &v| m.max(f64::from(v)));
+        tracing::info!(
+            target: crate::logging::CAPTURE_TARGET,
+            "{name} view {t}: {f} {}x{} px, exposure {} s, gain {}, {} frames averaged, max {max_dn} DN (saturation {sat_dn:.0} DN)",
+            frame.width,
+            frame.height,
+            frame.exposure_s,
+            frame.gain,
+            frame.frames_averaged
+        );
+        Ok(())
     }
 
     /// The light of view `t`: v(0) and the fixed baseline beside the
@@ -682,7 +861,7 @@ impl Capture<'_, '_> {
             }
         };
         if lights.is_empty() {
-            return Err(ScanError::Compute(format!(
+            return Err(ScanError::compute(format!(
                 "no candidate light inside the envelope and clear of collisions at view {t}"
             )));
         }
@@ -696,7 +875,7 @@ impl Capture<'_, '_> {
         let predictor = PredictorSettings::default();
         let geom = CameraGeometry::compute(model, &cam, &predictor);
         let choice = choose_light(model, &geom, &lights, &fusion.faces.q_ml(), &predictor)
-            .ok_or_else(|| ScanError::Compute("no candidate".into()))?;
+            .ok_or_else(|| ScanError::compute("no candidate"))?;
         Ok((
             to_mm(geometry.light_origin_m, lights[choice.index].position),
             lights
@@ -717,7 +896,6 @@ fn finish(
     setup: &FuseSetup,
     out: &Path,
     results: Vec<(&str, Fusion, Vec<JournalEntry>)>,
-    geometry: &crate::hw::sim::SimRigGeometry,
 ) -> Result<ScanSummary, ScanError> {
     let faces: Vec<&crate::estimate::FaceFusion> =
         results.iter().map(|(_, f, _)| &f.faces).collect();
@@ -755,9 +933,31 @@ fn finish(
         );
     }
     check_figures(&summary)?;
-    let text = serde_json::to_string_pretty(&summary).map_err(|e| ScanError::Io(e.to_string()))?;
+    let text = serde_json::to_string_pretty(&summary)
+        .map_err(|e| ScanError::io_from("summary.json", e))?;
     std::fs::write(out.join("summary.json"), text).map_err(|e| io_err(out, e))?;
     write_plan(out, &results)?;
+    write_report(
+        config,
+        inp,
+        out,
+        &results,
+        &summary,
+        (&scanned, truth.as_deref()),
+    )?;
+    Ok(summary)
+}
+
+/// The run's charts and `report.html`.
+fn write_report(
+    config: &RigConfig,
+    inp: &Inputs,
+    out: &Path,
+    results: &[(&str, Fusion, Vec<JournalEntry>)],
+    summary: &ScanSummary,
+    (scanned, truth): (&[bool], Option<&[f64]>),
+) -> Result<(), ScanError> {
+    let geometry = &config.geometry;
     let sigmas: Vec<Vec<f64>> = results.iter().map(|(_, f, _)| f.faces.sigma_ml()).collect();
     let albedos: Vec<Vec<f64>> = results.iter().map(|(_, f, _)| f.faces.rho_ml()).collect();
     let views: Vec<Vec<RunView>> = results
@@ -777,14 +977,8 @@ fn finish(
             views,
         })
         .collect();
-    let plots = write_run_plots(
-        out,
-        &inp.surface.mesh,
-        &scanned,
-        &strategies,
-        truth.as_deref(),
-    )
-    .map_err(|e| ScanError::Io(e.to_string()))?;
+    let plots = write_run_plots(out, &inp.surface.mesh, scanned, &strategies, truth)
+        .map_err(|e| ScanError::io_from("run charts", e))?;
     let header = RunHeader {
         title: "nbuv scan",
         subtitle: format!(
@@ -801,8 +995,7 @@ fn finish(
         ],
         context: crate::report::context::scan_context(config),
     };
-    write_run_report(out, &header, &strategies, &plots).map_err(|e| io_err(out, e))?;
-    Ok(summary)
+    write_run_report(out, &header, &strategies, &plots).map_err(|e| io_err(out, e))
 }
 
 /// Every figure of merit of the run must be finite (a NaN is a result of
@@ -874,7 +1067,7 @@ fn write_plan(out: &Path, results: &[(&str, Fusion, Vec<JournalEntry>)]) -> Resu
         .into();
     std::fs::write(
         out.join("plan.json"),
-        serde_json::to_string_pretty(&plan).map_err(|e| ScanError::Io(e.to_string()))?,
+        serde_json::to_string_pretty(&plan).map_err(|e| ScanError::io_from("plan.json", e))?,
     )
     .map_err(|e| io_err(out, e))
 }

@@ -19,6 +19,7 @@ use crate::scenes;
 
 /// Why a scene file was rejected.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum SceneFileError {
     #[error("{path}: cannot read: {error}")]
     Io {
@@ -26,8 +27,16 @@ pub enum SceneFileError {
         #[source]
         error: std::io::Error,
     },
-    #[error("{path}: {message}")]
-    Syntax { path: String, message: String },
+    /// Not TOML, or not a scene file (an unknown key, a value of the wrong
+    /// type): the dotted key and its line; the source is the TOML error.
+    #[error("{path}{}{}: {}", line.map(|l| format!(": line {l}")).unwrap_or_default(), field.as_ref().map(|f| format!(": field `{f}`")).unwrap_or_default(), source.message())]
+    Syntax {
+        path: String,
+        line: Option<usize>,
+        field: Option<String>,
+        #[source]
+        source: Box<toml::de::Error>,
+    },
     #[error("{path}: field `{field}`: {message}")]
     Field {
         path: String,
@@ -38,6 +47,23 @@ pub enum SceneFileError {
     Mesh(#[source] crate::geometry::MeshError, String),
     #[error("{path}: field `camera.intrinsics_file`: {0}", path = .1)]
     Intrinsics(#[source] crate::geometry::CameraFileError, String),
+}
+
+impl SceneFileError {
+    /// A TOML or serde error at the dotted key `e.path()`, with its line.
+    fn parse(path: &Path, text: &str, e: serde_path_to_error::Error<toml::de::Error>) -> Self {
+        let field = e.path().to_string();
+        let source = e.into_inner();
+        let line = source
+            .span()
+            .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+        SceneFileError::Syntax {
+            path: path.display().to_string(),
+            line,
+            field: (!field.is_empty() && field != "." && field != "?").then_some(field),
+            source: Box::new(source),
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -168,20 +194,49 @@ impl SceneSpec {
     /// Parse scene text; `path` names the file in errors and anchors
     /// relative paths.
     pub fn parse(text: &str, path: &Path) -> Result<SceneSpec, SceneFileError> {
-        let p = path.display().to_string();
-        let raw: RawScene = toml::from_str(text).map_err(|e| SceneFileError::Syntax {
-            path: p.clone(),
-            message: e.to_string(),
-        })?;
-        let field = |f: &str, m: String| SceneFileError::Field {
-            path: p.clone(),
-            field: f.to_string(),
-            message: m,
+        let raw: RawScene = serde_path_to_error::deserialize(toml::Deserializer::new(text))
+            .map_err(|e| SceneFileError::parse(path, text, e))?;
+        let ctx = Ctx {
+            path: path.display().to_string(),
+            base: path.parent().unwrap_or(Path::new(".")).to_path_buf(),
         };
-        let base = path.parent().unwrap_or(Path::new("."));
+        let camera = ctx.camera(&raw.camera)?;
+        let light = ctx.light(&raw.light)?;
+        raw.medium.validate().map_err(|m| ctx.field("medium", m))?;
+        raw.sensor.validate().map_err(|m| ctx.field("sensor", m))?;
+        let (surface, surface_source) = ctx.surface(&raw.surface)?;
+        let settings = ctx.render_settings(&raw.render)?;
+        Ok(SceneSpec {
+            camera,
+            light,
+            medium: raw.medium,
+            sensor: raw.sensor,
+            surface,
+            surface_source,
+            settings,
+            seed: raw.render.seed.unwrap_or(1),
+        })
+    }
+}
 
-        // camera
-        let c = &raw.camera;
+/// The scene file being checked: its name for errors, its folder for
+/// relative paths.
+struct Ctx {
+    path: String,
+    base: PathBuf,
+}
+
+impl Ctx {
+    fn field(&self, f: &str, m: impl Into<String>) -> SceneFileError {
+        SceneFileError::Field {
+            path: self.path.clone(),
+            field: f.to_string(),
+            message: m.into(),
+        }
+    }
+
+    /// `[camera]`: its pose and its intrinsics.
+    fn camera(&self, c: &RawCamera) -> Result<Camera, SceneFileError> {
         let cam_pos = v3(c.position_m);
         let up = c.up.map(v3).unwrap_or(Vec3::Y);
         let pose = match (c.look_at_m, c.direction) {
@@ -189,89 +244,88 @@ impl SceneSpec {
             (None, Some(d)) => Pose::looking(cam_pos, v3(d), up),
             (None, None) => Pose::looking(cam_pos, -Vec3::Z, up),
             (Some(_), Some(_)) => {
-                return Err(field(
-                    "camera",
-                    "give either look_at_m or direction, not both".into(),
-                ))
+                return Err(self.field("camera", "give either look_at_m or direction, not both"))
             }
         };
-        limits::point_m(c.position_m).map_err(|m| field("camera.position_m", m))?;
+        limits::point_m(c.position_m).map_err(|m| self.field("camera.position_m", m))?;
         if !pose.rotation.determinant().is_finite() {
-            return Err(field(
+            return Err(self.field(
                 "camera",
-                "look_at_m, direction and up must be finite and not parallel".into(),
+                "look_at_m, direction and up must be finite and not parallel",
             ));
         }
-        let intrinsics = if let Some(file) = &c.intrinsics_file {
-            if c.width.is_some() || c.hfov_deg.is_some() || c.fx.is_some() {
-                return Err(field(
-                    "camera.intrinsics_file",
-                    "give either an intrinsics file or inline width/height/fx.., not both".into(),
-                ));
-            }
-            let full = base.join(file);
-            load_intrinsics(&full).map_err(|e| SceneFileError::Intrinsics(e, p.clone()))?
-        } else {
-            let w = c
-                .width
-                .ok_or_else(|| field("camera.width", "missing (or give intrinsics_file)".into()))?;
-            let h = c
-                .height
-                .ok_or_else(|| field("camera.height", "missing".into()))?;
-            let mut k = match (c.hfov_deg, c.fx) {
-                (Some(fov), None) => {
-                    if !(fov > 0.0 && fov < 179.0) {
-                        return Err(field(
-                            "camera.hfov_deg",
-                            format!("must be in (0, 179), got {fov}"),
-                        ));
-                    }
-                    Intrinsics::from_hfov(w, h, fov.to_radians())
+        let intrinsics = match &c.intrinsics_file {
+            Some(file) => {
+                if c.width.is_some() || c.hfov_deg.is_some() || c.fx.is_some() {
+                    return Err(self.field(
+                        "camera.intrinsics_file",
+                        "give either an intrinsics file or inline width/height/fx.., not both",
+                    ));
                 }
-                (None, Some(fx)) => Intrinsics {
-                    fx,
-                    fy: c.fy.unwrap_or(fx),
-                    cx: c.cx.unwrap_or(0.5 * (w as f64 - 1.0)),
-                    cy: c.cy.unwrap_or(0.5 * (h as f64 - 1.0)),
-                    width: w,
-                    height: h,
-                    distortion: Distortion::default(),
-                },
-                _ => return Err(field("camera", "give exactly one of hfov_deg or fx".into())),
-            };
-            if let Some(d) = c.distortion {
-                k.distortion = d;
+                let full = self.base.join(file);
+                load_intrinsics(&full)
+                    .map_err(|e| SceneFileError::Intrinsics(e, self.path.clone()))?
             }
-            k
+            None => self.inline_intrinsics(c)?,
         };
-        intrinsics.validate().map_err(|m| field("camera", m))?;
-        let camera = Camera::new(intrinsics, pose);
+        intrinsics.validate().map_err(|m| self.field("camera", m))?;
+        Ok(Camera::new(intrinsics, pose))
+    }
 
-        // light
-        let l = &raw.light;
+    /// Width, height and either the field of view or the focal length.
+    fn inline_intrinsics(&self, c: &RawCamera) -> Result<Intrinsics, SceneFileError> {
+        let w = c
+            .width
+            .ok_or_else(|| self.field("camera.width", "missing (or give intrinsics_file)"))?;
+        let h = c
+            .height
+            .ok_or_else(|| self.field("camera.height", "missing"))?;
+        let mut k = match (c.hfov_deg, c.fx) {
+            (Some(fov), None) => {
+                if !(fov > 0.0 && fov < 179.0) {
+                    return Err(
+                        self.field("camera.hfov_deg", format!("must be in (0, 179), got {fov}"))
+                    );
+                }
+                Intrinsics::from_hfov(w, h, fov.to_radians())
+            }
+            (None, Some(fx)) => Intrinsics {
+                fx,
+                fy: c.fy.unwrap_or(fx),
+                cx: c.cx.unwrap_or(0.5 * (w as f64 - 1.0)),
+                cy: c.cy.unwrap_or(0.5 * (h as f64 - 1.0)),
+                width: w,
+                height: h,
+                distortion: Distortion::default(),
+            },
+            _ => return Err(self.field("camera", "give exactly one of hfov_deg or fx")),
+        };
+        if let Some(d) = c.distortion {
+            k.distortion = d;
+        }
+        Ok(k)
+    }
+
+    /// `[light]`: where it is and which way it points.
+    fn light(&self, l: &RawLight) -> Result<SpotLight, SceneFileError> {
         let lp = v3(l.position_m);
         let dir = match (l.look_at_m, l.direction) {
             (Some(t), None) => v3(t) - lp,
             (None, Some(d)) => v3(d),
             (None, None) => -Vec3::Z,
-            _ => {
-                return Err(field(
-                    "light",
-                    "give either look_at_m or direction, not both".into(),
-                ))
-            }
+            _ => return Err(self.field("light", "give either look_at_m or direction, not both")),
         };
         if !dir.is_finite() || dir.norm() <= 0.0 {
-            return Err(field("light.direction", "must be a non-zero vector".into()));
+            return Err(self.field("light.direction", "must be a non-zero vector"));
         }
         let light = SpotLight::new(lp, dir, l.half_angle_deg.to_radians(), l.c0);
-        light.validate().map_err(|m| field("light", m))?;
+        light.validate().map_err(|m| self.field("light", m))?;
+        Ok(light)
+    }
 
-        raw.medium.validate().map_err(|m| field("medium", m))?;
-        raw.sensor.validate().map_err(|m| field("sensor", m))?;
-
-        // surface
-        let s = &raw.surface;
+    /// `[surface]`: exactly one of a built-in scene, a mesh file, a plane
+    /// or a box; with where it came from.
+    fn surface(&self, s: &RawSurface) -> Result<(Surface, String), SceneFileError> {
         let given = [
             s.builtin.is_some(),
             s.mesh.is_some(),
@@ -282,23 +336,17 @@ impl SceneSpec {
         .filter(|&&b| b)
         .count();
         if given != 1 {
-            return Err(field(
-                "surface",
-                "give exactly one of builtin, mesh, plane or box".into(),
-            ));
+            return Err(self.field("surface", "give exactly one of builtin, mesh, plane or box"));
         }
         if let Some(a) = s.albedo {
             if !(0.0..=1.0).contains(&a) {
-                return Err(field(
-                    "surface.albedo",
-                    format!("must be in [0, 1], got {a}"),
-                ));
+                return Err(self.field("surface.albedo", format!("must be in [0, 1], got {a}")));
             }
         }
         let uniform = Albedo::Uniform(s.albedo.unwrap_or(0.5));
-        let (surface, surface_source) = if let Some(name) = &s.builtin {
+        if let Some(name) = &s.builtin {
             let b = scenes::builtin(name).ok_or_else(|| {
-                field(
+                self.field(
                     "surface.builtin",
                     format!(
                         "unknown scene {name:?}; built-in scenes are {}",
@@ -311,73 +359,81 @@ impl SceneSpec {
             } else {
                 b.surface.albedo.clone()
             };
-            (
+            Ok((
                 Surface::new(b.surface.mesh, albedo),
                 format!("builtin:{name}"),
-            )
+            ))
         } else if let Some(m) = &s.mesh {
-            let full = base.join(m);
-            let mesh = load_mesh(&full).map_err(|e| SceneFileError::Mesh(e, p.clone()))?;
-            (Surface::new(mesh, uniform), full.display().to_string())
+            let full = self.base.join(m);
+            let mesh = load_mesh(&full).map_err(|e| SceneFileError::Mesh(e, self.path.clone()))?;
+            Ok((Surface::new(mesh, uniform), full.display().to_string()))
         } else if let Some(pl) = &s.plane {
-            for v in pl.size_m {
-                limits::size_m(v).map_err(|m| field("surface.plane.size_m", m))?;
-            }
-            limits::point_m(pl.center_m).map_err(|m| field("surface.plane.center_m", m))?;
-            if pl.cells[0] == 0
-                || pl.cells[1] == 0
-                || pl.cells[0].saturating_mul(pl.cells[1]) > limits::MESH_CELLS_MAX
-            {
-                return Err(field(
-                    "surface.plane.cells",
-                    format!(
-                        "must be at least 1 each and at most {} in all, got {:?}",
-                        limits::MESH_CELLS_MAX,
-                        pl.cells
-                    ),
-                ));
-            }
-            let mesh = scenes::plane(
-                v3(pl.center_m),
-                pl.size_m[0],
-                pl.size_m[1],
-                pl.cells[0],
-                pl.cells[1],
-            );
-            (Surface::new(mesh, uniform), "plane".into())
+            Ok((Surface::new(self.plane(pl)?, uniform), "plane".into()))
         } else {
             let bx = s.box_.as_ref().expect("one surface kind is given");
-            for v in bx.size_m {
-                limits::size_m(v).map_err(|m| field("surface.box.size_m", m))?;
-            }
-            limits::point_m(bx.center_m).map_err(|m| field("surface.box.center_m", m))?;
-            if bx.subdivisions == 0
-                || bx.subdivisions.saturating_mul(bx.subdivisions) > limits::MESH_CELLS_MAX / 6
-            {
-                return Err(field(
-                    "surface.box.subdivisions",
-                    format!("must be 1 to 816, got {}", bx.subdivisions),
-                ));
-            }
-            let mut mesh = scenes::box_mesh(v3(bx.center_m), v3(bx.size_m), bx.subdivisions);
-            if let Some(fs) = bx.floor_size_m {
-                limits::size_m(fs).map_err(|m| field("surface.box.floor_size_m", m))?;
-                let z0 = bx.center_m[2] - 0.5 * bx.size_m[2];
-                let cells = ((fs / 0.02).ceil() as usize).clamp(1, 400);
-                let floor = scenes::plane(
-                    Vec3::new(bx.center_m[0], bx.center_m[1], z0),
-                    fs,
-                    fs,
-                    cells,
-                    cells,
-                );
-                mesh = floor.merged(&mesh);
-            }
-            (Surface::new(mesh, uniform), "box".into())
-        };
+            Ok((Surface::new(self.box_mesh(bx)?, uniform), "box".into()))
+        }
+    }
 
-        // render settings
-        let r = &raw.render;
+    fn plane(&self, pl: &RawPlane) -> Result<crate::geometry::Mesh, SceneFileError> {
+        for v in pl.size_m {
+            limits::size_m(v).map_err(|m| self.field("surface.plane.size_m", m))?;
+        }
+        limits::point_m(pl.center_m).map_err(|m| self.field("surface.plane.center_m", m))?;
+        if pl.cells[0] == 0
+            || pl.cells[1] == 0
+            || pl.cells[0].saturating_mul(pl.cells[1]) > limits::MESH_CELLS_MAX
+        {
+            return Err(self.field(
+                "surface.plane.cells",
+                format!(
+                    "must be at least 1 each and at most {} in all, got {:?}",
+                    limits::MESH_CELLS_MAX,
+                    pl.cells
+                ),
+            ));
+        }
+        Ok(scenes::plane(
+            v3(pl.center_m),
+            pl.size_m[0],
+            pl.size_m[1],
+            pl.cells[0],
+            pl.cells[1],
+        ))
+    }
+
+    fn box_mesh(&self, bx: &RawBox) -> Result<crate::geometry::Mesh, SceneFileError> {
+        for v in bx.size_m {
+            limits::size_m(v).map_err(|m| self.field("surface.box.size_m", m))?;
+        }
+        limits::point_m(bx.center_m).map_err(|m| self.field("surface.box.center_m", m))?;
+        if bx.subdivisions == 0
+            || bx.subdivisions.saturating_mul(bx.subdivisions) > limits::MESH_CELLS_MAX / 6
+        {
+            return Err(self.field(
+                "surface.box.subdivisions",
+                format!("must be 1 to 816, got {}", bx.subdivisions),
+            ));
+        }
+        let mut mesh = scenes::box_mesh(v3(bx.center_m), v3(bx.size_m), bx.subdivisions);
+        if let Some(fs) = bx.floor_size_m {
+            limits::size_m(fs).map_err(|m| self.field("surface.box.floor_size_m", m))?;
+            let z0 = bx.center_m[2] - 0.5 * bx.size_m[2];
+            let cells = ((fs / 0.02).ceil() as usize).clamp(1, 400);
+            let floor = scenes::plane(
+                Vec3::new(bx.center_m[0], bx.center_m[1], z0),
+                fs,
+                fs,
+                cells,
+                cells,
+            );
+            mesh = floor.merged(&mesh);
+        }
+        Ok(mesh)
+    }
+
+    /// `[render]`: the renderer's settings over the defaults.
+    fn render_settings(&self, r: &RawRender) -> Result<RenderSettings, SceneFileError> {
         let mut settings = if r.brute_force.unwrap_or(false) {
             RenderSettings::reference()
         } else {
@@ -390,15 +446,10 @@ impl SceneSpec {
                 Some(false) => OccluderRefinement::Never,
             };
         }
-        let step = |v: Option<usize>,
-                    name: &str,
-                    d: AdaptiveParams|
-         -> Result<AdaptiveParams, SceneFileError> {
-            match v {
-                None => Ok(d),
-                Some(0) => Err(field(name, "must be at least 1".into())),
-                Some(s) => Ok(AdaptiveParams { step: s, ..d }),
-            }
+        let step = |v: Option<usize>, name: &str, d: AdaptiveParams| match v {
+            None => Ok(d),
+            Some(0) => Err(self.field(name, "must be at least 1")),
+            Some(s) => Ok(AdaptiveParams { step: s, ..d }),
         };
         settings.ambient_grid = step(
             r.ambient_step_px,
@@ -412,33 +463,21 @@ impl SceneSpec {
         )?;
         if let Some(t) = r.rel_tol {
             if !(t > 0.0 && t < 1.0) {
-                return Err(field(
-                    "render.rel_tol",
-                    format!("must be in (0, 1), got {t}"),
-                ));
+                return Err(self.field("render.rel_tol", format!("must be in (0, 1), got {t}")));
             }
             settings.ambient_grid.rel_tol = t;
             settings.backscatter_grid.rel_tol = t;
         }
         if let Some(n) = r.light_map_size {
             if !(16..=8192).contains(&n) {
-                return Err(field(
+                return Err(self.field(
                     "render.light_map_size",
                     format!("must be in 16..=8192, got {n}"),
                 ));
             }
             settings.light_map_size = n;
         }
-        Ok(SceneSpec {
-            camera,
-            light,
-            medium: raw.medium,
-            sensor: raw.sensor,
-            surface,
-            surface_source,
-            settings,
-            seed: r.seed.unwrap_or(1),
-        })
+        Ok(settings)
     }
 }
 

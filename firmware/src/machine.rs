@@ -491,9 +491,10 @@ where
         self.sync_positions();
     }
 
-    /// Fault injection (emulator only; a board never calls this): the line
-    /// whose terminator arrives next is answered `error:code` instead of
-    /// being executed.
+    /// Fault injection (feature `fault-injection`, the emulator's; a board's
+    /// build leaves it out): the line whose terminator arrives next is
+    /// answered `error:code` instead of being executed.
+    #[cfg(feature = "fault-injection")]
     pub fn inject_reply_error(&mut self, code: u8) {
         if self.rx.free() > 0 && self.forced_codes.push(code) {
             self.rx.push(FORCED_ERROR_MARKER);

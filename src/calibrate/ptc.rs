@@ -165,60 +165,143 @@ pub fn photon_transfer(
     for (k, p) in darks.iter().chain(flats).enumerate() {
         check_pair(p, k)?;
     }
-    // Black level: mean of all dark pixels.
-    let (mut s, mut s2, mut n) = (0.0, 0.0, 0usize);
-    for p in darks {
-        for &v in p.a.iter().chain(&p.b) {
-            s += v as f64;
-            s2 += (v as f64).powi(2);
-            n += 1;
-        }
-    }
-    let black = s / n as f64;
-    // A black level too low clips the read noise: values pile up at the
-    // smallest code.
-    let lowest = darks
-        .iter()
-        .flat_map(|p| p.a.iter().chain(&p.b))
-        .fold(f32::INFINITY, |m, &v| m.min(v));
-    let zeros = darks
-        .iter()
-        .flat_map(|p| p.a.iter().chain(&p.b))
-        .filter(|&&v| v <= lowest)
-        .count();
-    let black_sd = ((s2 / n as f64 - black * black).max(0.0)).sqrt();
-    // Read noise: dark temporal variance, all tiles pooled.
-    let dark_points: Vec<PtcPoint> = darks
-        .iter()
-        .flat_map(|p| tile_stats(p, black, opts))
-        .collect();
-    if dark_points.is_empty() {
-        return Err(CalibrationError::NotEnoughData(
-            "the dark frames are smaller than one tile".into(),
-        ));
-    }
-    let dark_px: usize = dark_points.iter().map(|p| p.pixels).sum();
-    let dark_var = dark_points
-        .iter()
-        .map(|p| p.variance_dn2 * p.pixels as f64)
-        .sum::<f64>()
-        / dark_px as f64;
-    let dark_var_se = dark_var * (2.0 / dark_px as f64).sqrt();
-
+    let dark = DarkStats::measure(darks, opts)?;
     let points: Vec<PtcPoint> = flats
         .iter()
-        .flat_map(|p| tile_stats(p, black, opts))
+        .flat_map(|p| tile_stats(p, dark.black, opts))
         .collect();
     let mut warnings = Vec::new();
-    if zeros as f64 > 0.001 * n as f64 {
+    if dark.zeros as f64 > 0.001 * dark.n as f64 {
         warnings.push(format!(
             "{:.1}% of the dark pixels read the lowest code: the black level clips the read noise, so \
              black level and read noise are biased; raise the camera's black level (offset)",
-            100.0 * zeros as f64 / n as f64
+            100.0 * dark.zeros as f64 / dark.n as f64
         ));
     }
-    // The curve's peak: the tile with the largest variance marks the onset
-    // of saturation; bin by mean to be robust to single tiles.
+    let (peak, linear) = linear_part(&points, dark.var, opts)?;
+    let line = LineFit::fit(&linear)?;
+    let k = 1.0 / line.coef[1];
+    let k_se = line.slope_se / (line.coef[1] * line.coef[1]);
+    if line.red > 3.0 {
+        warnings.push(format!(
+            "the PTC points scatter {:.1} times more than photon statistics allow: \
+             flicker, a moving scene, or exposure not repeatable",
+            line.red.sqrt()
+        ));
+    }
+    let read_noise = dark.read_noise_e(k, k_se, &mut warnings);
+    // The line's intercept should agree with the dark variance.
+    let icpt_se = (line.cov[0] * line.red).sqrt();
+    if (line.coef[0] - dark.var).abs() > 5.0 * icpt_se.max(dark.var_se) + 1.0 {
+        warnings.push(format!(
+            "the PTC intercept ({:.1} DN^2) disagrees with the dark variance ({:.1} \
+             DN^2): offset drift or a light leak in the dark frames",
+            line.coef[0], dark.var
+        ));
+    }
+    let black_level_dn = Estimate::new(dark.black, dark.black_sd / (dark.n as f64).sqrt());
+    let mut all = dark.points;
+    all.extend(points);
+    Ok(SensorCalibration {
+        gain_e_per_dn: Estimate::new(k, k_se),
+        read_noise_e: read_noise,
+        black_level_dn,
+        full_well_e: peak.mean_dn * k,
+        points: all,
+        points_fitted: linear.len(),
+        warnings,
+    })
+}
+
+/// What the dark pairs give: the black level, the read noise's variance.
+struct DarkStats {
+    /// Mean of all dark pixels, DN, and their spread.
+    black: f64,
+    black_sd: f64,
+    /// Dark pixels, and how many read the lowest code.
+    n: usize,
+    zeros: usize,
+    /// Per-tile statistics.
+    points: Vec<PtcPoint>,
+    /// Temporal variance, all tiles pooled, DN^2, and its standard error.
+    var: f64,
+    var_se: f64,
+}
+
+impl DarkStats {
+    fn measure(darks: &[FramePair], opts: &PtcOptions) -> Result<DarkStats, CalibrationError> {
+        // Black level: mean of all dark pixels.
+        let (mut s, mut s2, mut n) = (0.0, 0.0, 0usize);
+        for p in darks {
+            for &v in p.a.iter().chain(&p.b) {
+                s += v as f64;
+                s2 += (v as f64).powi(2);
+                n += 1;
+            }
+        }
+        let black = s / n as f64;
+        // A black level too low clips the read noise: values pile up at the
+        // smallest code.
+        let lowest = darks
+            .iter()
+            .flat_map(|p| p.a.iter().chain(&p.b))
+            .fold(f32::INFINITY, |m, &v| m.min(v));
+        let zeros = darks
+            .iter()
+            .flat_map(|p| p.a.iter().chain(&p.b))
+            .filter(|&&v| v <= lowest)
+            .count();
+        let black_sd = ((s2 / n as f64 - black * black).max(0.0)).sqrt();
+        // Read noise: dark temporal variance, all tiles pooled.
+        let points: Vec<PtcPoint> = darks
+            .iter()
+            .flat_map(|p| tile_stats(p, black, opts))
+            .collect();
+        if points.is_empty() {
+            return Err(CalibrationError::NotEnoughData(
+                "the dark frames are smaller than one tile".into(),
+            ));
+        }
+        let dark_px: usize = points.iter().map(|p| p.pixels).sum();
+        let var = points
+            .iter()
+            .map(|p| p.variance_dn2 * p.pixels as f64)
+            .sum::<f64>()
+            / dark_px as f64;
+        Ok(DarkStats {
+            black,
+            black_sd,
+            n,
+            zeros,
+            points,
+            var,
+            var_se: var * (2.0 / dark_px as f64).sqrt(),
+        })
+    }
+
+    /// Read noise from the dark variance (minus quantisation), in e- at
+    /// gain `k` (e-/DN, standard error `k_se`).
+    fn read_noise_e(&self, k: f64, k_se: f64, warnings: &mut Vec<String>) -> Estimate {
+        let rn_dn2 = self.var - 1.0 / 12.0;
+        if rn_dn2 <= 0.0 {
+            warnings.push("dark variance at the quantisation floor: read noise below 1 DN".into());
+        }
+        let rn_dn = rn_dn2.max(0.0).sqrt();
+        let rn_e = rn_dn * k;
+        // d(rn_e) = k d(rn_dn) + rn_dn dk; d(rn_dn) = d(var) / (2 rn_dn)
+        let rn_se =
+            ((k * self.var_se / (2.0 * rn_dn.max(1e-9))).powi(2) + (rn_dn * k_se).powi(2)).sqrt();
+        Estimate::new(rn_e, rn_se)
+    }
+}
+
+/// The curve's peak (the tile with the largest variance marks the onset of
+/// saturation) and the flat tiles on its linear part.
+fn linear_part(
+    points: &[PtcPoint],
+    dark_var: f64,
+    opts: &PtcOptions,
+) -> Result<(PtcPoint, Vec<PtcPoint>), CalibrationError> {
     let peak = points
         .iter()
         .max_by(|a, b| a.variance_dn2.total_cmp(&b.variance_dn2))
@@ -243,79 +326,61 @@ pub fn photon_transfer(
             linear.len()
         )));
     }
-    // var = mean / K + c, weighted by the variance of a sample variance:
-    // 2 var^2 / (n - 1).
-    let x: Vec<Vec<f64>> = linear.iter().map(|p| vec![1.0, p.mean_dn]).collect();
-    let y: Vec<f64> = linear.iter().map(|p| p.variance_dn2).collect();
-    let mut w: Vec<f64> = linear
-        .iter()
-        .map(|p| (p.pixels as f64 - 1.0) / (2.0 * p.variance_dn2.max(1e-6).powi(2)))
-        .collect();
-    let (mut coef, mut cov) =
-        weighted_lstsq(&x, &y, &w).ok_or_else(|| CalibrationError::Fit("PTC line".into()))?;
-    // Reweight with the fitted line's variance (less biased than the
-    // measured one) and refit once.
-    for (wi, p) in w.iter_mut().zip(&linear) {
-        let v = (coef[0] + coef[1] * p.mean_dn).max(1e-6);
-        *wi = (p.pixels as f64 - 1.0) / (2.0 * v * v);
+    Ok((peak, linear))
+}
+
+/// The line var = mean / K + c through the linear tiles.
+struct LineFit {
+    /// Intercept (DN^2) and slope (DN), and their covariance (row-major).
+    coef: Vec<f64>,
+    cov: Vec<f64>,
+    /// The slope's standard error, scaled by the scatter.
+    slope_se: f64,
+    /// Reduced chi-square, at least 1.
+    red: f64,
+}
+
+impl LineFit {
+    /// Weighted by the variance of a sample variance, 2 var^2 / (n - 1),
+    /// then refitted once with the fitted line's variance (less biased
+    /// than the measured one).
+    fn fit(linear: &[PtcPoint]) -> Result<LineFit, CalibrationError> {
+        let x: Vec<Vec<f64>> = linear.iter().map(|p| vec![1.0, p.mean_dn]).collect();
+        let y: Vec<f64> = linear.iter().map(|p| p.variance_dn2).collect();
+        let mut w: Vec<f64> = linear
+            .iter()
+            .map(|p| (p.pixels as f64 - 1.0) / (2.0 * p.variance_dn2.max(1e-6).powi(2)))
+            .collect();
+        let (mut coef, mut cov) =
+            weighted_lstsq(&x, &y, &w).ok_or_else(|| CalibrationError::Fit("PTC line".into()))?;
+        for (wi, p) in w.iter_mut().zip(linear) {
+            let v = (coef[0] + coef[1] * p.mean_dn).max(1e-6);
+            *wi = (p.pixels as f64 - 1.0) / (2.0 * v * v);
+        }
+        if let Some((c2, v2)) = weighted_lstsq(&x, &y, &w) {
+            coef = c2;
+            cov = v2;
+        }
+        let slope = coef[1];
+        if slope.is_nan() || slope <= 0.0 {
+            return Err(CalibrationError::Fit(format!(
+                "the variance does not grow with the signal (slope {slope:.3e} DN): are the flats lit?"
+            )));
+        }
+        // Scatter about the line beyond what the weights expect inflates errors.
+        let chi2: f64 = linear
+            .iter()
+            .zip(&w)
+            .map(|(p, wi)| wi * (p.variance_dn2 - coef[0] - coef[1] * p.mean_dn).powi(2))
+            .sum();
+        let red = (chi2 / (linear.len() as f64 - 2.0)).max(1.0);
+        Ok(LineFit {
+            slope_se: (cov[3] * red).sqrt(),
+            coef,
+            cov,
+            red,
+        })
     }
-    if let Some((c2, v2)) = weighted_lstsq(&x, &y, &w) {
-        coef = c2;
-        cov = v2;
-    }
-    let slope = coef[1];
-    if slope.is_nan() || slope <= 0.0 {
-        return Err(CalibrationError::Fit(format!(
-            "the variance does not grow with the signal (slope {slope:.3e} DN): are the flats lit?"
-        )));
-    }
-    // Scatter about the line beyond what the weights expect inflates errors.
-    let chi2: f64 = linear
-        .iter()
-        .zip(&w)
-        .map(|(p, wi)| wi * (p.variance_dn2 - coef[0] - coef[1] * p.mean_dn).powi(2))
-        .sum();
-    let red = (chi2 / (linear.len() as f64 - 2.0)).max(1.0);
-    let slope_se = (cov[3] * red).sqrt();
-    let k = 1.0 / slope;
-    let k_se = slope_se / (slope * slope);
-    if red > 3.0 {
-        warnings.push(format!(
-            "the PTC points scatter {:.1} times more than photon statistics allow: \
-             flicker, a moving scene, or exposure not repeatable",
-            red.sqrt()
-        ));
-    }
-    // Read noise from the dark variance (minus quantisation), in e-.
-    let rn_dn2 = dark_var - 1.0 / 12.0;
-    if rn_dn2 <= 0.0 {
-        warnings.push("dark variance at the quantisation floor: read noise below 1 DN".into());
-    }
-    let rn_dn = rn_dn2.max(0.0).sqrt();
-    let rn_e = rn_dn * k;
-    // d(rn_e) = k d(rn_dn) + rn_dn dk; d(rn_dn) = d(var) / (2 rn_dn)
-    let rn_se =
-        ((k * dark_var_se / (2.0 * rn_dn.max(1e-9))).powi(2) + (rn_dn * k_se).powi(2)).sqrt();
-    // The line's intercept should agree with the dark variance.
-    let icpt_se = (cov[0] * red).sqrt();
-    if (coef[0] - dark_var).abs() > 5.0 * icpt_se.max(dark_var_se) + 1.0 {
-        warnings.push(format!(
-            "the PTC intercept ({:.1} DN^2) disagrees with the dark variance ({dark_var:.1} \
-             DN^2): offset drift or a light leak in the dark frames",
-            coef[0]
-        ));
-    }
-    let mut all = dark_points;
-    all.extend(points);
-    Ok(SensorCalibration {
-        gain_e_per_dn: Estimate::new(k, k_se),
-        read_noise_e: Estimate::new(rn_e, rn_se),
-        black_level_dn: Estimate::new(black, black_sd / (n as f64).sqrt()),
-        full_well_e: peak.mean_dn * k,
-        points: all,
-        points_fitted: linear.len(),
-        warnings,
-    })
 }
 
 #[cfg(test)]

@@ -555,6 +555,28 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
     }
     let cal: SensorCalibration = photon_transfer(&darks, &flats, &PtcOptions::default())?;
     let out = a.out.unwrap_or_else(|| config.calibration.sensor.clone());
+    let doc = sensor_document(&cal, &config, &exposures);
+    let header = "# Sensor measured by photon transfer (`nbuv calibrate sensor`).\n";
+    write_text(&out, &format!("{header}{}", toml::to_string(&doc)?))?;
+    let dir = out.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let mut csv =
+        String::from("# mean_dn, variance_dn2, pixels (one photon-transfer point per tile)\n");
+    for p in &cal.points {
+        csv += &format!("{:.4},{:.4},{}\n", p.mean_dn, p.variance_dn2, p.pixels);
+    }
+    write_text(&dir.join("ptc.csv"), &csv)?;
+    ptc_plot(&cal, &dir)?;
+    print_sensor(&cal, &config, flats.len());
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+/// The sensor file: the values, their standard errors, what they came from.
+fn sensor_document(
+    cal: &SensorCalibration,
+    config: &RigConfig,
+    exposures: &[f64],
+) -> toml::map::Map<String, toml::Value> {
     let mut body = toml::map::Map::new();
     body.insert(
         "gain_e_per_dn".into(),
@@ -603,15 +625,11 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
         ),
     );
     doc.insert("inputs".into(), toml::Value::Table(inputs));
-    let header = "# Sensor measured by photon transfer (`nbuv calibrate sensor`).\n";
-    write_text(&out, &format!("{header}{}", toml::to_string(&doc)?))?;
-    let dir = out.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let mut csv =
-        String::from("# mean_dn, variance_dn2, pixels (one photon-transfer point per tile)\n");
-    for p in &cal.points {
-        csv += &format!("{:.4},{:.4},{}\n", p.mean_dn, p.variance_dn2, p.pixels);
-    }
-    write_text(&dir.join("ptc.csv"), &csv)?;
+    doc
+}
+
+/// `ptc.png`: the tiles' variance against their mean, and the fitted line.
+fn ptc_plot(cal: &SensorCalibration, dir: &Path) -> Result<()> {
     let pts: Vec<(f64, f64)> = cal
         .points
         .iter()
@@ -652,7 +670,13 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
             },
         ],
     )?;
-    println!("sensor from {} flat pairs:", flats.len());
+    Ok(())
+}
+
+/// The figures and their errors (beside the simulated truth), and the
+/// warnings.
+fn print_sensor(cal: &SensorCalibration, config: &RigConfig, flat_pairs: usize) {
+    println!("sensor from {flat_pairs} flat pairs:");
     println!(
         "  gain K = {:.4} ± {:.4} e-/DN",
         cal.gain_e_per_dn.value, cal.gain_e_per_dn.std_error
@@ -673,8 +697,6 @@ pub fn sensor(a: CalibrateArgs) -> Result<()> {
     for w in &cal.warnings {
         crate::warnings::warn(w.to_string());
     }
-    println!("wrote {}", out.display());
-    Ok(())
 }
 
 pub fn intrinsics(a: IntrinsicsArgs) -> Result<()> {

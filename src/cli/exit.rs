@@ -28,6 +28,26 @@ pub const INTERRUPTED: u8 = 130;
 #[error("no result: {0}")]
 pub struct NoResult(pub String);
 
+/// What the binary prints for `e`: the error and the chain of errors
+/// underneath, joined by `": "`; a cause whose text (or, for a report of
+/// several lines like a TOML error's, whose last line) its caller's message
+/// already holds is not repeated.
+pub fn message(e: &anyhow::Error) -> String {
+    let mut s = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        let last = text.trim_end().lines().last().unwrap_or("").trim();
+        if text.is_empty() || s.contains(&text) || (!last.is_empty() && s.contains(last)) {
+            continue;
+        }
+        if !s.is_empty() {
+            s.push_str(": ");
+        }
+        s.push_str(&text);
+    }
+    s
+}
+
 /// The exit code for `e` (1 when nothing in its chain is known).
 pub fn exit_code(e: &anyhow::Error) -> u8 {
     e.chain().find_map(code_of).unwrap_or(1)
@@ -53,9 +73,9 @@ fn code_of(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
     if let Some(s) = e.downcast_ref::<ScanError>() {
         return Some(match s {
             ScanError::Hardware(h) => hardware_code(h),
-            ScanError::Config(_) => CONFIG,
-            ScanError::Io(_) | ScanError::Journal(_) => RUN_DIRECTORY,
-            ScanError::Compute(_) => COMPUTE,
+            ScanError::Config { .. } => CONFIG,
+            ScanError::Io { .. } | ScanError::Journal(_) => RUN_DIRECTORY,
+            ScanError::Compute { .. } => COMPUTE,
             ScanError::NoResult(_) => NO_RESULT,
         });
     }
@@ -80,4 +100,38 @@ fn code_of(e: &(dyn std::error::Error + 'static)) -> Option<u8> {
         return Some(CONFIG);
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_message_holds_every_cause_once_and_the_code_comes_from_the_chain() {
+        let io = std::io::Error::new(std::io::ErrorKind::BrokenPipe, "gone");
+        let hw = HwError::from(io).context("/dev/ttyUSB0");
+        let e = anyhow::Error::from(ScanError::Hardware(hw));
+        assert_eq!(message(&e), "rig: disconnected: /dev/ttyUSB0: gone");
+        assert_eq!(
+            format!("{:#}", e),
+            "rig: disconnected: /dev/ttyUSB0: gone: disconnected: /dev/ttyUSB0: gone: gone"
+        );
+        assert_eq!(exit_code(&e), HARDWARE);
+        // a message that already quotes its source prints it once
+        #[derive(Debug, thiserror::Error)]
+        #[error("run.json: {0}")]
+        struct Quoting(#[source] std::io::Error);
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "missing");
+        let e = anyhow::Error::from(Quoting(io)).context("resume");
+        assert_eq!(message(&e), "resume: run.json: missing");
+        let e = anyhow::Error::from(ScanError::config_from(
+            "rig configuration",
+            HwError::config("bad $100"),
+        ));
+        assert_eq!(exit_code(&e), CONFIG);
+        assert_eq!(
+            message(&e),
+            "rig configuration: configuration error: bad $100"
+        );
+    }
 }

@@ -2,7 +2,7 @@
 //! (or, with `--physics full`, the path tracer: [`full`]).
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -73,47 +73,9 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
     let t1 = Instant::now();
     let frame = render(&scene, &spec.camera, &spec.light, &spec.settings);
     let render_s = t1.elapsed().as_secs_f64();
-    for (name, v) in [
-        ("D", &frame.direct),
-        ("A", &frame.ambient),
-        ("B", &frame.backscatter),
-        ("I", &frame.clean),
-    ] {
-        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-            return Err(super::exit::NoResult(format!(
-                "{}: the rendered {name} is {} at pixel ({}, {}): the scene's values overflow the model; nothing written",
-                a.scene.display(),
-                v[k],
-                k % frame.width,
-                k / frame.width
-            ))
-            .into());
-        }
-    }
+    check_finite(&a.scene, &frame)?;
     let exposure = frame.expose(&spec.sensor, seed);
-    let k = &spec.camera.intrinsics;
-    let meta = serde_json::json!({
-        "scene_file": a.scene.display().to_string(),
-        "surface": spec.surface_source,
-        "faces": spec.surface.mesh.face_count(),
-        "camera": {
-            "position_m": spec.camera.position().to_array(),
-            "forward": spec.camera.pose.forward().to_array(),
-            "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
-            "width": k.width, "height": k.height,
-        },
-        "light": {
-            "position_m": spec.light.position.to_array(),
-            "direction": spec.light.direction.to_array(),
-            "half_angle_deg": spec.light.half_angle_rad.to_degrees(),
-            "c0": spec.light.c0,
-        },
-        "medium": spec.medium,
-        "sensor": spec.sensor,
-        "seed": seed,
-        "brute_force": spec.settings.brute_force,
-        "render_seconds": render_s,
-    });
+    let meta = metadata(&a.scene, &spec, seed, render_s);
     let files = write_frame(&a.out, &frame, &exposure, a.npy, meta)
         .with_context(|| format!("writing the outputs to {}", a.out.display()))?;
     let sat = exposure.saturated.iter().filter(|&&s| s).count();
@@ -142,4 +104,53 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// A component that is not finite is no result: nothing is written.
+fn check_finite(scene: &Path, frame: &crate::render::Frame) -> Result<()> {
+    for (name, v) in [
+        ("D", &frame.direct),
+        ("A", &frame.ambient),
+        ("B", &frame.backscatter),
+        ("I", &frame.clean),
+    ] {
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(super::exit::NoResult(format!(
+                "{}: the rendered {name} is {} at pixel ({}, {}): the scene's values overflow the model; nothing written",
+                scene.display(),
+                v[k],
+                k % frame.width,
+                k / frame.width
+            ))
+            .into());
+        }
+    }
+    Ok(())
+}
+
+/// `meta.json`: the scene as rendered.
+fn metadata(scene: &Path, spec: &SceneSpec, seed: u64, render_s: f64) -> serde_json::Value {
+    let k = &spec.camera.intrinsics;
+    serde_json::json!({
+        "scene_file": scene.display().to_string(),
+        "surface": spec.surface_source,
+        "faces": spec.surface.mesh.face_count(),
+        "camera": {
+            "position_m": spec.camera.position().to_array(),
+            "forward": spec.camera.pose.forward().to_array(),
+            "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
+            "width": k.width, "height": k.height,
+        },
+        "light": {
+            "position_m": spec.light.position.to_array(),
+            "direction": spec.light.direction.to_array(),
+            "half_angle_deg": spec.light.half_angle_rad.to_degrees(),
+            "c0": spec.light.c0,
+        },
+        "medium": spec.medium,
+        "sensor": spec.sensor,
+        "seed": seed,
+        "brute_force": spec.settings.brute_force,
+        "render_seconds": render_s,
+    })
 }

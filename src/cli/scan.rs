@@ -60,61 +60,17 @@ pub struct ScanArgs {
 }
 
 pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
-    let (out, resume) = match &a.resume {
-        Some(dir) => (dir.clone(), true),
-        None => (a.out.clone().unwrap_or_else(default_out), false),
-    };
-    let record_path = out.join("run.json");
-    if resume && !out.join("journal.jsonl").is_file() && !record_path.is_file() {
-        return Err(crate::scan::ScanError::Io(format!(
-            "{}: no scan recorded here (neither journal.jsonl nor run.json){}",
-            out.display(),
-            if out.is_dir() {
-                ""
-            } else {
-                "; the directory does not exist"
-            }
-        ))
-        .into());
-    }
-    if resume {
-        if let Some(r) = read_run_record(&out)? {
-            a.width = a.width.or(r.width);
-            a.views = a.views.or(r.views);
-            a.strategy = a.strategy.or(Some(r.strategy));
-            a.rig = a.rig.or(Some(r.rig));
-        }
-    }
+    let (out, resume) = run_dir(&mut a)?;
     let rig = a.rig.clone().unwrap_or_else(|| PathBuf::from("rig.toml"));
     let strategy = a.strategy.clone().unwrap_or_else(|| "both".into());
     let mut config = run_config(&rig, a.width)?;
     if let (Some(m), Some(plan)) = (a.mask, config.scan.as_mut()) {
         plan.mask = m;
     }
-    if let crate::config::Homing::None {
-        origin_camera_mm: c,
-        origin_light_mm: l,
-    } = config.plotter.homing
-    {
-        if !a.origin_here && !a.fuse_only {
-            return Err(crate::scan::ScanError::Config(format!(
-                "{}: this rig has no home switches (plotter.homing = \"none\"): place the camera carriage at {c:?} mm and the light carriage at {l:?} mm, then confirm with --origin-here",
-                rig.display()
-            ))
-            .into());
-        }
-    }
+    check_origin(&a, &rig, &config)?;
     let made_dir = !out.exists();
     if !resume && !out.join("journal.jsonl").exists() {
-        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-        let r = RunRecord {
-            rig: rig.clone(),
-            width: a.width,
-            views: a.views,
-            strategy: strategy.clone(),
-        };
-        std::fs::write(&record_path, serde_json::to_string_pretty(&r)?)
-            .with_context(|| format!("writing {}", record_path.display()))?;
+        write_run_record(&a, &rig, &out, &strategy)?;
     }
     if out.is_dir() {
         if let Err(e) = crate::logging::log_to(&out) {
@@ -127,46 +83,28 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
         _ => vec![Strategy::Nbuv, Strategy::Fixed],
     };
     let settings = ScanSettings {
-        strategies: strategies.clone(),
+        strategies,
         out: out.clone(),
         resume,
+        #[cfg(feature = "fault-injection")]
         stop_after_views: None,
         views: a.views,
         time_scale: None,
         render: crate::render::RenderSettings::fast(),
+        #[cfg(feature = "fault-injection")]
         faults: Vec::new(),
         fuse_only: a.fuse_only,
+        #[cfg(feature = "fault-injection")]
         camera_timeout_at_capture: None,
     };
-    let path_len = config.scan.as_ref().map_or(1, |s| s.camera_path_mm.len());
-    let total = strategies.len() as u64 * a.views.unwrap_or(path_len).min(path_len) as u64;
-    let bar = indicatif::ProgressBar::new(total);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} views  eta {eta}  {msg}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let result = scan(
-        &config,
-        &settings,
-        Some(super::shared::interrupt_flag()),
-        |name, t, n, gain| {
-            bar.set_length(strategies.len() as u64 * n as u64);
-            bar.inc(1);
-            bar.set_message(match gain {
-                Some(g) => format!("{name} view {t}: gain {g:.1}"),
-                None => format!("{name} view {t}"),
-            });
-        },
-    );
-    bar.finish_and_clear();
-    let summary = match result {
+    let summary = match scan_with_progress(&config, &settings) {
         Ok(s) => s,
         Err(e) => {
             // only a scan that stopped on the rig is continued by resuming;
             // a bad configuration or calibration file is not
             // a configuration refused by the rig before any view: leave no
             // run folder behind that would suggest --resume
-            if matches!(e, crate::scan::ScanError::Config(_))
+            if matches!(e, crate::scan::ScanError::Config { .. })
                 && made_dir
                 && !out.join("journal.jsonl").exists()
             {
@@ -198,6 +136,106 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
             return Err(e.into());
         }
     };
+    print_summary(&summary, &out);
+    Ok(())
+}
+
+/// The run directory and whether the scan resumes it; a resumed run takes
+/// the width, views and strategy it was started with from its `run.json`.
+fn run_dir(a: &mut ScanArgs) -> Result<(PathBuf, bool)> {
+    let (out, resume) = match &a.resume {
+        Some(dir) => (dir.clone(), true),
+        None => (a.out.clone().unwrap_or_else(default_out), false),
+    };
+    if resume && !out.join("journal.jsonl").is_file() && !out.join("run.json").is_file() {
+        return Err(crate::scan::ScanError::io(format!(
+            "{}: no scan recorded here (neither journal.jsonl nor run.json){}",
+            out.display(),
+            if out.is_dir() {
+                ""
+            } else {
+                "; the directory does not exist"
+            }
+        ))
+        .into());
+    }
+    if resume {
+        if let Some(r) = read_run_record(&out)? {
+            a.width = a.width.or(r.width);
+            a.views = a.views.or(r.views);
+            a.strategy = a.strategy.take().or(Some(r.strategy));
+            a.rig = a.rig.take().or(Some(r.rig));
+        }
+    }
+    Ok((out, resume))
+}
+
+/// A rig without home switches moves only once the operator confirms the
+/// carriages stand at the origin.
+fn check_origin(a: &ScanArgs, rig: &Path, config: &crate::config::RigConfig) -> Result<()> {
+    if let crate::config::Homing::None {
+        origin_camera_mm: c,
+        origin_light_mm: l,
+    } = config.plotter.homing
+    {
+        if !a.origin_here && !a.fuse_only {
+            return Err(crate::scan::ScanError::config(format!(
+                "{}: this rig has no home switches (plotter.homing = \"none\"): place the camera carriage at {c:?} mm and the light carriage at {l:?} mm, then confirm with --origin-here",
+                rig.display()
+            ))
+            .into());
+        }
+    }
+    Ok(())
+}
+
+/// `run.json` of a new run: what `--resume` continues it with.
+fn write_run_record(a: &ScanArgs, rig: &Path, out: &Path, strategy: &str) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let r = RunRecord {
+        rig: rig.to_path_buf(),
+        width: a.width,
+        views: a.views,
+        strategy: strategy.to_string(),
+    };
+    let record_path = out.join("run.json");
+    std::fs::write(&record_path, serde_json::to_string_pretty(&r)?)
+        .with_context(|| format!("writing {}", record_path.display()))?;
+    Ok(())
+}
+
+/// The scan with a progress bar (views done, the last view's gain).
+fn scan_with_progress(
+    config: &crate::config::RigConfig,
+    settings: &ScanSettings,
+) -> Result<crate::scan::ScanSummary, crate::scan::ScanError> {
+    let n_strategies = settings.strategies.len() as u64;
+    let path_len = config.scan.as_ref().map_or(1, |s| s.camera_path_mm.len());
+    let total = n_strategies * settings.views.unwrap_or(path_len).min(path_len) as u64;
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} views  eta {eta}  {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let result = scan(
+        config,
+        settings,
+        Some(super::shared::interrupt_flag()),
+        |name, t, n, gain| {
+            bar.set_length(n_strategies * n as u64);
+            bar.inc(1);
+            bar.set_message(match gain {
+                Some(g) => format!("{name} view {t}: gain {g:.1}"),
+                None => format!("{name} view {t}"),
+            });
+        },
+    );
+    bar.finish_and_clear();
+    result
+}
+
+/// U, entropy and albedo RMSE of each strategy, and where the outputs are.
+fn print_summary(summary: &crate::scan::ScanSummary, out: &Path) {
     println!("strategy  total_uncertainty      entropy  albedo_rmse");
     for (name, s) in &summary.strategies {
         println!(
@@ -211,5 +249,4 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
         "outputs in {}: report.html, summary.json, journal.jsonl, textured meshes (*.obj), PLY, albedo/sigma maps",
         out.display()
     );
-    Ok(())
 }

@@ -46,16 +46,14 @@ pub(crate) fn parse_run_record(text: &str) -> serde_json::Result<RunRecord> {
 /// The `run.json` of run directory `dir`, if there is one.
 pub(crate) fn read_run_record(dir: &Path) -> Result<Option<RunRecord>> {
     let record_path = dir.join("run.json");
-    let bad = |e: &dyn std::fmt::Display| {
-        crate::scan::ScanError::Io(format!("{}: {e}", record_path.display()))
-    };
+    let file = record_path.display();
     match std::fs::read_to_string(&record_path) {
         Ok(text) => match parse_run_record(&text) {
             Ok(r) => Ok(Some(r)),
-            Err(e) => Err(bad(&format!("not a run record ({e}); it names the rig file, width, views and strategy the scan was started with")).into()),
+            Err(e) => Err(crate::scan::ScanError::io_from(format!("{file}: not a run record (it names the rig file, width, views and strategy the scan was started with)"), e).into()),
         },
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(bad(&e).into()),
+        Err(e) => Err(crate::scan::ScanError::io_from(file.to_string(), e).into()),
     }
 }
 

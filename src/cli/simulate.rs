@@ -1,12 +1,12 @@
 //! `nbuv simulate`: the binary edge of [`crate::plan::simulate`].
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
 use crate::plan::path::PathSearchSettings;
-use crate::plan::{simulate, SimConfig};
+use crate::plan::{simulate, SimConfig, SimReport};
 
 #[derive(Debug, clap::Args)]
 pub struct SimulateArgs {
@@ -38,6 +38,23 @@ pub struct SimulateArgs {
 }
 
 pub fn simulate_cmd(a: SimulateArgs) -> Result<()> {
+    let cfg = sim_config(&a)?;
+    let report = simulate(&cfg).with_context(|| format!("simulating scene {:?}", a.scene))?;
+    let mut out = std::io::stdout().lock();
+    print_report(&mut out, &report);
+    if let Some(p) = &a.json {
+        let text = serde_json::to_string_pretty(&report.to_json())?;
+        std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+        let _ = writeln!(out, "wrote {}", p.display());
+    }
+    if let Some(dir) = &a.out {
+        write_outputs(&mut out, dir, &a.scene, &cfg, &report)?;
+    }
+    Ok(())
+}
+
+/// The scene's simulation with the command's overrides, checked.
+fn sim_config(a: &SimulateArgs) -> Result<SimConfig> {
     let mut cfg = SimConfig::for_scene(&a.scene)?;
     cfg.seed = a.seed;
     if let Some(w) = a.width {
@@ -65,8 +82,11 @@ pub fn simulate_cmd(a: SimulateArgs) -> Result<()> {
             .unwrap_or(0.4);
         cfg.path = Some(PathSearchSettings::for_altitude(alt));
     }
-    let report = simulate(&cfg).with_context(|| format!("simulating scene {:?}", a.scene))?;
-    let mut out = std::io::stdout().lock();
+    Ok(cfg)
+}
+
+/// The views of each strategy and the figures of merit, as a table.
+fn print_report(out: &mut impl Write, report: &SimReport) {
     let _ = writeln!(
         out,
         "scene {} ({}x{} frames, R_min {:.0} px/m^2, seed {}): {} faces scanned; planning {:.1} s, rendering {:.1} s",
@@ -114,55 +134,57 @@ pub fn simulate_cmd(a: SimulateArgs) -> Result<()> {
             s.name, s.total_uncertainty, s.entropy, s.albedo_rmse
         );
     }
-    if let Some(p) = &a.json {
-        let text = serde_json::to_string_pretty(&report.to_json())?;
-        std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
-        let _ = writeln!(out, "wrote {}", p.display());
+}
+
+/// Plots, and the fused textures and meshes of each strategy: the frames
+/// fused per texel over an atlas at R_min, and the per-face scalar fusion.
+fn write_outputs(
+    out: &mut impl Write,
+    dir: &Path,
+    scene_name: &str,
+    cfg: &SimConfig,
+    report: &SimReport,
+) -> Result<()> {
+    let scene = crate::scenes::builtin(scene_name).context("scene vanished")?;
+    let files = crate::report::top_view::write_plots(dir, report, &scene.surface)
+        .with_context(|| format!("writing plots to {}", dir.display()))?;
+    for f in files {
+        let _ = writeln!(out, "wrote {}", f.display());
     }
-    if let Some(dir) = &a.out {
-        let scene = crate::scenes::builtin(&a.scene).context("scene vanished")?;
-        let files = crate::report::top_view::write_plots(dir, &report, &scene.surface)
-            .with_context(|| format!("writing plots to {}", dir.display()))?;
-        for f in files {
-            let _ = writeln!(out, "wrote {}", f.display());
+    let mesh = &scene.surface.mesh;
+    let bvh = crate::geometry::Bvh::new(mesh);
+    let atlas = std::sync::Arc::new(
+        crate::estimate::atlas::Atlas::build(mesh, report.r_min_px_per_m2)
+            .context("building the texture atlas")?,
+    );
+    let k = cfg.intrinsics();
+    for s in &report.strategies {
+        let mut fusion = crate::estimate::atlas::TexelFusion::new(atlas.clone());
+        for fr in &s.frames {
+            let d = &fr.descattered;
+            fusion
+                .add_view(
+                    &fr.view.camera(k),
+                    &bvh,
+                    crate::estimate::atlas::FrameView {
+                        width: d.width as u32,
+                        height: d.height as u32,
+                        rho_hat: &d.rho_hat,
+                        variance: &d.variance,
+                        valid: &d.valid,
+                    },
+                )
+                .with_context(|| format!("fusing the frames of {}", s.name))?;
         }
-        // Fused textures and meshes of each strategy: the frames fused per
-        // texel over an atlas at R_min, and the per-face scalar fusion.
-        let mesh = &scene.surface.mesh;
-        let bvh = crate::geometry::Bvh::new(mesh);
-        let atlas = std::sync::Arc::new(
-            crate::estimate::atlas::Atlas::build(mesh, report.r_min_px_per_m2)
-                .context("building the texture atlas")?,
+        let files =
+            crate::report::write_fusion_outputs(dir, &s.name, mesh, &fusion, &s.rho, &s.sigma)
+                .with_context(|| format!("writing the textures of {}", s.name))?;
+        let _ = writeln!(
+            out,
+            "wrote {} files of {} (textured OBJ/MTL/PNG, PLY, EXR, npy)",
+            files.len(),
+            s.name
         );
-        let k = cfg.intrinsics();
-        for s in &report.strategies {
-            let mut fusion = crate::estimate::atlas::TexelFusion::new(atlas.clone());
-            for fr in &s.frames {
-                let d = &fr.descattered;
-                fusion
-                    .add_view(
-                        &fr.view.camera(k),
-                        &bvh,
-                        crate::estimate::atlas::FrameView {
-                            width: d.width as u32,
-                            height: d.height as u32,
-                            rho_hat: &d.rho_hat,
-                            variance: &d.variance,
-                            valid: &d.valid,
-                        },
-                    )
-                    .with_context(|| format!("fusing the frames of {}", s.name))?;
-            }
-            let files =
-                crate::report::write_fusion_outputs(dir, &s.name, mesh, &fusion, &s.rho, &s.sigma)
-                    .with_context(|| format!("writing the textures of {}", s.name))?;
-            let _ = writeln!(
-                out,
-                "wrote {} files of {} (textured OBJ/MTL/PNG, PLY, EXR, npy)",
-                files.len(),
-                s.name
-            );
-        }
     }
     Ok(())
 }

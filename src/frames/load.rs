@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use super::raw::{RawCamera, RawCameraPose, RawFrame, RawLight, RawManifest, RawSheet};
 use super::{FrameSet, FrameSetError, FrameSpec, LightSpec, Place, Units};
-use crate::calibrate::files::read_sensor_file;
+use crate::calibrate::files::{read_sensor_file, SensorValues};
 use crate::calibrate::medium::Sheet;
 use crate::fuse::PixelMask;
 use crate::geometry::{Intrinsics, Pose, SpotLight};
@@ -280,11 +280,36 @@ fn camera(c: &Checker, k: &RawCamera) -> Result<Intrinsics, FrameSetError> {
 }
 
 /// Units, read noise, full well and the sensor file.
+/// The pixel units, read noise and full well of the frames: from the
+/// sensor file, or given in the manifest (not both).
 fn sensor(
     c: &Checker,
     raw: &RawManifest,
 ) -> Result<(Units, f64, f64, Option<PathBuf>), FrameSetError> {
-    let file = match &raw.sensor {
+    let file = sensor_file(c, raw)?;
+    let read_noise_e = match (&file, raw.read_noise_e) {
+        (Some((_, v)), _) => v.read_noise_e,
+        (None, Some(r)) if r.is_finite() && r >= 0.0 => r,
+        (None, Some(r)) => {
+            return Err(c.bad(None, "read_noise_e", format!("must be >= 0, got {r}")))
+        }
+        (None, None) => 0.0,
+    };
+    let full_well_e = match (&file, raw.full_well_e) {
+        (Some((_, v)), _) => v.full_well_e,
+        (None, Some(f)) => c.positive(None, "full_well_e", f)?,
+        (None, None) => f64::INFINITY,
+    };
+    let units = units(c, raw, file.as_ref().map(|(_, v)| v))?;
+    Ok((units, read_noise_e, full_well_e, file.map(|(p, _)| p)))
+}
+
+/// The manifest's sensor file and its values, if it names one.
+fn sensor_file(
+    c: &Checker,
+    raw: &RawManifest,
+) -> Result<Option<(PathBuf, SensorValues)>, FrameSetError> {
+    Ok(match &raw.sensor {
         None => None,
         Some(p) => {
             let path = c.existing(None, "sensor", p)?;
@@ -310,20 +335,16 @@ fn sensor(
             }
             Some((path, values))
         }
-    };
-    let read_noise_e = match (&file, raw.read_noise_e) {
-        (Some((_, v)), _) => v.read_noise_e,
-        (None, Some(r)) if r.is_finite() && r >= 0.0 => r,
-        (None, Some(r)) => {
-            return Err(c.bad(None, "read_noise_e", format!("must be >= 0, got {r}")))
-        }
-        (None, None) => 0.0,
-    };
-    let full_well_e = match (&file, raw.full_well_e) {
-        (Some((_, v)), _) => v.full_well_e,
-        (None, Some(f)) => c.positive(None, "full_well_e", f)?,
-        (None, None) => f64::INFINITY,
-    };
+    })
+}
+
+/// `units`: e-, DN (with the sensor file's gain and black level) or any
+/// linear unit (with `e_per_unit`).
+fn units(
+    c: &Checker,
+    raw: &RawManifest,
+    file: Option<&SensorValues>,
+) -> Result<Units, FrameSetError> {
     if raw.e_per_unit.is_some() && raw.units != "linear" {
         return Err(c.bad(
             None,
@@ -331,7 +352,7 @@ fn sensor(
             format!("only with units = \"linear\" (units are {:?})", raw.units),
         ));
     }
-    let units = match raw.units.as_str() {
+    Ok(match raw.units.as_str() {
         "e-" => Units::Linear { e_per_unit: 1.0 },
         "linear" => Units::Linear {
             e_per_unit: match raw.e_per_unit {
@@ -345,8 +366,8 @@ fn sensor(
                 }
             },
         },
-        "dn" => match &file {
-            Some((_, v)) => Units::Dn {
+        "dn" => match file {
+            Some(v) => Units::Dn {
                 gain_e_per_dn: v.gain_e_per_dn,
                 black_level_dn: v.black_level_dn,
             },
@@ -368,8 +389,7 @@ fn sensor(
                 ),
             ))
         }
-    };
-    Ok((units, read_noise_e, full_well_e, file.map(|(p, _)| p)))
+    })
 }
 
 fn half_angle(c: &Checker, k: Option<usize>, field: &str, deg: f64) -> Result<f64, FrameSetError> {

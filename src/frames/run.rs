@@ -110,36 +110,9 @@ pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesErr
         .or_else(|| set.truth_texture.clone());
     let truth = match &texture_path {
         None => None,
-        Some(p) => {
-            let uvs = uvs.as_ref().ok_or_else(|| {
-                FuseFramesError::Input(format!(
-                    "{}: the mesh has no texture coordinates on every face, so the truth texture {} cannot be mapped \
-                     (an OBJ needs `vt` and `f v/t` references; a PLY `texcoord` or per-vertex u v)",
-                    mesh_path.display(),
-                    p.display()
-                ))
-            })?;
-            let tex = AlbedoTexture::load(p).map_err(FuseFramesError::Texture)?;
-            Some(
-                tex.face_means(&mesh, uvs)
-                    .map_err(|m| FuseFramesError::Input(format!("{}: {m}", mesh_path.display())))?,
-            )
-        }
+        Some(p) => Some(truth_per_face(p, &mesh, uvs.as_ref(), &mesh_path)?),
     };
-    let medium_path = o.medium.clone().or_else(|| set.medium_file.clone()).ok_or_else(|| {
-        input("no medium calibration: give `medium` in the manifest or --medium (`nbuv calibrate medium --frames` writes one)".into())
-    })?;
-    let medium = read_medium_file(&medium_path)
-        .map_err(|source| FuseFramesError::Medium {
-            path: set.path.clone(),
-            source,
-        })?
-        .ok_or_else(|| {
-            input(format!(
-                "the medium file {} does not exist: calibrate the medium first (`nbuv calibrate medium --frames SHEET.toml`)",
-                medium_path.display()
-            ))
-        })?;
+    let (medium_path, medium) = medium(o, &set)?;
     let surface = Surface::new(
         mesh,
         match &truth {
@@ -208,31 +181,7 @@ pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesErr
         )));
     }
     summary.strategies.insert(name.clone(), s);
-    let mut context = crate::report::run::RunContext::new(false);
-    context.backends = vec![
-        format!(
-            "camera: frames from disk, as the manifest {} lists them (not rendered by nbuv)",
-            set.path.display()
-        ),
-        "plotter: none driven by this run (camera and light poses from the manifest)".into(),
-    ];
-    context
-        .calibration
-        .push(crate::report::run::CalibrationNote::read(
-            "medium",
-            &medium_path,
-            "not found",
-        ));
-    if let Some(sensor) = &set.sensor_file {
-        context
-            .calibration
-            .push(crate::report::run::CalibrationNote::read(
-                "sensor",
-                sensor,
-                "not found",
-            ));
-    }
-    context.warnings = crate::warnings::so_far();
+    let context = run_context(&set, &medium_path);
     write_summary_and_report(
         &o.out,
         &summary,
@@ -245,6 +194,80 @@ pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesErr
         context,
     )?;
     Ok(summary)
+}
+
+/// The truth texture's mean albedo per face (the mesh needs texture
+/// coordinates on every face).
+fn truth_per_face(
+    texture: &Path,
+    mesh: &crate::geometry::Mesh,
+    uvs: Option<&crate::geometry::FaceUvs>,
+    mesh_path: &Path,
+) -> Result<Vec<f64>, FuseFramesError> {
+    let uvs = uvs.ok_or_else(|| {
+        FuseFramesError::Input(format!(
+            "{}: the mesh has no texture coordinates on every face, so the truth texture {} cannot be mapped \
+             (an OBJ needs `vt` and `f v/t` references; a PLY `texcoord` or per-vertex u v)",
+            mesh_path.display(),
+            texture.display()
+        ))
+    })?;
+    let tex = AlbedoTexture::load(texture).map_err(FuseFramesError::Texture)?;
+    tex.face_means(mesh, uvs)
+        .map_err(|m| FuseFramesError::Input(format!("{}: {m}", mesh_path.display())))
+}
+
+/// The medium calibration (`--medium`, or the manifest's), and its path.
+fn medium(
+    o: &FuseFramesOptions,
+    set: &FrameSet,
+) -> Result<(PathBuf, MediumValues), FuseFramesError> {
+    let input = |m: String| FuseFramesError::Input(format!("{}: {m}", set.path.display()));
+    let medium_path = o.medium.clone().or_else(|| set.medium_file.clone()).ok_or_else(|| {
+        input("no medium calibration: give `medium` in the manifest or --medium (`nbuv calibrate medium --frames` writes one)".into())
+    })?;
+    let medium = read_medium_file(&medium_path)
+        .map_err(|source| FuseFramesError::Medium {
+            path: set.path.clone(),
+            source,
+        })?
+        .ok_or_else(|| {
+            input(format!(
+                "the medium file {} does not exist: calibrate the medium first (`nbuv calibrate medium --frames SHEET.toml`)",
+                medium_path.display()
+            ))
+        })?;
+    Ok((medium_path, medium))
+}
+
+/// What the report says of where the frames and calibrations came from.
+fn run_context(set: &FrameSet, medium_path: &Path) -> crate::report::run::RunContext {
+    let mut context = crate::report::run::RunContext::new(false);
+    context.backends = vec![
+        format!(
+            "camera: frames from disk, as the manifest {} lists them (not rendered by nbuv)",
+            set.path.display()
+        ),
+        "plotter: none driven by this run (camera and light poses from the manifest)".into(),
+    ];
+    context
+        .calibration
+        .push(crate::report::run::CalibrationNote::read(
+            "medium",
+            medium_path,
+            "not found",
+        ));
+    if let Some(sensor) = &set.sensor_file {
+        context
+            .calibration
+            .push(crate::report::run::CalibrationNote::read(
+                "sensor",
+                sensor,
+                "not found",
+            ));
+    }
+    context.warnings = crate::warnings::so_far();
+    context
 }
 
 /// Read, descatter and fuse every frame; the views for the summary and

@@ -16,6 +16,7 @@ fn box_scene() -> SceneSpec {
     spec
 }
 
+// long: one scenario: a rendered view, the mask against an independent count
 #[test]
 fn the_ambient_only_mask_drops_exactly_the_pixels_without_direct_light() {
     let spec = box_scene();

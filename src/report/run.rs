@@ -336,8 +336,6 @@ pub fn write_run_report(
     charts: &RunCharts,
 ) -> std::io::Result<()> {
     let strategies = ordered(strategies);
-    let names: Vec<&str> = strategies.iter().map(|s| s.name).collect();
-    let pair = nbuv_and_baseline(&names);
     let kind = if header.context.simulated {
         "simulated"
     } else {
@@ -350,13 +348,35 @@ pub fn write_run_report(
         header.subtitle,
         esc(&header.context.date_utc),
     );
-    // headline: NBUV first, change against the fixed baseline
-    html += "<h2>Result</h2><table><tr><th>strategy</th>\
-             <th>total uncertainty U<br>(sum of patches &times; sigma, albedo units)</th>\
-             <th>entropy (nats)</th><th>albedo RMSE<br>(albedo units, vs truth)</th>\
-             <th>albedo bias</th><th>z mean</th><th>z std</th><th>outputs</th></tr>";
+    html += &result_table(&strategies);
+    html += "<h2>The recovered albedo</h2>";
+    let is_albedo = |c: &&String| c.contains("albedo") || c.contains("error");
+    for c in charts.charts.iter().filter(is_albedo) {
+        html += &figure(c, &caption(c));
+    }
+    html += &context_html(&header.context);
+    html += "<h2>Charts</h2>";
+    for c in charts.charts.iter().filter(|c| !is_albedo(c)) {
+        html += &figure(c, &caption(c));
+    }
+    html += &views_html(out, header, &strategies, charts);
+    html += "</body></html>\n";
+    std::fs::write(out.join("report.html"), html)
+}
+
+/// The headline table: NBUV first, each figure's change against the
+/// fixed baseline.
+fn result_table(strategies: &[&RunStrategy]) -> String {
+    let names: Vec<&str> = strategies.iter().map(|s| s.name).collect();
+    let pair = nbuv_and_baseline(&names);
+    let mut html = String::from(
+        "<h2>Result</h2><table><tr><th>strategy</th>\
+         <th>total uncertainty U<br>(sum of patches &times; sigma, albedo units)</th>\
+         <th>entropy (nats)</th><th>albedo RMSE<br>(albedo units, vs truth)</th>\
+         <th>albedo bias</th><th>z mean</th><th>z std</th><th>outputs</th></tr>",
+    );
     let base = pair.map(|(_, b)| strategies[b]);
-    for s in &strategies {
+    for s in strategies {
         let (name, st) = (s.name, s.summary);
         let is_base = base.is_some_and(|b| b.name == name);
         let b = base.filter(|_| !is_base).map(|b| b.summary);
@@ -383,7 +403,11 @@ pub fn write_run_report(
     }
     html += "</table><p>Lower is better for U, entropy and RMSE. z = (fused &minus; true albedo) / sigma: \
              mean 0 and std 1 when the sigmas are honest.</p>";
-    html += "<h2>The recovered albedo</h2>";
+    html
+}
+
+/// The caption of chart `c` (its stem when it has none).
+fn caption(c: &str) -> String {
     let captions = [
         ("albedo_maps", "Fused albedo per face, seen from above (x, y in mm); the truth where known."),
         ("albedo_perspective", "The same in an oblique perspective view of the relief (shaded by the view angle)."),
@@ -395,29 +419,21 @@ pub fn write_run_report(
         ("positions", "Camera stops and lights over the surface."),
         ("sigma", "Per-face sigma of the fused albedo."),
     ];
-    let caption = |c: &str| {
-        captions
-            .iter()
-            .find(|(k, _)| *k == c)
-            .map_or(c.to_string(), |(_, t)| t.to_string())
-    };
-    for c in charts
-        .charts
+    captions
         .iter()
-        .filter(|c| c.contains("albedo") || c.contains("error"))
-    {
-        html += &figure(c, &caption(c));
-    }
-    html += &context_html(&header.context);
-    html += "<h2>Charts</h2>";
-    for c in charts
-        .charts
-        .iter()
-        .filter(|c| !(c.contains("albedo") || c.contains("error")))
-    {
-        html += &figure(c, &caption(c));
-    }
-    html += "<h2>Views</h2><p>";
+        .find(|(k, _)| *k == c)
+        .map_or(c.to_string(), |(_, t)| t.to_string())
+}
+
+/// Per strategy, a row per view: poses, predicted gain, the candidates'
+/// chart, the descattered frame and the files; the run's logs linked.
+fn views_html(
+    out: &Path,
+    header: &RunHeader,
+    strategies: &[&RunStrategy],
+    charts: &RunCharts,
+) -> String {
+    let mut html = String::from("<h2>Views</h2><p>");
     let logs = [
         ("nbuv.log", "log (nbuv.log)"),
         ("serial.log", "serial transcript"),
@@ -432,7 +448,7 @@ pub fn write_run_report(
         .collect::<Vec<_>>()
         .join(" &middot; ");
     html += "</p>";
-    for s in &strategies {
+    for s in strategies {
         html += &format!(
             "<h3>{}</h3><table class=\"views\"><tr><th>view</th><th>{}</th><th>{}</th><th>predicted gain (nats)</th>\
              <th>chosen light among the candidates</th><th>descattered frame</th><th>files</th></tr>",
@@ -466,6 +482,5 @@ pub fn write_run_report(
         }
         html += "</table>";
     }
-    html += "</body></html>\n";
-    std::fs::write(out.join("report.html"), html)
+    html
 }

@@ -615,225 +615,293 @@ pub fn write_run_charts(
     if let Some(t) = truth {
         super::check_len("the true albedo", t.len(), nf, "mesh face")?;
     }
-    let mut charts = RunCharts::default();
-    let n = strategies.len().max(1) as u32;
     let (lo, hi) = mesh.bounds();
     let aspect = ((hi.y - lo.y) / (hi.x - lo.x).max(1e-9)).clamp(0.3, 3.0);
     let panel_w = 440u32;
-    let panel_h = (panel_w as f64 * aspect) as u32 + 90;
-
-    write_chart(
+    let names_v: Vec<&str> = strategies.iter().map(|s| s.name).collect();
+    let run = RunChartsInput {
         out,
-        names.path,
-        (720 + 110, n * (620.0 * aspect) as u32 + n * 90),
-        &PathChart { mesh, strategies },
-    )?;
-    charts.charts.push(names.path.into());
+        mesh,
+        scanned,
+        strategies,
+        nf,
+        aspect,
+        panel_w,
+        panel_h: (panel_w as f64 * aspect) as u32 + 90,
+        pair: nbuv_and_baseline(&names_v),
+    };
+    let mut charts = RunCharts::default();
+    run.path_chart(names.path, &mut charts)?;
+    run.gain_chart(&mut charts)?;
+    run.sigma_charts(names.sigma_maps, &mut charts)?;
+    run.albedo_charts(truth, &mut charts)?;
+    if let Some(t) = truth {
+        run.error_maps(t, &mut charts)?;
+    }
+    if per_view {
+        run.per_view_charts(&mut charts)?;
+    }
+    Ok(charts)
+}
 
-    let gains: Vec<(String, Vec<(f64, f64)>)> = strategies
-        .iter()
-        .map(|s| {
-            let p: Vec<(f64, f64)> = s
-                .views
-                .iter()
-                .filter_map(|v| v.predicted_gain.map(|g| (v.view as f64, g)))
-                .collect();
-            (s.name.to_string(), p)
-        })
-        .filter(|(_, p)| !p.is_empty())
-        .collect();
-    if !gains.is_empty() {
+/// The grey scale of albedo, 0 to 1.
+const GREY: ColourScale = ColourScale {
+    lo: 0.0,
+    hi: 1.0,
+    log: false,
+    palette: Palette::Grey,
+};
+
+/// The largest magnitude among the known values (at least 1e-9): the
+/// half-range of a diverging scale.
+fn max_abs<'v>(values: impl Iterator<Item = &'v Option<f64>>) -> f64 {
+    values
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(1e-9)
+}
+
+/// A diverging scale from `-m` to `m`.
+fn diverging(m: f64) -> ColourScale {
+    ColourScale {
+        lo: -m,
+        hi: m,
+        log: false,
+        palette: Palette::Diverging,
+    }
+}
+
+/// A panel of a maps chart: its caption, a value per face (`None`: not
+/// seen), the colour bar it uses.
+type Panel = (String, Vec<Option<f64>>, usize);
+
+/// What every chart of [`write_run_charts`] draws from.
+struct RunChartsInput<'a> {
+    out: &'a Path,
+    mesh: &'a Mesh,
+    scanned: &'a [bool],
+    strategies: &'a [StrategyMaps<'a>],
+    nf: usize,
+    /// Height over width of the mesh's footprint (clamped).
+    aspect: f64,
+    panel_w: u32,
+    panel_h: u32,
+    /// NBUV and the baseline, when both ran: their difference maps.
+    pair: Option<(usize, usize)>,
+}
+
+impl RunChartsInput<'_> {
+    /// Width and height of a maps chart of `panels` panels and `bars`
+    /// colour bars.
+    fn size(&self, panels: usize, bars: usize) -> (u32, u32) {
+        (
+            panels as u32 * self.panel_w + bars as u32 * 110,
+            self.panel_h,
+        )
+    }
+
+    /// The camera and light path of each strategy over the mesh.
+    fn path_chart(&self, stem: &str, charts: &mut RunCharts) -> Result<(), ReportError> {
+        let n = self.strategies.len().max(1) as u32;
         write_chart(
-            out,
-            "gain",
-            (720, 440),
-            &GainChart {
-                series: gains,
-                _p: std::marker::PhantomData,
+            self.out,
+            stem,
+            (720 + 110, n * (620.0 * self.aspect) as u32 + n * 90),
+            &PathChart {
+                mesh: self.mesh,
+                strategies: self.strategies,
             },
         )?;
-        charts.charts.push("gain".into());
+        charts.charts.push(stem.into());
+        Ok(())
     }
 
-    // sigma maps: one log scale from the run's smallest sigma to the prior
-    let prior = prior_sigma();
-    let s_min = strategies
-        .iter()
-        .flat_map(|s| s.sigma.iter().copied())
-        .filter(|v| *v > 0.0 && v.is_finite())
-        .fold(prior, f64::min);
-    let sig_scale = ColourScale {
-        lo: s_min.min(prior * 0.5),
-        hi: prior,
-        log: true,
-        palette: Palette::Viridis,
-    };
-    let mut panels: Vec<(String, Vec<Option<f64>>, usize)> = strategies
-        .iter()
-        .map(|s| {
-            (
-                format!("{}: sigma (grey-pink: not seen)", display_name(s.name)),
-                s.sigma.iter().map(|&v| (!unseen(v)).then_some(v)).collect(),
-                0,
-            )
-        })
-        .collect();
-    let mut scales = vec![("sigma of the fused albedo".to_string(), sig_scale)];
-    let names_v: Vec<&str> = strategies.iter().map(|s| s.name).collect();
-    let pair = nbuv_and_baseline(&names_v);
-    if let Some((a, b)) = pair {
-        let (sa, sb) = (strategies[a].sigma, strategies[b].sigma);
-        let d: Vec<Option<f64>> = (0..nf)
-            .map(|f| (!(unseen(sa[f]) && unseen(sb[f]))).then(|| sa[f] - sb[f]))
-            .collect();
-        let m = d
+    /// The predicted gain of each view (strategies that predict one).
+    fn gain_chart(&self, charts: &mut RunCharts) -> Result<(), ReportError> {
+        let gains: Vec<(String, Vec<(f64, f64)>)> = self
+            .strategies
             .iter()
-            .flatten()
-            .fold(0.0f64, |m, v| m.max(v.abs()))
-            .max(1e-9);
-        panels.push((
-            format!(
-                "sigma {} minus {} (blue: NBUV more certain)",
-                display_name(strategies[a].name),
-                strategies[b].name
-            ),
-            d,
-            1,
-        ));
-        scales.push((
-            "sigma difference".to_string(),
-            ColourScale {
-                lo: -m,
-                hi: m,
-                log: false,
-                palette: Palette::Diverging,
-            },
-        ));
+            .map(|s| {
+                let p: Vec<(f64, f64)> = s
+                    .views
+                    .iter()
+                    .filter_map(|v| v.predicted_gain.map(|g| (v.view as f64, g)))
+                    .collect();
+                (s.name.to_string(), p)
+            })
+            .filter(|(_, p)| !p.is_empty())
+            .collect();
+        if !gains.is_empty() {
+            write_chart(
+                self.out,
+                "gain",
+                (720, 440),
+                &GainChart {
+                    series: gains,
+                    _p: std::marker::PhantomData,
+                },
+            )?;
+            charts.charts.push("gain".into());
+        }
+        Ok(())
     }
-    let size = |panels: usize, bars: usize| (panels as u32 * panel_w + bars as u32 * 110, panel_h);
-    write_chart(
-        out,
-        names.sigma_maps,
-        size(panels.len(), scales.len()),
-        &MapsChart {
-            mesh,
-            panels,
-            scales,
-        },
-    )?;
-    charts.charts.push(names.sigma_maps.into());
 
-    write_chart(
-        out,
-        "sigma_histogram",
-        (720, 440),
-        &HistogramChart {
-            scanned,
-            strategies,
-        },
-    )?;
-    charts.charts.push("sigma_histogram".into());
-
-    // the fused albedo (and the truth)
-    let grey = ColourScale {
-        lo: 0.0,
-        hi: 1.0,
-        log: false,
-        palette: Palette::Grey,
-    };
-    let mut panels = Vec::new();
-    if let Some(t) = truth {
-        panels.push((
-            "true albedo".to_string(),
-            t.iter().map(|&v| Some(v)).collect::<Vec<_>>(),
-            0,
-        ));
-    }
-    for s in strategies {
-        panels.push((
-            format!(
-                "{}: fused albedo (grey-pink: not seen)",
-                display_name(s.name)
-            ),
-            (0..nf)
-                .map(|f| (!unseen(s.sigma[f])).then_some(s.albedo[f]))
-                .collect(),
-            0,
-        ));
-    }
-    let perspective: Vec<(String, Vec<Option<f64>>)> = panels
-        .iter()
-        .map(|(c, v, _)| {
-            (
-                c.replace("fused albedo", "fused albedo, oblique view"),
-                v.clone(),
-            )
-        })
-        .collect();
-    write_chart(
-        out,
-        "albedo_maps",
-        size(panels.len(), 1),
-        &MapsChart {
-            mesh,
-            panels,
-            scales: vec![("albedo".into(), grey)],
-        },
-    )?;
-    charts.charts.push("albedo_maps".into());
-    write_chart(
-        out,
-        "albedo_perspective",
-        (
-            perspective.len() as u32 * panel_w + 110,
-            (panel_w as f64 * 0.75) as u32 + 40,
-        ),
-        &PerspectiveChart {
-            mesh,
-            panels: perspective,
-            scale: grey,
-        },
-    )?;
-    charts.charts.push("albedo_perspective".into());
-
-    if let Some(t) = truth {
-        let err = |s: &StrategyMaps, f: usize| (!unseen(s.sigma[f])).then(|| s.albedo[f] - t[f]);
-        let mut panels: Vec<(String, Vec<Option<f64>>, usize)> = strategies
+    /// Sigma maps on one log scale from the run's smallest sigma to the
+    /// prior (and NBUV minus the baseline), and the sigma histogram.
+    fn sigma_charts(&self, stem: &str, charts: &mut RunCharts) -> Result<(), ReportError> {
+        let strategies = self.strategies;
+        let prior = prior_sigma();
+        let s_min = strategies
+            .iter()
+            .flat_map(|s| s.sigma.iter().copied())
+            .filter(|v| *v > 0.0 && v.is_finite())
+            .fold(prior, f64::min);
+        let sig_scale = ColourScale {
+            lo: s_min.min(prior * 0.5),
+            hi: prior,
+            log: true,
+            palette: Palette::Viridis,
+        };
+        let mut panels: Vec<Panel> = strategies
             .iter()
             .map(|s| {
                 (
-                    format!("{}: fused minus true albedo", display_name(s.name)),
-                    (0..nf).map(|f| err(s, f)).collect(),
+                    format!("{}: sigma (grey-pink: not seen)", display_name(s.name)),
+                    s.sigma.iter().map(|&v| (!unseen(v)).then_some(v)).collect(),
                     0,
                 )
             })
             .collect();
-        let m = panels
-            .iter()
-            .flat_map(|p| p.1.iter().flatten())
-            .fold(0.0f64, |m, v| m.max(v.abs()))
-            .max(1e-9);
-        let mut scales = vec![(
-            "albedo error".to_string(),
-            ColourScale {
-                lo: -m,
-                hi: m,
-                log: false,
-                palette: Palette::Diverging,
+        let mut scales = vec![("sigma of the fused albedo".to_string(), sig_scale)];
+        if let Some((a, b)) = self.pair {
+            let (sa, sb) = (strategies[a].sigma, strategies[b].sigma);
+            let d: Vec<Option<f64>> = (0..self.nf)
+                .map(|f| (!(unseen(sa[f]) && unseen(sb[f]))).then(|| sa[f] - sb[f]))
+                .collect();
+            let m = max_abs(d.iter());
+            panels.push((
+                format!(
+                    "sigma {} minus {} (blue: NBUV more certain)",
+                    display_name(strategies[a].name),
+                    strategies[b].name
+                ),
+                d,
+                1,
+            ));
+            scales.push(("sigma difference".to_string(), diverging(m)));
+        }
+        write_chart(
+            self.out,
+            stem,
+            self.size(panels.len(), scales.len()),
+            &MapsChart {
+                mesh: self.mesh,
+                panels,
+                scales,
             },
-        )];
-        if let Some((a, b)) = pair {
-            let d: Vec<Option<f64>> = (0..nf)
+        )?;
+        charts.charts.push(stem.into());
+        write_chart(
+            self.out,
+            "sigma_histogram",
+            (720, 440),
+            &HistogramChart {
+                scanned: self.scanned,
+                strategies,
+            },
+        )?;
+        charts.charts.push("sigma_histogram".into());
+        Ok(())
+    }
+
+    /// The fused albedo (and the truth), from above and oblique.
+    fn albedo_charts(
+        &self,
+        truth: Option<&[f64]>,
+        charts: &mut RunCharts,
+    ) -> Result<(), ReportError> {
+        let mut panels = Vec::new();
+        if let Some(t) = truth {
+            panels.push((
+                "true albedo".to_string(),
+                t.iter().map(|&v| Some(v)).collect::<Vec<_>>(),
+                0,
+            ));
+        }
+        for s in self.strategies {
+            panels.push((
+                format!(
+                    "{}: fused albedo (grey-pink: not seen)",
+                    display_name(s.name)
+                ),
+                (0..self.nf)
+                    .map(|f| (!unseen(s.sigma[f])).then_some(s.albedo[f]))
+                    .collect(),
+                0,
+            ));
+        }
+        let perspective: Vec<(String, Vec<Option<f64>>)> = panels
+            .iter()
+            .map(|(c, v, _)| {
+                (
+                    c.replace("fused albedo", "fused albedo, oblique view"),
+                    v.clone(),
+                )
+            })
+            .collect();
+        write_chart(
+            self.out,
+            "albedo_maps",
+            self.size(panels.len(), 1),
+            &MapsChart {
+                mesh: self.mesh,
+                panels,
+                scales: vec![("albedo".into(), GREY)],
+            },
+        )?;
+        charts.charts.push("albedo_maps".into());
+        write_chart(
+            self.out,
+            "albedo_perspective",
+            (
+                perspective.len() as u32 * self.panel_w + 110,
+                (self.panel_w as f64 * 0.75) as u32 + 40,
+            ),
+            &PerspectiveChart {
+                mesh: self.mesh,
+                panels: perspective,
+                scale: GREY,
+            },
+        )?;
+        charts.charts.push("albedo_perspective".into());
+        Ok(())
+    }
+
+    /// Fused minus true albedo per strategy (and NBUV's |error| minus the
+    /// baseline's).
+    fn error_maps(&self, t: &[f64], charts: &mut RunCharts) -> Result<(), ReportError> {
+        let strategies = self.strategies;
+        let err = |s: &StrategyMaps, f: usize| (!unseen(s.sigma[f])).then(|| s.albedo[f] - t[f]);
+        let mut panels: Vec<Panel> = strategies
+            .iter()
+            .map(|s| {
+                (
+                    format!("{}: fused minus true albedo", display_name(s.name)),
+                    (0..self.nf).map(|f| err(s, f)).collect(),
+                    0,
+                )
+            })
+            .collect();
+        let m = max_abs(panels.iter().flat_map(|p| p.1.iter()));
+        let mut scales = vec![("albedo error".to_string(), diverging(m))];
+        if let Some((a, b)) = self.pair {
+            let d: Vec<Option<f64>> = (0..self.nf)
                 .map(|f| match (err(&strategies[a], f), err(&strategies[b], f)) {
                     (Some(x), Some(y)) => Some(x.abs() - y.abs()),
                     _ => None,
                 })
                 .collect();
-            let m2 = d
-                .iter()
-                .flatten()
-                .fold(0.0f64, |m, v| m.max(v.abs()))
-                .max(1e-9);
+            let m2 = max_abs(d.iter());
             panels.push((
                 format!(
                     "|error| {} minus |error| {} (blue: NBUV closer)",
@@ -843,34 +911,29 @@ pub fn write_run_charts(
                 d,
                 1,
             ));
-            scales.push((
-                "|error| difference".into(),
-                ColourScale {
-                    lo: -m2,
-                    hi: m2,
-                    log: false,
-                    palette: Palette::Diverging,
-                },
-            ));
+            scales.push(("|error| difference".into(), diverging(m2)));
         }
         write_chart(
-            out,
+            self.out,
             "error_maps",
-            size(panels.len(), scales.len()),
+            self.size(panels.len(), scales.len()),
             &MapsChart {
-                mesh,
+                mesh: self.mesh,
                 panels,
                 scales,
             },
         )?;
         charts.charts.push("error_maps".into());
+        Ok(())
     }
 
-    if per_view {
-        let views_dir = out.join("views");
+    /// Per view into `views/`: the candidates' gains and the descattered
+    /// frame (where its EXR is in the run).
+    fn per_view_charts(&self, charts: &mut RunCharts) -> Result<(), ReportError> {
+        let views_dir = self.out.join("views");
         std::fs::create_dir_all(&views_dir)
             .map_err(|e| ReportError::io(&views_dir, "create the directory", e))?;
-        for s in strategies {
+        for s in self.strategies {
             for v in s.views {
                 let base = v.stem.rsplit('/').next().unwrap_or(&v.stem).to_string();
                 let gains = if v.candidates.is_empty() {
@@ -882,7 +945,7 @@ pub fn write_run_charts(
                         &stem,
                         (560, 430),
                         &CandidatesChart {
-                            mesh,
+                            mesh: self.mesh,
                             title: format!(
                                 "{} view {}: {} candidate lights",
                                 display_name(s.name),
@@ -894,36 +957,47 @@ pub fn write_run_charts(
                     )?;
                     Some(format!("views/{stem}"))
                 };
-                let exr = out.join(format!("{}_rho_hat.exr", v.stem));
-                let frame = match crate::io::read_exr_f32(&exr) {
-                    Ok((iw, ih, values)) if iw > 0 && ih > 0 => {
-                        let stem = format!("{base}_rho_hat");
-                        write_chart(
-                            &views_dir,
-                            &stem,
-                            (520, ((400.0 * ih as f64 / iw as f64) as u32 + 80).min(900)),
-                            &FrameChart {
-                                title: format!(
-                                    "{} view {}: descattered albedo estimate",
-                                    display_name(s.name),
-                                    v.view
-                                ),
-                                label: "albedo estimate",
-                                width: iw,
-                                height: ih,
-                                values,
-                                scale: grey,
-                            },
-                        )?;
-                        Some(format!("views/{stem}"))
-                    }
-                    _ => None,
-                };
+                let frame = self.frame_chart(&views_dir, s, v, &base)?;
                 charts
                     .per_view
                     .push((s.name.to_string(), v.view, gains, frame));
             }
         }
+        Ok(())
     }
-    Ok(charts)
+
+    /// The descattered frame of view `v`, if its EXR is in the run.
+    fn frame_chart(
+        &self,
+        views_dir: &Path,
+        s: &StrategyMaps,
+        v: &RunView,
+        base: &str,
+    ) -> Result<Option<String>, ReportError> {
+        let exr = self.out.join(format!("{}_rho_hat.exr", v.stem));
+        match crate::io::read_exr_f32(&exr) {
+            Ok((iw, ih, values)) if iw > 0 && ih > 0 => {
+                let stem = format!("{base}_rho_hat");
+                write_chart(
+                    views_dir,
+                    &stem,
+                    (520, ((400.0 * ih as f64 / iw as f64) as u32 + 80).min(900)),
+                    &FrameChart {
+                        title: format!(
+                            "{} view {}: descattered albedo estimate",
+                            display_name(s.name),
+                            v.view
+                        ),
+                        label: "albedo estimate",
+                        width: iw,
+                        height: ih,
+                        values,
+                        scale: GREY,
+                    },
+                )?;
+                Ok(Some(format!("views/{stem}")))
+            }
+            _ => Ok(None),
+        }
+    }
 }

@@ -206,6 +206,7 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+// long: one scenario: write the maps once, read each format back
 #[test]
 fn texture_maps_read_back_in_every_format() {
     let mesh = mesh();

@@ -59,6 +59,17 @@ pub fn write_textured_obj(
     };
     write_albedo_png(&files.texture, atlas, albedo_texels)?;
 
+    write_mtl(&files.mtl, &texture_name)?;
+    let path = &files.obj;
+    let file =
+        std::fs::File::create(path).map_err(|e| ReportError::io(path, "create the file", e))?;
+    let mut w = std::io::BufWriter::new(file);
+    write_obj(&mut w, stem, mesh, atlas).map_err(|e| ReportError::io(path, "write the file", e))?;
+    Ok(files)
+}
+
+/// The material: the albedo texture as the diffuse map.
+fn write_mtl(path: &Path, texture_name: &str) -> Result<(), ReportError> {
     let mtl = format!(
         "# nbuv fused albedo material\n\
          # {texture_name}: 16-bit grey, linear albedo = sample / 65535\n\
@@ -71,50 +82,44 @@ pub fn write_textured_obj(
          illum 1\n\
          map_Kd {texture_name}\n"
     );
-    std::fs::write(&files.mtl, mtl)
-        .map_err(|e| ReportError::io(&files.mtl, "write the file", e))?;
+    std::fs::write(path, mtl).map_err(|e| ReportError::io(path, "write the file", e))
+}
 
-    let path = &files.obj;
-    let file =
-        std::fs::File::create(path).map_err(|e| ReportError::io(path, "create the file", e))?;
-    let mut w = std::io::BufWriter::new(file);
-    let write_all = |w: &mut std::io::BufWriter<std::fs::File>| -> std::io::Result<()> {
+/// The OBJ: vertices, each face's three texture coordinates, faces.
+fn write_obj(w: &mut impl Write, stem: &str, mesh: &Mesh, atlas: &Atlas) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "# nbuv textured mesh: {} vertices, {} triangles, atlas {} x {} texels at {:e} texels/m^2",
+        mesh.vertices().len(),
+        mesh.face_count(),
+        atlas.width(),
+        atlas.height(),
+        atlas.texels_per_m2()
+    )?;
+    writeln!(w, "mtllib {stem}.mtl")?;
+    writeln!(w, "o {stem}")?;
+    for v in mesh.vertices() {
+        writeln!(w, "v {} {} {}", v.x, v.y, v.z)?;
+    }
+    for f in 0..mesh.face_count() {
+        for [u, v] in atlas.uv_normalized(f) {
+            writeln!(w, "vt {u} {v}")?;
+        }
+    }
+    writeln!(w, "usemtl {MATERIAL}")?;
+    writeln!(w, "s off")?;
+    for (k, f) in mesh.faces().iter().enumerate() {
+        let t = 3 * k as u64;
         writeln!(
             w,
-            "# nbuv textured mesh: {} vertices, {} triangles, atlas {} x {} texels at {:e} texels/m^2",
-            mesh.vertices().len(),
-            mesh.face_count(),
-            atlas.width(),
-            atlas.height(),
-            atlas.texels_per_m2()
+            "f {}/{} {}/{} {}/{}",
+            u64::from(f[0]) + 1,
+            t + 1,
+            u64::from(f[1]) + 1,
+            t + 2,
+            u64::from(f[2]) + 1,
+            t + 3
         )?;
-        writeln!(w, "mtllib {stem}.mtl")?;
-        writeln!(w, "o {stem}")?;
-        for v in mesh.vertices() {
-            writeln!(w, "v {} {} {}", v.x, v.y, v.z)?;
-        }
-        for f in 0..mesh.face_count() {
-            for [u, v] in atlas.uv_normalized(f) {
-                writeln!(w, "vt {u} {v}")?;
-            }
-        }
-        writeln!(w, "usemtl {MATERIAL}")?;
-        writeln!(w, "s off")?;
-        for (k, f) in mesh.faces().iter().enumerate() {
-            let t = 3 * k as u64;
-            writeln!(
-                w,
-                "f {}/{} {}/{} {}/{}",
-                u64::from(f[0]) + 1,
-                t + 1,
-                u64::from(f[1]) + 1,
-                t + 2,
-                u64::from(f[2]) + 1,
-                t + 3
-            )?;
-        }
-        w.flush()
-    };
-    write_all(&mut w).map_err(|e| ReportError::io(path, "write the file", e))?;
-    Ok(files)
+    }
+    w.flush()
 }

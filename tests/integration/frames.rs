@@ -35,6 +35,7 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+// long: one scenario: scan, export, re-fuse, compare face by face
 #[test]
 fn an_exported_scan_fuses_from_its_frames_to_the_same_faces() {
     let dir = tempdir();
@@ -156,6 +157,7 @@ fn vec3(v: Vec3) -> String {
     format!("[{:?}, {:?}, {:?}]", v.x, v.y, v.z)
 }
 
+// long: one scenario: the same views as TIFF and as npy, fused and compared
 #[test]
 fn tiff_frames_in_dn_fuse_like_npy_frames_in_electrons() {
     let dir = tempdir();
@@ -355,6 +357,7 @@ fn medium_toml(path: &Path) -> toml::Table {
     std::fs::read_to_string(path).unwrap().parse().unwrap()
 }
 
+// long: one scenario: render the sheet, write a manifest, fit, compare with the truth
 #[test]
 fn calibrate_medium_from_frames_recovers_the_medium() {
     let dir = tempdir();

@@ -26,6 +26,7 @@ plane = { size_m = [0.6, 0.5], cells = [6, 5] }
 albedo = 0.6
 "#;
 
+// long: one scenario: render twice, load every output, compare the noise
 #[test]
 fn render_writes_loadable_outputs_and_same_seed_same_noise() {
     let dir = tempdir();

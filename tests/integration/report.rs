@@ -67,6 +67,7 @@ fn pngs_under(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
+// long: one scenario: one run, every chart of it checked
 #[test]
 fn every_png_of_a_run_decodes_and_every_chart_has_its_labels() {
     let d = run();

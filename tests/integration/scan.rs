@@ -134,7 +134,7 @@ fn stop_and_resume_with(
     assert!(kept < 8, "stopped before the end ({kept} views journalled)");
     // starting anew over a recorded run is refused
     let again = scan(&config(), &settings(dir.path()), None, |_, _, _, _| {});
-    assert!(matches!(again, Err(ScanError::Config(_))));
+    assert!(matches!(again, Err(ScanError::Config { .. })));
     let mut r = settings(dir.path());
     r.resume = true;
     scan(&config(), &r, None, |_, _, _, _| {}).expect("resumed scan completes");

@@ -18,6 +18,7 @@ fn scan_args(out: &str) -> Vec<String> {
     .collect()
 }
 
+// long: one scenario: start, kill, resume, compare with an uninterrupted run
 #[test]
 fn killed_process_resumes_to_the_same_summary() {
     let dir = tempdir();

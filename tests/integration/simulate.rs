@@ -65,6 +65,7 @@ fn shadowed_fraction(bvh: &Bvh, view: &View, k: nbuv::geometry::Intrinsics) -> f
     dark as f64 / inside.max(1) as f64
 }
 
+// long: one scenario: a hill, its shadow and the chosen light
 /// In the built-in `hills` scene no candidate light casts a shadow inside
 /// its cone (the hills are too gentle for lights at the camera's altitude),
 /// so the shadow-side criterion is tested on one steep hill: the camera 4 cm
@@ -228,6 +229,7 @@ fn predicted_gain_equals_the_entropy_decrease_of_the_fused_frame() {
     }
 }
 
+// long: one scenario: the predictor against a full render of the same views
 #[test]
 fn predictor_agrees_with_full_render() {
     let cfg = SimConfig::for_scene("hills").unwrap();

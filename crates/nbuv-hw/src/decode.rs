@@ -121,7 +121,7 @@ pub enum DecodeError {
 
 impl From<DecodeError> for crate::HwError {
     fn from(e: DecodeError) -> Self {
-        crate::HwError::protocol(e.to_string())
+        crate::HwError::protocol("frame buffer").with_source(e)
     }
 }
 

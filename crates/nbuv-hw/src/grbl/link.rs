@@ -162,7 +162,7 @@ impl Link {
             Some(l) => format!("last acknowledged line: {l:?}"),
             None => "no line was acknowledged".to_string(),
         };
-        HwError::new(ErrorKind::Disconnected, format!("{}; {last}", e.message()))
+        HwError::new(ErrorKind::Disconnected, format!("{}; {last}", e.message())).with_cause_of(&e)
     }
 
     pub fn write(&mut self, bytes: &[u8]) -> Result<(), HwError> {

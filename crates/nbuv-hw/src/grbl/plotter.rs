@@ -402,7 +402,7 @@ impl Controller {
                 Ok(o) => kept &= o.position_kept,
                 Err(se) => {
                     kept = false;
-                    notes.push(format!("stopping {} failed: {}", l.name, se.message()));
+                    notes.push(format!("stopping {} failed: {}", l.name, se.detail()));
                 }
             }
         }
@@ -423,7 +423,11 @@ impl Controller {
         } else {
             format!("motion is locked: the position is lost; {again} before moving")
         };
-        let mut message = e.message().to_string();
+        let mut message = if e.message().is_empty() {
+            e.kind().to_string()
+        } else {
+            e.message().to_string()
+        };
         for n in notes {
             message.push_str("; ");
             message.push_str(&n);
@@ -433,7 +437,9 @@ impl Controller {
             message: format!("{message}; {remedy}"),
             position_kept: kept,
         });
-        HwError::new(kind, message).with_remedy(remedy)
+        HwError::new(kind, message)
+            .with_remedy(remedy)
+            .with_cause_of(&e)
     }
 
     fn refuse_if_faulted(&self) -> Result<(), HwError> {
@@ -737,7 +743,7 @@ impl Controller {
                 Ok(o) => kept &= o.position_kept,
                 Err(e) => {
                     kept = false;
-                    errors.push(e.message().to_string());
+                    errors.push(e.detail());
                 }
             }
         }

@@ -86,14 +86,16 @@ impl SerialTransport {
                 };
                 HwError::new(
                     kind,
-                    format!("cannot open serial port {path}: {e} (is the controller plugged in, and is the port free? ModemManager may grab it)"),
+                    format!("cannot open serial port {path} (is the controller plugged in, and is the port free? ModemManager may grab it)"),
                 )
+                .with_source(e)
             })?;
         set_nonblocking(std::os::fd::AsRawFd::as_raw_fd(&port)).map_err(|e| {
             HwError::new(
                 ErrorKind::Io,
-                format!("serial port {path}: cannot make it non-blocking: {e}"),
+                format!("serial port {path}: cannot make it non-blocking"),
             )
+            .with_source(e)
         })?;
         Ok(SerialTransport {
             port,
@@ -101,8 +103,17 @@ impl SerialTransport {
         })
     }
 
-    fn lost(&self, e: impl std::fmt::Display) -> HwError {
-        HwError::disconnected(format!("serial port {} vanished or failed: {e}", self.path))
+    fn lost(&self, what: &str) -> HwError {
+        HwError::disconnected(format!(
+            "serial port {} vanished or failed: {what}",
+            self.path
+        ))
+    }
+
+    /// The port failed with `e` (kept as the source).
+    fn lost_with(&self, e: impl std::error::Error + Send + Sync + 'static) -> HwError {
+        HwError::disconnected(format!("serial port {} vanished or failed", self.path))
+            .with_source(e)
     }
 }
 
@@ -132,7 +143,7 @@ impl Transport for SerialTransport {
                     }
                     std::thread::sleep(Duration::from_millis(1));
                 }
-                Err(e) => return Err(self.lost(e)),
+                Err(e) => return Err(self.lost_with(e)),
             }
         }
         // no flush: `TTYPort::flush` is tcdrain, which waits without a
@@ -145,14 +156,14 @@ impl Transport for SerialTransport {
         use serialport::SerialPort;
         self.port
             .set_timeout(timeout.max(Duration::from_millis(1)))
-            .map_err(|e| self.lost(e))?;
+            .map_err(|e| self.lost_with(e))?;
         match Read::read(&mut self.port, buf) {
             Ok(0) => Err(self.lost("end of file")),
             Ok(n) => Ok(n),
             Err(e) if e.kind() == std::io::ErrorKind::TimedOut => Ok(0),
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(0),
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => Ok(0),
-            Err(e) => Err(self.lost(e)),
+            Err(e) => Err(self.lost_with(e)),
         }
     }
 

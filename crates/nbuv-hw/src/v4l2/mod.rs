@@ -141,7 +141,7 @@ fn io_err(path: &str, what: &str, e: std::io::Error) -> HwError {
         Some(libc::EINVAL) => ErrorKind::Unsupported,
         _ => HwError::from(std::io::Error::new(e.kind(), "")).kind(),
     };
-    HwError::new(kind, format!("camera {path}: {what}: {e}"))
+    HwError::new(kind, format!("camera {path}: {what}")).with_source(e)
 }
 
 impl V4l2Camera {
