@@ -29,40 +29,15 @@ fn checker(size_m: f64, lo: f64, hi: f64) -> Albedo {
 /// A Gaussian average of `rho` in the image, weighted by `weight`
 /// (standard deviation `sigma_px`; 0: `rho` itself).
 fn neighbourhood(rho: &[f64], weight: &[f64], w: usize, h: usize, sigma_px: f64) -> Vec<f64> {
-    if sigma_px <= 0.0 {
-        return rho.to_vec();
-    }
-    let r = (3.0 * sigma_px).ceil() as i64;
-    let kern: Vec<f64> = (-r..=r)
-        .map(|d| (-0.5 * (d as f64 / sigma_px).powi(2)).exp())
-        .collect();
-    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
-        let mut out = vec![0.0; w * h];
-        for j in 0..h {
-            for i in 0..w {
-                let mut acc = 0.0;
-                for (t, kv) in kern.iter().enumerate() {
-                    let d = t as i64 - r;
-                    let (ii, jj) = if horizontal {
-                        (i as i64 + d, j as i64)
-                    } else {
-                        (i as i64, j as i64 + d)
-                    };
-                    if ii >= 0 && jj >= 0 && (ii as usize) < w && (jj as usize) < h {
-                        acc += kv * src[jj as usize * w + ii as usize];
-                    }
-                }
-                out[j * w + i] = acc;
-            }
-        }
-        out
-    };
+    use crate::estimate::descatter::masked_blur;
+    let all = vec![true; rho.len()];
     let rw: Vec<f64> = rho.iter().zip(weight).map(|(a, b)| a * b).collect();
-    let num = pass(&pass(&rw, true), false);
-    let den = pass(&pass(weight, true), false);
+    let num = masked_blur(w, h, &rw, &all, sigma_px);
+    let den = masked_blur(w, h, weight, &all, sigma_px);
     num.iter()
         .zip(&den)
-        .map(|(n, d)| if *d > 0.0 { n / d } else { 0.0 })
+        .zip(rho)
+        .map(|((n, d), r)| if *d > 0.0 { n / d } else { *r })
         .collect()
 }
 

@@ -60,6 +60,11 @@ pub trait Recorder {
     /// Whether anything is recorded (a tracer without a recorder keeps no
     /// path history).
     const ACTIVE: bool;
+    /// Whether the light is split into its parts beyond the camera
+    /// segment (`RadianceSample::water`, `surface_first`, and the blurred
+    /// contributions handed to [`Recorder::blurred`]); a plain trace skips
+    /// that bookkeeping.
+    const PARTS: bool = false;
     /// One contribution: its value (as traced), the length of its light
     /// path through the water from the light to the camera, m, and the
     /// scattering cosines of its water vertices (`prefix` then `tail`).
@@ -97,11 +102,13 @@ pub struct RadianceSample {
     pub segments: u32,
     /// The part of `full` whose light never met a surface: the water's
     /// light toward the camera, every order (the model's `B` and more).
+    /// Beyond the camera segment only with a [`Recorder::PARTS`] recorder.
     pub water: f64,
     /// The part of `full` whose camera ray met the surface first (no water
     /// event between the camera and that surface point): that point's
     /// radiance, attenuated along the ray, every order of its irradiance
     /// (the model's `rho E` and more). Scales with that point's albedo.
+    /// Beyond the camera segment only with a [`Recorder::PARTS`] recorder.
     pub surface_first: f64,
     /// The part of `single` from the surface (`single - single_surface` is
     /// the water's single scattering).
@@ -115,6 +122,7 @@ impl RadianceSample {
     /// The part of `full` whose light met a surface but whose camera ray
     /// scattered in the water before it: light of other surface points
     /// scattered into the ray (the forward-scatter blur and the veil).
+    /// Meaningful only from a trace with a [`Recorder::PARTS`] recorder.
     pub fn blurred(&self) -> f64 {
         self.full - self.water - self.surface_first
     }
@@ -141,6 +149,9 @@ impl History {
         value: f64,
         lit_surface: Option<Vec3>,
     ) {
+        if !R::PARTS {
+            return;
+        }
         if self.first_surface {
             out.surface_first += value;
         } else if let Some(source) = self.touched.or(lit_surface) {

@@ -64,6 +64,7 @@ struct BlurRecorder<'a> {
 
 impl Recorder for BlurRecorder<'_> {
     const ACTIVE: bool = false;
+    const PARTS: bool = true;
     fn record(&mut self, _: f64, _: f64, _: &[f64], _: &[f64]) {}
     fn blurred(&mut self, value: f64, source: Vec3) {
         let outside = self.cols * self.rows;
