@@ -55,8 +55,9 @@ pub fn emulate_cmd(a: EmulateArgs) -> Result<()> {
         emu.slave_path().display(),
         a.time_scale
     );
-    emu.wait_for_interrupt();
+    let waited = emu.wait_for_interrupt();
     emu.stop();
     println!("nbuv rig emulate: stopped");
+    waited.context("waiting for Ctrl-C")?;
     Ok(())
 }

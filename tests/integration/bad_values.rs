@@ -318,30 +318,10 @@ fn small_scan(
 /// A pseudo-terminal whose master end is held and never read or written:
 /// a board that takes every byte and answers nothing. Returns the master
 /// (keep it alive) and the slave's path.
-fn silent_pty() -> (std::os::fd::OwnedFd, String) {
-    use std::os::fd::FromRawFd;
-    let (mut master, mut slave) = (-1, -1);
-    // SAFETY: plain libc calls on local out-parameters; a zeroed termios
-    // is a valid argument for cfmakeraw to fill in.
-    unsafe {
-        let mut t: libc::termios = std::mem::zeroed();
-        libc::cfmakeraw(&mut t);
-        let r = libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            &t,
-            std::ptr::null(),
-        );
-        assert_eq!(r, 0, "openpty");
-        let mut name = [0 as libc::c_char; 128];
-        assert_eq!(libc::ttyname_r(slave, name.as_mut_ptr(), name.len()), 0);
-        let path = std::ffi::CStr::from_ptr(name.as_ptr())
-            .to_string_lossy()
-            .into_owned();
-        libc::close(slave);
-        (std::os::fd::OwnedFd::from_raw_fd(master), path)
-    }
+fn silent_pty() -> (std::fs::File, String) {
+    let pty = nbuv_emulator::pty::Pty::open().expect("openpty");
+    let path = pty.path_str();
+    (pty.master, path)
 }
 
 #[test]

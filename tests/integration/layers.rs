@@ -79,7 +79,7 @@ fn the_check_sees_hardware_crates_where_they_are() {
     assert!(hw.iter().any(|d| d == "nbuv-model"));
     let emu = normal_deps("nbuv-emulator", &[]);
     assert!(
-        present(&emu, &["libc", "nbuv-firmware"]).len() == 2,
+        present(&emu, &["nix", "ctrlc", "nbuv-firmware"]).len() == 3,
         "{emu:?}"
     );
 }

@@ -1,6 +1,6 @@
 //! nbuv-emulator: the `no_std` firmware core ([`nbuv_firmware`]) on a
-//! pseudo-terminal, with the simulated pins in [`sim`]. Std and libc live
-//! here, never in the core.
+//! pseudo-terminal ([`pty`]), with the simulated pins in [`sim`]. Std and the
+//! OS crates live here, never in the core.
 //!
 //! The firmware emulator: the same core on a pseudo-terminal, with simulated
 //! steppers, limit switches and LED, in real or scaled time, in its own
@@ -14,12 +14,13 @@
 //! spawn, counting from 1. Fault durations are wall-clock time (what a host's
 //! timeouts see), independent of `time_scale`.
 
+pub mod pty;
 pub mod sim;
 mod transcript;
 
 use std::fs::File;
 use std::io::{Read, Write};
-use std::os::fd::{AsRawFd, FromRawFd};
+use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -195,6 +196,9 @@ pub enum EmulatorError {
     /// A fault names an axis that does not exist.
     #[error("fault {0:?}: axis must be 0..4")]
     BadAxis(Fault),
+    /// The SIGINT / SIGTERM handler could not be installed.
+    #[error("signal handler: {0}")]
+    Signal(#[source] ctrlc::Error),
     /// The emulator thread could not be started.
     #[error("thread: {0}")]
     Thread(std::io::Error),
@@ -230,62 +234,11 @@ impl std::fmt::Debug for EmulatorHandle {
     }
 }
 
-fn last_os_error() -> EmulatorError {
-    EmulatorError::Pty(std::io::Error::last_os_error())
-}
-
-/// Open a pty pair in raw mode; returns (master, slave, slave path).
-fn open_pty() -> Result<(File, File, PathBuf), EmulatorError> {
-    let mut master: libc::c_int = -1;
-    let mut slave: libc::c_int = -1;
-    let mut name = [0 as libc::c_char; 128];
-    // SAFETY: openpty writes two fds and a NUL-terminated name into the
-    // buffers we own; termios and winsize may be null.
-    let r = unsafe {
-        libc::openpty(
-            &mut master,
-            &mut slave,
-            name.as_mut_ptr(),
-            std::ptr::null(),
-            std::ptr::null(),
-        )
-    };
-    if r != 0 {
-        return Err(last_os_error());
-    }
-    // Close-on-exec: a child process started meanwhile (another test, a
-    // shell-out) must not inherit the master, or closing it here would not
-    // hang up the slave and a disconnect would look like a silent board.
-    for fd in [master, slave] {
-        // SAFETY: fcntl on an fd openpty just returned; sets FD_CLOEXEC only.
-        unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) };
-    }
-    // SAFETY: both fds were just returned by openpty and are owned by us.
-    let (master, slave) = unsafe { (File::from_raw_fd(master), File::from_raw_fd(slave)) };
-    // SAFETY: openpty NUL-terminates the name.
-    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
-        .to_string_lossy()
-        .into_owned();
-    // SAFETY: plain termios calls on a valid fd with a zeroed struct we own.
-    unsafe {
-        let mut t: libc::termios = std::mem::zeroed();
-        if libc::tcgetattr(slave.as_raw_fd(), &mut t) != 0 {
-            return Err(last_os_error());
-        }
-        libc::cfmakeraw(&mut t);
-        libc::cfsetispeed(&mut t, libc::B115200);
-        libc::cfsetospeed(&mut t, libc::B115200);
-        if libc::tcsetattr(slave.as_raw_fd(), libc::TCSANOW, &t) != 0 {
-            return Err(last_os_error());
-        }
-        let flags = libc::fcntl(master.as_raw_fd(), libc::F_GETFL);
-        if flags < 0
-            || libc::fcntl(master.as_raw_fd(), libc::F_SETFL, flags | libc::O_NONBLOCK) != 0
-        {
-            return Err(last_os_error());
-        }
-    }
-    Ok((master, slave, PathBuf::from(path)))
+/// Open a pty pair in raw mode with a non-blocking master.
+fn open_pty() -> Result<pty::Pty, EmulatorError> {
+    let p = pty::Pty::open().map_err(EmulatorError::Pty)?;
+    p.set_master_nonblocking().map_err(EmulatorError::Pty)?;
+    Ok(p)
 }
 
 fn make_link(link: &Path, target: &Path) -> Result<(), EmulatorError> {
@@ -337,7 +290,11 @@ impl Emulator {
                 })?,
             ),
         };
-        let (master, slave, slave_path) = open_pty()?;
+        let pty::Pty {
+            master,
+            slave,
+            path: slave_path,
+        } = open_pty()?;
         if let Some(link) = &cfg.link {
             make_link(link, &slave_path)?;
         }
@@ -499,26 +456,35 @@ impl EmulatorHandle {
     }
 }
 
+/// Set by the process-wide Ctrl-C / SIGTERM handler.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+/// Whether this crate installed that handler.
+static HANDLER_INSTALLED: Mutex<bool> = Mutex::new(false);
 
-extern "C" fn on_interrupt(_sig: libc::c_int) {
-    INTERRUPTED.store(true, Ordering::Relaxed);
+/// Install the SIGINT / SIGTERM handler (`ctrlc`) once per process.
+fn install_interrupt_handler() -> Result<(), EmulatorError> {
+    let mut installed = HANDLER_INSTALLED
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if !*installed {
+        ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::Relaxed))
+            .map_err(EmulatorError::Signal)?;
+        *installed = true;
+    }
+    Ok(())
 }
 
 impl EmulatorHandle {
     /// Block until SIGINT (Ctrl-C) or SIGTERM arrives or the emulator
     /// disconnects (a `DisconnectAtLine` fault); for command-line use.
-    /// Installs process-wide signal handlers.
-    pub fn wait_for_interrupt(&self) {
-        // SAFETY: the handler is async-signal-safe (it only stores an atomic).
-        unsafe {
-            let h = on_interrupt as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t;
-            libc::signal(libc::SIGINT, h);
-            libc::signal(libc::SIGTERM, h);
-        }
+    /// Installs a process-wide signal handler (`ctrlc`); fails without
+    /// waiting if another handler was installed through `ctrlc` first.
+    pub fn wait_for_interrupt(&self) -> Result<(), EmulatorError> {
+        install_interrupt_handler()?;
         while !INTERRUPTED.load(Ordering::Relaxed) && self.snapshot().connected {
             std::thread::sleep(Duration::from_millis(100));
         }
+        Ok(())
     }
 }
 
@@ -630,16 +596,8 @@ impl Runner {
         if !self.rx_backlog.is_empty() {
             return;
         }
-        let mut pfd = libc::pollfd {
-            fd: m.as_raw_fd(),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        // SAFETY: one pollfd we own, valid fd.
-        unsafe {
-            libc::poll(&mut pfd, 1, timeout.as_millis() as libc::c_int);
-        }
-        if pfd.revents & (libc::POLLHUP | libc::POLLERR) != 0 {
+        let ready = pty::wait_readable(m.as_fd(), timeout);
+        if matches!(ready, Ok(pty::Readiness::HungUp) | Err(_)) {
             // No slave open right now: avoid a busy loop.
             std::thread::sleep(timeout);
         }

@@ -3,12 +3,16 @@
 
 use std::fs::File;
 use std::io::{Read, Write};
-use std::os::fd::AsRawFd;
+use std::os::fd::AsFd;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use nbuv_emulator::pty::{wait_readable, Readiness};
 use nbuv_emulator::{Emulator, EmulatorConfig, EmulatorHandle, Fault};
 use nbuv_firmware::{State, DEFAULT_PROFILE};
+
+/// Linux's errno for a read on a pty slave whose master has gone.
+const EIO: i32 = nix::errno::Errno::EIO as i32;
 
 const BANNER: &str = "\r\nGrbl 1.1h ['$' for help]\r\n";
 const UNLOCK: &str = "[MSG:'$H'|'$X' to unlock]\r\n";
@@ -44,15 +48,8 @@ impl Port {
             if now >= end {
                 return (String::from_utf8_lossy(&got).into_owned(), ReadEnd::Data);
             }
-            let mut pfd = libc::pollfd {
-                fd: self.f.as_raw_fd(),
-                events: libc::POLLIN,
-                revents: 0,
-            };
-            let ms = (end - now).as_millis().max(1) as i32;
-            // SAFETY: one pollfd on an fd we own.
-            unsafe { libc::poll(&mut pfd, 1, ms.min(20)) };
-            if pfd.revents == 0 {
+            let wait = (end - now).clamp(Duration::from_millis(1), Duration::from_millis(20));
+            if wait_readable(self.f.as_fd(), wait).unwrap() == Readiness::Idle {
                 continue;
             }
             let mut buf = [0u8; 256];
@@ -346,7 +343,7 @@ fn disconnect_closes_the_port() {
     assert_eq!(got, "");
     // Linux reports EIO on a pty slave whose master has gone.
     assert!(
-        matches!(end, ReadEnd::Eof | ReadEnd::Error(_, Some(libc::EIO))),
+        matches!(end, ReadEnd::Eof | ReadEnd::Error(_, Some(EIO))),
         "{end:?}"
     );
     wait_for(&emu, |s| !s.connected);

@@ -94,7 +94,9 @@ fn main() {
         emu.port_path().display(),
         emu.slave_path().display()
     );
-    emu.wait_for_interrupt();
+    if let Err(e) = emu.wait_for_interrupt() {
+        eprintln!("nbuv-emulator: {e}");
+    }
     emu.stop();
     println!("nbuv-emulator: stopped");
 }

@@ -1,72 +1,51 @@
 //! The serial path over a real pseudo-terminal: the scripted fake
-//! controller answers on the master side of a `libc::openpty` pair, and
+//! controller answers on the master side of a raw pty pair
+//! ([`nbuv_emulator::pty`]), and
 //! [`GrblPlotter::open`] opens the slave by its path like any tty.
 
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::fs::File;
+use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use nbuv_emulator::pty::{wait_readable, Readiness};
+
 use super::fake::{FakeFaults, FakeGrbl, FakeHandle};
 use super::*;
 use crate::{Envelope, ErrorKind, Light, Plotter, Target};
 
+/// A raw pty pair (the emulator crate's opener) whose master the test
+/// takes; the slave is held open.
 struct Pty {
-    master: Option<OwnedFd>,
-    _slave: OwnedFd,
+    master: Option<File>,
+    _slave: File,
     path: String,
 }
 
 fn openpty() -> Pty {
-    let mut master = -1;
-    let mut slave = -1;
-    // SAFETY: plain libc calls on local out-parameters; a zeroed termios is
-    // a valid argument for cfmakeraw to fill in.
-    unsafe {
-        let mut t: libc::termios = std::mem::zeroed();
-        libc::cfmakeraw(&mut t);
-        let r = libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            &t,
-            std::ptr::null(),
-        );
-        assert_eq!(r, 0, "openpty failed");
-        let mut name = [0 as libc::c_char; 128];
-        assert_eq!(libc::ttyname_r(slave, name.as_mut_ptr(), name.len()), 0);
-        let path = std::ffi::CStr::from_ptr(name.as_ptr())
-            .to_string_lossy()
-            .into_owned();
-        Pty {
-            master: Some(OwnedFd::from_raw_fd(master)),
-            _slave: OwnedFd::from_raw_fd(slave),
-            path,
-        }
+    let p = nbuv_emulator::pty::Pty::open().expect("openpty");
+    let path = p.path_str();
+    Pty {
+        master: Some(p.master),
+        _slave: p.slave,
+        path,
     }
 }
 
 /// Serve the fake on `master` until `stop` is set or the pty fails.
-fn serve(master: OwnedFd, mut fake: FakeGrbl, stop: Arc<AtomicBool>) -> JoinHandle<()> {
+fn serve(mut master: File, mut fake: FakeGrbl, stop: Arc<AtomicBool>) -> JoinHandle<()> {
     std::thread::spawn(move || {
-        let fd = master.as_raw_fd();
         let mut buf = [0u8; 256];
         while !stop.load(Ordering::SeqCst) {
-            let mut p = libc::pollfd {
-                fd,
-                events: libc::POLLIN,
-                revents: 0,
-            };
-            // SAFETY: one valid pollfd.
-            let r = unsafe { libc::poll(&mut p, 1, 2) };
-            if r > 0 && (p.revents & libc::POLLIN) != 0 {
-                // SAFETY: reading into a local buffer of the given length.
-                let n = unsafe { libc::read(fd, buf.as_mut_ptr().cast(), buf.len()) };
-                if n <= 0 {
-                    break;
-                }
-                if Transport::write_all(&mut fake, &buf[..n as usize]).is_err() {
+            let ready = wait_readable(std::os::fd::AsFd::as_fd(&master), Duration::from_millis(2));
+            if matches!(ready, Ok(Readiness::Readable)) {
+                let n = match master.read(&mut buf) {
+                    Ok(n) if n > 0 => n,
+                    _ => break,
+                };
+                if Transport::write_all(&mut fake, &buf[..n]).is_err() {
                     break;
                 }
             }
@@ -74,9 +53,7 @@ fn serve(master: OwnedFd, mut fake: FakeGrbl, stop: Arc<AtomicBool>) -> JoinHand
                 match Transport::read(&mut fake, &mut buf, Duration::ZERO) {
                     Ok(0) => break,
                     Ok(n) => {
-                        // SAFETY: writing from a local buffer of length n.
-                        let w = unsafe { libc::write(fd, buf.as_ptr().cast(), n) };
-                        if w < 0 {
+                        if master.write_all(&buf[..n]).is_err() {
                             return;
                         }
                     }
@@ -170,7 +147,8 @@ fn closing_the_pty_master_is_a_disconnect() {
 #[test]
 fn a_second_reader_on_the_port_cannot_block_a_read_past_its_deadline() {
     let pty = openpty();
-    let master = pty.master.as_ref().unwrap().as_raw_fd();
+    let mut master = pty.master.as_ref().unwrap().try_clone().unwrap();
+    let mut last_byte = master.try_clone().unwrap();
     let mut t = SerialTransport::open(&pty.path, 115_200).expect("open the pty");
     // the thief: the same tty opened again, reading as fast as it can
     let thief = std::fs::OpenOptions::new()
@@ -180,7 +158,6 @@ fn a_second_reader_on_the_port_cannot_block_a_read_past_its_deadline() {
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = Arc::clone(&stop);
     let thief_thread = std::thread::spawn(move || {
-        use std::io::Read;
         let mut thief = thief;
         let mut b = [0u8; 64];
         while !s2.load(Ordering::SeqCst) {
@@ -191,8 +168,7 @@ fn a_second_reader_on_the_port_cannot_block_a_read_past_its_deadline() {
     let s3 = Arc::clone(&stop);
     let writer = std::thread::spawn(move || {
         while !s3.load(Ordering::SeqCst) {
-            // SAFETY: writing one byte from a local buffer to the master fd.
-            unsafe { libc::write(master, b"x".as_ptr().cast(), 1) };
+            let _ = master.write_all(b"x");
             std::thread::sleep(Duration::from_millis(100));
         }
     });
@@ -205,8 +181,8 @@ fn a_second_reader_on_the_port_cannot_block_a_read_past_its_deadline() {
         worst = worst.max(s.elapsed());
     }
     stop.store(true, Ordering::SeqCst);
-    // SAFETY: wake the thief's blocked read with a last byte
-    unsafe { libc::write(master, b"x".as_ptr().cast(), 1) };
+    // wake the thief's blocked read with a last byte
+    let _ = last_byte.write_all(b"x");
     writer.join().unwrap();
     thief_thread.join().unwrap();
     assert!(

@@ -3,6 +3,7 @@
 //! scripted test double in [`super::fake`].
 
 use std::io::{Read, Write};
+use std::os::fd::AsRawFd;
 use std::time::Duration;
 
 use crate::{ErrorKind, HwError};
@@ -46,16 +47,14 @@ pub struct SerialTransport {
 /// Longest a write may wait for room in the port's output buffer.
 const WRITE_DEADLINE: Duration = Duration::from_secs(2);
 
-/// Set `O_NONBLOCK` on `fd`.
-fn set_nonblocking(fd: std::os::fd::RawFd) -> std::io::Result<()> {
-    // SAFETY: fcntl on a file descriptor owned by the open port; F_GETFL
-    // and F_SETFL read and set its status flags only.
-    unsafe {
-        let flags = libc::fcntl(fd, libc::F_GETFL);
-        if flags < 0 || libc::fcntl(fd, libc::F_SETFL, flags | libc::O_NONBLOCK) < 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-    }
+/// Set `O_NONBLOCK` on `fd`, keeping its other status flags.
+fn set_nonblocking(fd: std::os::fd::BorrowedFd<'_>) -> std::io::Result<()> {
+    use nix::fcntl::{fcntl, FcntlArg, OFlag};
+    let flags = fcntl(fd, FcntlArg::F_GETFL)?;
+    fcntl(
+        fd,
+        FcntlArg::F_SETFL(OFlag::from_bits_retain(flags) | OFlag::O_NONBLOCK),
+    )?;
     Ok(())
 }
 
@@ -90,7 +89,10 @@ impl SerialTransport {
                 )
                 .with_source(e)
             })?;
-        set_nonblocking(std::os::fd::AsRawFd::as_raw_fd(&port)).map_err(|e| {
+        // SAFETY: the fd belongs to `port`, which outlives this borrow
+        // (`TTYPort` has `AsRawFd` but no `AsFd`).
+        let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(port.as_raw_fd()) };
+        set_nonblocking(fd).map_err(|e| {
             HwError::new(
                 ErrorKind::Io,
                 format!("serial port {path}: cannot make it non-blocking"),

@@ -105,13 +105,12 @@ pub fn is_fresh(flags: u32, stamp_s: f64, t_call_s: f64, exposure_s: f64) -> boo
 }
 
 fn monotonic_now_s() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the given timespec.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    use nix::time::{clock_gettime, ClockId};
+    // CLOCK_MONOTONIC cannot fail on Linux; a zero stamp would judge every
+    // buffer fresh by time, never stale.
+    clock_gettime(ClockId::CLOCK_MONOTONIC)
+        .map(|ts| ts.tv_sec() as f64 + ts.tv_nsec() as f64 * 1e-9)
+        .unwrap_or(0.0)
 }
 
 /// A V4L2 camera streaming through MMAP buffers.
@@ -136,9 +135,10 @@ impl std::fmt::Debug for V4l2Camera {
 }
 
 fn io_err(path: &str, what: &str, e: std::io::Error) -> HwError {
-    let kind = match e.raw_os_error() {
-        Some(libc::ENODEV) | Some(libc::ENXIO) => ErrorKind::Disconnected,
-        Some(libc::EINVAL) => ErrorKind::Unsupported,
+    use nix::errno::Errno;
+    let kind = match e.raw_os_error().map(Errno::from_raw) {
+        Some(Errno::ENODEV | Errno::ENXIO) => ErrorKind::Disconnected,
+        Some(Errno::EINVAL) => ErrorKind::Unsupported,
         _ => HwError::from(std::io::Error::new(e.kind(), "")).kind(),
     };
     HwError::new(kind, format!("camera {path}: {what}")).with_source(e)
