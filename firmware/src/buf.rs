@@ -1,11 +1,11 @@
-//! Fixed-size byte queues and GRBL-style number printing (no allocation).
+//! Fixed-size byte queues (on `heapless::Deque`) and GRBL-style number
+//! printing (no allocation).
 
-/// A byte FIFO of fixed capacity `N`.
+/// A byte FIFO of fixed capacity `N`: a [`heapless::Deque`] that drops what
+/// does not fit and can be written to with `write!`.
 #[derive(Debug, Clone)]
 pub struct ByteQueue<const N: usize> {
-    buf: [u8; N],
-    head: usize,
-    len: usize,
+    q: heapless::Deque<u8, N>,
 }
 
 impl<const N: usize> Default for ByteQueue<N> {
@@ -18,49 +18,37 @@ impl<const N: usize> ByteQueue<N> {
     /// An empty queue.
     pub const fn new() -> Self {
         Self {
-            buf: [0; N],
-            head: 0,
-            len: 0,
+            q: heapless::Deque::new(),
         }
     }
     /// Bytes queued.
     pub fn len(&self) -> usize {
-        self.len
+        self.q.len()
     }
     /// Whether nothing is queued.
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.q.is_empty()
     }
     /// Free space, bytes.
     pub fn free(&self) -> usize {
-        N - self.len
+        N - self.q.len()
     }
     /// Append one byte; `false` (byte dropped) when full.
     pub fn push(&mut self, b: u8) -> bool {
-        if self.len == N {
-            return false;
-        }
-        self.buf[(self.head + self.len) % N] = b;
-        self.len += 1;
-        true
+        self.q.push_back(b).is_ok()
     }
     /// Take the oldest byte.
     pub fn pop(&mut self) -> Option<u8> {
-        if self.len == 0 {
-            return None;
-        }
-        let b = self.buf[self.head];
-        self.head = (self.head + 1) % N;
-        self.len -= 1;
-        Some(b)
+        self.q.pop_front()
     }
     /// Drop everything.
     pub fn clear(&mut self) {
-        self.head = 0;
-        self.len = 0;
+        self.q.clear();
     }
 }
 
+/// Writes byte by byte: what fits is queued, the rest dropped, and the
+/// write fails.
 impl<const N: usize> core::fmt::Write for ByteQueue<N> {
     fn write_str(&mut self, s: &str) -> core::fmt::Result {
         for &b in s.as_bytes() {
@@ -96,48 +84,13 @@ pub fn write_fixed<W: core::fmt::Write>(w: &mut W, x: f32, decimals: u32) -> cor
     }
 }
 
-/// Format into a fixed byte buffer (for tests and small messages).
-#[derive(Debug)]
-pub struct FixedString<const N: usize> {
-    buf: [u8; N],
-    len: usize,
-}
-
-impl<const N: usize> Default for FixedString<N> {
-    fn default() -> Self {
-        Self {
-            buf: [0; N],
-            len: 0,
-        }
-    }
-}
-
-impl<const N: usize> FixedString<N> {
-    /// The text written so far.
-    pub fn as_str(&self) -> &str {
-        core::str::from_utf8(&self.buf[..self.len]).unwrap_or("")
-    }
-}
-
-impl<const N: usize> core::fmt::Write for FixedString<N> {
-    fn write_str(&mut self, s: &str) -> core::fmt::Result {
-        let b = s.as_bytes();
-        if self.len + b.len() > N {
-            return Err(core::fmt::Error);
-        }
-        self.buf[self.len..self.len + b.len()].copy_from_slice(b);
-        self.len += b.len();
-        Ok(())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use core::fmt::Write;
 
     fn f(x: f32, d: u32) -> std::string::String {
-        let mut s = FixedString::<32>::default();
+        let mut s = heapless::String::<32>::new();
         write_fixed(&mut s, x, d).unwrap();
         s.as_str().into()
     }
@@ -164,5 +117,31 @@ mod tests {
             (Some(2), Some(3), Some(5), None)
         );
         assert!(write!(q, "abcd").is_err());
+        // what fitted stays, in order
+        assert_eq!((q.len(), q.free()), (3, 0));
+        assert_eq!(
+            (q.pop(), q.pop(), q.pop()),
+            (Some(b'a'), Some(b'b'), Some(b'c'))
+        );
+        assert!(q.is_empty());
+    }
+
+    #[test]
+    fn the_queue_wraps_around_its_end_many_times() {
+        let mut q = ByteQueue::<5>::new();
+        let mut next_in = 0u8;
+        let mut next_out = 0u8;
+        for round in 0..100usize {
+            for _ in 0..(round % 3 + 1) {
+                assert!(q.push(next_in));
+                next_in = next_in.wrapping_add(1);
+            }
+            while q.len() > round % 3 {
+                assert_eq!(q.pop(), Some(next_out));
+                next_out = next_out.wrapping_add(1);
+            }
+        }
+        q.clear();
+        assert_eq!((q.len(), q.free(), q.pop()), (0, 5, None));
     }
 }
