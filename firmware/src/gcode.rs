@@ -4,47 +4,9 @@
 
 use crate::profile::N_AXIS;
 
-/// GRBL status codes the firmware sends as `error:N`.
-pub mod status {
-    /// Letter expected (`error:1`).
-    pub const EXPECTED_COMMAND_LETTER: u8 = 1;
-    /// Bad number format (`error:2`).
-    pub const BAD_NUMBER_FORMAT: u8 = 2;
-    /// Invalid `$` statement (`error:3`).
-    pub const INVALID_STATEMENT: u8 = 3;
-    /// Negative value where only positive ones are valid (`error:4`).
-    pub const NEGATIVE_VALUE: u8 = 4;
-    /// Homing not enabled (`error:5`).
-    pub const SETTING_DISABLED: u8 = 5;
-    /// `$` command only valid when Idle (`error:8`).
-    pub const IDLE_ERROR: u8 = 8;
-    /// G-code locked out during alarm or jog (`error:9`).
-    pub const SYSTEM_GC_LOCK: u8 = 9;
-    /// Line longer than the line buffer (`error:11`).
-    pub const OVERFLOW: u8 = 11;
-    /// Jog target beyond soft limits (`error:15`).
-    pub const TRAVEL_EXCEEDED: u8 = 15;
-    /// Invalid jog command (`error:16`).
-    pub const INVALID_JOG_COMMAND: u8 = 16;
-    /// Unsupported command (`error:20`).
-    pub const UNSUPPORTED_COMMAND: u8 = 20;
-    /// Two commands of one modal group (`error:21`).
-    pub const MODAL_GROUP_VIOLATION: u8 = 21;
-    /// Feed rate not set (`error:22`).
-    pub const UNDEFINED_FEED_RATE: u8 = 22;
-    /// Command value not an integer (`error:23`).
-    pub const COMMAND_VALUE_NOT_INTEGER: u8 = 23;
-    /// Two commands that both use the axis words (`error:24`, e.g. `G0 G1 X1`, `G92 G0 X1`).
-    pub const AXIS_COMMAND_CONFLICT: u8 = 24;
-    /// A word repeated in the block (`error:25`).
-    pub const WORD_REPEATED: u8 = 25;
-    /// A command that needs axis words has none (`error:26`).
-    pub const NO_AXIS_WORDS: u8 = 26;
-    /// A required value word is missing (`error:28`).
-    pub const VALUE_WORD_MISSING: u8 = 28;
-    /// `G10 P` names a coordinate system that does not exist (`error:29`).
-    pub const UNSUPPORTED_COORD_SYS: u8 = 29;
-}
+/// GRBL status codes the firmware sends as `error:N` (their texts:
+/// [`nbuv_grbl_codes::ERROR_CODES`]).
+pub use nbuv_grbl_codes::error as status;
 
 /// Non-modal commands that use the axis words (modal group 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -17,6 +17,7 @@ use crate::buf::{write_fixed, ByteQueue};
 use crate::gcode::{self, status, GcLine, MotionMode, NonModal, SpindleCmd};
 use crate::motion::{Block, Planner, Trapezoid, PLANNER_BLOCKS};
 use crate::profile::{RigProfile, AXIS_LETTERS, N_AXIS};
+use nbuv_grbl_codes::alarm;
 
 /// The startup banner (after power-up and every reset), without line ends.
 pub const BANNER: &str = "Grbl 1.1h ['$' for help]";
@@ -650,7 +651,11 @@ where
         let moving = self.homing.is_some()
             || matches!(self.state, State::Run | State::Jog | State::Hold1) && self.exec.is_some();
         if moving {
-            let code = if self.homing.is_some() { 6 } else { 3 };
+            let code = if self.homing.is_some() {
+                alarm::HOMING_FAIL_RESET
+            } else {
+                alarm::ABORT_CYCLE
+            };
             self.stop_now();
             self.homed = false;
             self.state = State::Alarm;
@@ -834,7 +839,7 @@ where
             && self.homing.is_none()
             && self.state != State::Alarm
         {
-            self.raise_alarm(1);
+            self.raise_alarm(alarm::HARD_LIMIT);
             return true;
         }
         false
@@ -935,7 +940,7 @@ where
             self.state = State::Idle;
         } else if self.soft_limit_pending {
             self.soft_limit_pending = false;
-            self.raise_alarm(2);
+            self.raise_alarm(alarm::SOFT_LIMIT);
         } else {
             self.state = State::Hold0;
         }
@@ -1092,7 +1097,7 @@ where
         if towards {
             for i in 0..N_AXIS {
                 if h.active_mask & (1 << i) != 0 && h.done[i] >= h.max[i] {
-                    self.homing_failed(9);
+                    self.homing_failed(alarm::HOMING_FAIL_APPROACH);
                     return;
                 }
             }
@@ -1105,7 +1110,7 @@ where
             }
             for i in 0..N_AXIS {
                 if h.axes_mask & (1 << i) != 0 && self.limit_pressed(i) {
-                    self.homing_failed(8);
+                    self.homing_failed(alarm::HOMING_FAIL_PULLOFF);
                     return;
                 }
             }
@@ -1242,7 +1247,7 @@ where
         {
             if self.settings.soft_limits && self.beyond_soft_limits(&m.target_mm) {
                 self.owed_ok = true;
-                self.raise_alarm(2);
+                self.raise_alarm(alarm::SOFT_LIMIT);
                 return;
             }
         }
@@ -1459,7 +1464,7 @@ where
                                 self.soft_limit_pending = true;
                                 self.begin_hold(now);
                             } else {
-                                self.raise_alarm(2);
+                                self.raise_alarm(alarm::SOFT_LIMIT);
                             }
                             return;
                         }
