@@ -1,5 +1,12 @@
 //! STL, binary and ASCII. Vertices with bit-identical coordinates are merged
 //! so that faces share them.
+//!
+//! Binary files are read and written with `stl_io`. ASCII files keep the
+//! reader below: `stl_io`'s ASCII reader gives no line numbers in its errors,
+//! is case-sensitive (exporters write `FACET NORMAL`), reads one solid, one
+//! triangle per facet and f32 coordinates; ours reads several solids,
+//! polygons (fanned), f64, any case, and names the line of every error
+//! (the comparison, case by case, is in docs/performance.md, "Crate swaps").
 
 use super::{build_mesh, fan, unrepresentable};
 use crate::geometry::mesh::{Mesh, MeshError};
@@ -82,39 +89,54 @@ fn starts_with_solid(bytes: &[u8]) -> bool {
         && rest.get(5).is_none_or(|b| b.is_ascii_whitespace())
 }
 
-/// A binary STL whose size has been checked against its triangle count.
+/// A binary STL whose size has been checked against its triangle count,
+/// read with `stl_io` (which merges bit-identical vertices in the order of
+/// first use, as the ASCII reader below does).
+///
+/// `stl_io` takes a file whose first line starts with "solid " for ASCII;
+/// binary exporters often write "solid" in the 80-byte header, so for those
+/// it reads a copy whose header is blanked (the size check in [`parse_stl`]
+/// has already decided the file is binary; the copy costs one `memcpy` of the
+/// file).
 fn parse_binary(bytes: &[u8], source_name: &str) -> Result<Mesh, MeshError> {
-    let records = bytes.get(84..).unwrap_or(&[]).chunks_exact(50);
-    let mut welder = Welder::default();
-    let mut faces = Vec::with_capacity(records.len());
-    for (t, rec) in records.enumerate() {
-        let mut tri = [0; 3];
-        for (k, slot) in tri.iter_mut().enumerate() {
-            let at = |i: usize| {
-                let o = 12 + 12 * k + 4 * i;
-                f64::from(f32::from_le_bytes([
-                    rec[o],
-                    rec[o + 1],
-                    rec[o + 2],
-                    rec[o + 3],
-                ]))
-            };
-            let v = Vec3::new(at(0), at(1), at(2));
-            if !v.is_finite() {
+    let blanked;
+    let data = if bytes.starts_with(b"solid") {
+        let mut copy = bytes.to_vec();
+        copy[..80].fill(0);
+        blanked = copy;
+        &blanked[..]
+    } else {
+        bytes
+    };
+    let indexed =
+        stl_io::read_stl(&mut std::io::Cursor::new(data)).map_err(|e| MeshError::Binary {
+            source_name: source_name.to_string(),
+            offset: 84,
+            message: format!("cannot read the binary STL body: {e}"),
+        })?;
+    let mut faces = Vec::with_capacity(indexed.faces.len());
+    for (t, f) in indexed.faces.iter().enumerate() {
+        for (k, &i) in f.vertices.iter().enumerate() {
+            let v = indexed.vertices[i].0;
+            if !v.iter().all(|c| c.is_finite()) {
                 return Err(MeshError::Binary {
                     source_name: source_name.to_string(),
                     offset: 84 + 50 * t + 12 + 12 * k,
                     message: format!(
                         "facet {t} vertex {k} is not finite ({}, {}, {})",
-                        v.x, v.y, v.z
+                        v[0], v[1], v[2]
                     ),
                 });
             }
-            *slot = welder.add(v);
         }
-        faces.push(tri);
+        faces.push(f.vertices.map(|i| i as i64));
     }
-    build_mesh(welder.vertices, faces, source_name, |t| {
+    let vertices = indexed
+        .vertices
+        .iter()
+        .map(|v| Vec3::new(v.0[0].into(), v.0[1].into(), v.0[2].into()))
+        .collect();
+    build_mesh(vertices, faces, source_name, |t| {
         format!("facet {t}, byte {}", 84 + 50 * t)
     })
 }
@@ -144,6 +166,7 @@ impl<'a> Tokens<'a> {
     }
 }
 
+// long: the ASCII STL grammar in one place, kept over stl_io's (no line numbers, one solid, case-sensitive: docs/performance.md)
 fn parse_ascii(text: &str, source_name: &str) -> Result<Mesh, MeshError> {
     let mut toks = Tokens {
         lines: text.lines().enumerate(),
@@ -258,41 +281,36 @@ fn parse_ascii(text: &str, source_name: &str) -> Result<Mesh, MeshError> {
     })
 }
 
-/// Write a binary STL: an 80-byte header, the triangle count and one
-/// 50-byte record (normal, three vertices, zero attribute) per triangle.
-/// Coordinates are rounded to f32; vertices that overflow f32 are an error.
-pub fn write_stl_binary<W: Write>(mesh: &Mesh, w: W) -> std::io::Result<()> {
-    let count = u32::try_from(mesh.face_count()).map_err(|_| {
-        unrepresentable(format!(
+/// Write a binary STL with `stl_io`: an 80-byte header (zeros), the
+/// triangle count and one 50-byte record (normal, three vertices, zero
+/// attribute) per triangle. Coordinates are rounded to f32; vertices that
+/// overflow f32, or more than 2^32 - 1 triangles, are an error (checked
+/// before anything is written).
+pub fn write_stl_binary<W: Write>(mesh: &Mesh, mut w: W) -> std::io::Result<()> {
+    if u32::try_from(mesh.face_count()).is_err() {
+        return Err(unrepresentable(format!(
             "{} triangles exceed the binary STL limit of 2^32 - 1",
             mesh.face_count()
-        ))
-    })?;
-    let mut w = std::io::BufWriter::new(w);
-    let mut header = [0u8; 80];
-    let text = b"binary STL written by nbuv";
-    header[..text.len()].copy_from_slice(text);
-    w.write_all(&header)?;
-    w.write_all(&count.to_le_bytes())?;
+        )));
+    }
+    let f32s = |v: Vec3| v.to_array().map(|c| c as f32);
     for f in 0..mesh.face_count() {
-        let n = mesh.normals()[f];
-        for c in n.to_array() {
-            w.write_all(&(c as f32).to_le_bytes())?;
-        }
         for (k, v) in mesh.triangle(f).iter().enumerate() {
-            for c in v.to_array() {
-                let c32 = c as f32;
-                if !c32.is_finite() {
-                    return Err(unrepresentable(format!(
-                        "face {f} vertex {k} coordinate {c} does not fit in an STL f32"
-                    )));
-                }
-                w.write_all(&c32.to_le_bytes())?;
+            if let Some(c) = v.to_array().into_iter().find(|&c| !(c as f32).is_finite()) {
+                return Err(unrepresentable(format!(
+                    "face {f} vertex {k} coordinate {c} does not fit in an STL f32"
+                )));
             }
         }
-        w.write_all(&[0, 0])?;
     }
-    w.flush()
+    let triangles = (0..mesh.face_count()).map(|f| {
+        let [a, b, c] = mesh.triangle(f);
+        stl_io::Triangle {
+            normal: stl_io::Normal::new(f32s(mesh.normals()[f])),
+            vertices: [a, b, c].map(|v| stl_io::Vertex::new(f32s(v))),
+        }
+    });
+    stl_io::write_stl(&mut w, triangles)
 }
 
 #[cfg(test)]
