@@ -8,7 +8,7 @@
 //! when the extra coefficients are zero, and rejected otherwise.
 
 use crate::geometry::camera::{Distortion, Intrinsics};
-use serde_yaml::{Mapping, Value};
+use serde_norway::{Mapping, Value};
 use std::path::Path;
 
 /// Why a calibration file was rejected. Every variant names the source (a
@@ -132,7 +132,7 @@ pub fn parse_ros_camera_info(text: &str, source_name: &str) -> Result<Intrinsics
     build(&f, Some(&model))
 }
 
-/// Turn OpenCV's YAML dialect into YAML serde_yaml accepts, keeping the line
+/// Turn OpenCV's YAML dialect into YAML serde_norway accepts, keeping the line
 /// numbers: the `%YAML:1.0` directive (a YAML 1.0 directive with a colon,
 /// which libyaml rejects) becomes a comment, and the `!!opencv-matrix` /
 /// `!!opencv-nd-matrix` tags are dropped (the mappings stay).
@@ -160,7 +160,7 @@ fn opencv_to_plain_yaml(text: &str) -> String {
 }
 
 fn load_yaml(text: &str, source_name: &str) -> Result<Mapping, CameraFileError> {
-    let value: Value = serde_yaml::from_str(text).map_err(|e| CameraFileError::Yaml {
+    let value: Value = serde_norway::from_str(text).map_err(|e| CameraFileError::Yaml {
         source_name: source_name.to_string(),
         message: e.to_string(),
     })?;
