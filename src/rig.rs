@@ -22,7 +22,9 @@ use crate::calibrate::medium::SheetFrame;
 use crate::calibrate::ptc::FramePair;
 use crate::config::{CameraBackend, Homing, PlotterBackend, RigConfig, SheetConfig, Wiring};
 use crate::geometry::{Albedo, Surface};
-use crate::hw::grbl::{AxisMap, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile};
+use crate::hw::grbl::{
+    AxisMap, GrblObserver, GrblOptions, GrblPlotter, LightChannel, PortSpec, SettingsProfile,
+};
 use crate::hw::sim::{SharedDuty, SimCamera};
 use crate::hw::{
     Camera, CapturedFrame, EnvelopeLimited, ErrorKind, HwError, Light, Plotter, RigPosition, Target,
@@ -244,78 +246,8 @@ impl Rig {
             Wiring::Single => (1, 5, AxisMap::single_controller()),
             Wiring::Two => (2, 3, AxisMap::two_controllers()),
         };
-        let mut emulators = Vec::new();
-        let mut machine_time_scale = 1.0;
-        let homing = config.plotter.homing;
-        let ports: Vec<PortSpec> = match &config.plotter.backend {
-            PlotterBackend::Sim { time_scale } => {
-                let ts = opts.time_scale.unwrap_or(*time_scale);
-                machine_time_scale = ts;
-                let mut ports = Vec::new();
-                for b in 0..n_boards {
-                    #[cfg(not(feature = "fault-injection"))]
-                    let _ = b; // the board's faults are armed with the feature
-                    let cfg = EmulatorConfig {
-                        time_scale: ts,
-                        #[cfg(feature = "fault-injection")]
-                        faults: opts.faults.get(b).cloned().unwrap_or_default(),
-                        profile: board_profile(homing),
-                        ..EmulatorConfig::default()
-                    };
-                    let h = Emulator::spawn_with_axes(cfg, n_axes).map_err(|e| {
-                        HwError::new(
-                            ErrorKind::Io,
-                            format!("cannot start the firmware emulator: {e}"),
-                        )
-                    })?;
-                    ports.push(PortSpec {
-                        path: h.port_path().display().to_string(),
-                        baud: 115_200,
-                        profile: config
-                            .plotter
-                            .check_settings
-                            .then(|| expected_settings(n_axes, homing)),
-                    });
-                    emulators.push(Arc::new(h));
-                }
-                ports
-            }
-            PlotterBackend::Grbl { ports, baud } => ports
-                .iter()
-                .map(|p| PortSpec {
-                    path: p.clone(),
-                    baud: *baud,
-                    profile: config
-                        .plotter
-                        .check_settings
-                        .then(|| expected_settings(n_axes, homing)),
-                })
-                .collect(),
-        };
-        let options = GrblOptions {
-            light: Some(LightChannel {
-                controller: config.light.controller,
-                s_max: config.light.s_max,
-            }),
-            interrupt: opts.interrupt.clone(),
-            // an emulator at many times real time still answers at wall-clock pace
-            progress_timeout: Duration::from_secs(10),
-            machine_time_scale,
-            switches: homing == Homing::Switches,
-            ..GrblOptions::default()
-        };
-        let grbl = GrblPlotter::open(&ports, axes, config.plotter.envelope, options)?;
-        // (Not with check_settings off: `nbuv rig settings` opens boards
-        // whose settings are still wrong, to write them.)
-        if config.plotter.check_settings {
-            crate::hw::grbl::board_limits::check_board_limits(
-                &grbl.settings(),
-                &axes,
-                &config.plotter.envelope,
-                config.plotter.feed_mm_per_min,
-            )
-            .map_err(|e| HwError::config(format!("{}: {e}", config.path.display())))?;
-        }
+        let boards = connect_boards(config, &opts, n_boards, n_axes)?;
+        let grbl = open_plotter(config, &opts, &boards, axes)?;
         let light: Box<dyn Light> = Box::new(grbl.light()?);
         let observer = grbl.observer();
         let plotter = ClearanceGuard::new(
@@ -325,117 +257,7 @@ impl Rig {
             timing(config),
             |p| p.inner().is_homed(),
         );
-
-        let camera: Box<dyn Camera> = match &config.camera.backend {
-            CameraBackend::Sim => {
-                let sim = config.sim.as_ref().ok_or_else(|| {
-                    HwError::config(format!(
-                        "{}: the simulated camera needs the [sim] section",
-                        config.path.display()
-                    ))
-                })?;
-                let surface = match opts.contents {
-                    TankContents::Model => {
-                        crate::scenes::builtin(&sim.scene)
-                            .ok_or_else(|| {
-                                HwError::config(format!("unknown built-in scene {:?}", sim.scene))
-                            })?
-                            .surface
-                    }
-                    TankContents::Sheet => {
-                        let s = config.calibration.sheet.as_ref().ok_or_else(|| {
-                            HwError::config(format!(
-                                "{}: no [calibration.sheet] to put in the simulated tank",
-                                config.path.display()
-                            ))
-                        })?;
-                        let c = s.sheet.center_m;
-                        Surface::new(
-                            crate::scenes::plane(
-                                Vec3::new(c[0], c[1], c[2]),
-                                2.0 * s.sheet.half_size_m[0],
-                                2.0 * s.sheet.half_size_m[1],
-                                4,
-                                4,
-                            ),
-                            Albedo::Uniform(s.sheet.albedo),
-                        )
-                    }
-                };
-                let mut geometry = config.geometry.clone();
-                geometry.light_c0_full = sim.c0;
-                geometry.reference_exposure_s = config.camera.exposure_s;
-                let duty = SharedDuty::new();
-                let duty_in = duty.clone();
-                let boards: Vec<Arc<EmulatorHandle>> = emulators.clone();
-                let light_board = config.light.controller;
-                let wiring = config.plotter.wiring;
-                let pose = move || -> Result<RigPosition, HwError> {
-                    if boards.is_empty() {
-                        // Real boards: render where they last reported
-                        // the carriages, lit as the LED was last commanded.
-                        duty_in.set(observer.light_duty());
-                        return observer.last_position().ok_or_else(|| {
-                            HwError::new(
-                                ErrorKind::NotHomed,
-                                "the simulated camera has no reported carriage position yet",
-                            )
-                        });
-                    }
-                    let snaps: Vec<_> = boards
-                        .iter()
-                        .map(|b| {
-                            // rig (work) coordinates: MPos minus the origin's offset
-                            let mut s = b.snapshot();
-                            for (m, w) in s.mpos_mm.iter_mut().zip(s.wco_mm) {
-                                *m -= w;
-                            }
-                            s
-                        })
-                        .collect();
-                    if snaps.iter().any(|s| !s.connected) {
-                        return Err(HwError::new(
-                            ErrorKind::Disconnected,
-                            "the simulated board is disconnected",
-                        ));
-                    }
-                    duty_in.set(snaps[light_board.min(snaps.len() - 1)].led_duty);
-                    Ok(match wiring {
-                        Wiring::Single => RigPosition {
-                            camera_xy_mm: [snaps[0].mpos_mm[0], snaps[0].mpos_mm[1]],
-                            light_xy_mm: [snaps[0].mpos_mm[3], snaps[0].mpos_mm[4]],
-                        },
-                        Wiring::Two => RigPosition {
-                            camera_xy_mm: [snaps[0].mpos_mm[0], snaps[0].mpos_mm[1]],
-                            light_xy_mm: [snaps[1].mpos_mm[0], snaps[1].mpos_mm[1]],
-                        },
-                    })
-                };
-                let mut cam = SimCamera::new(
-                    surface,
-                    sim.medium,
-                    sim.sensor,
-                    opts.render,
-                    geometry,
-                    pose,
-                    duty,
-                    sim.seed,
-                )?
-                .with_physics(sim.physics);
-                cam.set_exposure_s(config.camera.exposure_s)?;
-                cam.set_gain(config.camera.gain)?;
-                Box::new(cam)
-            }
-            CameraBackend::V4l2 {
-                device,
-                pixel_format,
-            } => open_v4l2(
-                config,
-                device,
-                pixel_format.as_deref(),
-                opts.interrupt.clone(),
-            )?,
-        };
+        let camera = open_camera(config, &opts, &boards.emulators, observer)?;
         #[cfg(feature = "fault-injection")]
         let camera: Box<dyn Camera> = match opts.camera_timeout_at_capture {
             Some(n) => Box::new(FaultyCamera {
@@ -450,7 +272,7 @@ impl Rig {
             plotter,
             light,
             camera,
-            emulators,
+            emulators: boards.emulators,
             interrupt: opts.interrupt.clone(),
         })
     }
@@ -618,6 +440,253 @@ impl Rig {
             errs.push(e);
         }
         errs
+    }
+}
+
+/// The boards a rig talks to: their ports, and the emulators behind them on
+/// the simulated rig (empty on a real one).
+struct Boards {
+    ports: Vec<PortSpec>,
+    emulators: Vec<Arc<EmulatorHandle>>,
+    /// Emulated seconds per wall-clock second (1 for real boards).
+    machine_time_scale: f64,
+}
+
+/// Start the simulated boards, or list the configured serial ports.
+fn connect_boards(
+    config: &RigConfig,
+    opts: &RigOptions,
+    n_boards: usize,
+    n_axes: usize,
+) -> Result<Boards, HwError> {
+    let homing = config.plotter.homing;
+    let port = |path: String, baud: u32| PortSpec {
+        path,
+        baud,
+        profile: config
+            .plotter
+            .check_settings
+            .then(|| expected_settings(n_axes, homing)),
+    };
+    match &config.plotter.backend {
+        PlotterBackend::Sim { time_scale } => {
+            let ts = opts.time_scale.unwrap_or(*time_scale);
+            let mut boards = Boards {
+                ports: Vec::new(),
+                emulators: Vec::new(),
+                machine_time_scale: ts,
+            };
+            for b in 0..n_boards {
+                #[cfg(not(feature = "fault-injection"))]
+                let _ = b; // the board's faults are armed with the feature
+                let cfg = EmulatorConfig {
+                    time_scale: ts,
+                    #[cfg(feature = "fault-injection")]
+                    faults: opts.faults.get(b).cloned().unwrap_or_default(),
+                    profile: board_profile(homing),
+                    ..EmulatorConfig::default()
+                };
+                let h = Emulator::spawn_with_axes(cfg, n_axes).map_err(|e| {
+                    HwError::new(
+                        ErrorKind::Io,
+                        format!("cannot start the firmware emulator: {e}"),
+                    )
+                })?;
+                boards
+                    .ports
+                    .push(port(h.port_path().display().to_string(), 115_200));
+                boards.emulators.push(Arc::new(h));
+            }
+            Ok(boards)
+        }
+        PlotterBackend::Grbl { ports, baud } => Ok(Boards {
+            ports: ports.iter().map(|p| port(p.clone(), *baud)).collect(),
+            emulators: Vec::new(),
+            machine_time_scale: 1.0,
+        }),
+    }
+}
+
+/// Open the GRBL plotter on `boards` and check the boards' limits against
+/// the envelope and feed.
+fn open_plotter(
+    config: &RigConfig,
+    opts: &RigOptions,
+    boards: &Boards,
+    axes: AxisMap,
+) -> Result<GrblPlotter, HwError> {
+    let options = GrblOptions {
+        light: Some(LightChannel {
+            controller: config.light.controller,
+            s_max: config.light.s_max,
+        }),
+        interrupt: opts.interrupt.clone(),
+        // an emulator at many times real time still answers at wall-clock pace
+        progress_timeout: Duration::from_secs(10),
+        machine_time_scale: boards.machine_time_scale,
+        switches: config.plotter.homing == Homing::Switches,
+        ..GrblOptions::default()
+    };
+    let grbl = GrblPlotter::open(&boards.ports, axes, config.plotter.envelope, options)?;
+    // (Not with check_settings off: `nbuv rig settings` opens boards
+    // whose settings are still wrong, to write them.)
+    if config.plotter.check_settings {
+        crate::hw::grbl::board_limits::check_board_limits(
+            &grbl.settings(),
+            &axes,
+            &config.plotter.envelope,
+            config.plotter.feed_mm_per_min,
+        )
+        .map_err(|e| HwError::config(format!("{}: {e}", config.path.display())))?;
+    }
+    Ok(grbl)
+}
+
+/// The configured camera: simulated (rendering at the boards' positions)
+/// or V4L2.
+fn open_camera(
+    config: &RigConfig,
+    opts: &RigOptions,
+    emulators: &[Arc<EmulatorHandle>],
+    observer: GrblObserver,
+) -> Result<Box<dyn Camera>, HwError> {
+    match &config.camera.backend {
+        CameraBackend::Sim => open_sim_camera(config, opts, emulators, observer),
+        CameraBackend::V4l2 {
+            device,
+            pixel_format,
+        } => open_v4l2(
+            config,
+            device,
+            pixel_format.as_deref(),
+            opts.interrupt.clone(),
+        ),
+    }
+}
+
+/// The simulated camera over the tank's contents, posed where the boards'
+/// carriages are and lit as their LED is.
+fn open_sim_camera(
+    config: &RigConfig,
+    opts: &RigOptions,
+    emulators: &[Arc<EmulatorHandle>],
+    observer: GrblObserver,
+) -> Result<Box<dyn Camera>, HwError> {
+    let sim = config.sim.as_ref().ok_or_else(|| {
+        HwError::config(format!(
+            "{}: the simulated camera needs the [sim] section",
+            config.path.display()
+        ))
+    })?;
+    let surface = tank_surface(config, sim, opts.contents)?;
+    let mut geometry = config.geometry.clone();
+    geometry.light_c0_full = sim.c0;
+    geometry.reference_exposure_s = config.camera.exposure_s;
+    let duty = SharedDuty::new();
+    let pose = sim_pose(config, emulators.to_vec(), observer, duty.clone());
+    let mut cam = SimCamera::new(
+        surface,
+        sim.medium,
+        sim.sensor,
+        opts.render,
+        geometry,
+        pose,
+        duty,
+        sim.seed,
+    )?
+    .with_physics(sim.physics);
+    cam.set_exposure_s(config.camera.exposure_s)?;
+    cam.set_gain(config.camera.gain)?;
+    Ok(Box::new(cam))
+}
+
+/// What the simulated tank holds: the `[sim]` scene or the calibration
+/// sheet.
+fn tank_surface(
+    config: &RigConfig,
+    sim: &crate::config::SimConfig,
+    contents: TankContents,
+) -> Result<Surface, HwError> {
+    Ok(match contents {
+        TankContents::Model => {
+            crate::scenes::builtin(&sim.scene)
+                .ok_or_else(|| HwError::config(format!("unknown built-in scene {:?}", sim.scene)))?
+                .surface
+        }
+        TankContents::Sheet => {
+            let s = config.calibration.sheet.as_ref().ok_or_else(|| {
+                HwError::config(format!(
+                    "{}: no [calibration.sheet] to put in the simulated tank",
+                    config.path.display()
+                ))
+            })?;
+            let c = s.sheet.center_m;
+            Surface::new(
+                crate::scenes::plane(
+                    Vec3::new(c[0], c[1], c[2]),
+                    2.0 * s.sheet.half_size_m[0],
+                    2.0 * s.sheet.half_size_m[1],
+                    4,
+                    4,
+                ),
+                Albedo::Uniform(s.sheet.albedo),
+            )
+        }
+    })
+}
+
+/// Where the simulated camera renders from, and the LED duty it renders
+/// with (written to `duty`): the emulators' carriages (rig coordinates) and
+/// PWM, or, with real boards, their last reported position and the last
+/// commanded duty.
+fn sim_pose(
+    config: &RigConfig,
+    boards: Vec<Arc<EmulatorHandle>>,
+    observer: GrblObserver,
+    duty: SharedDuty,
+) -> impl FnMut() -> Result<RigPosition, HwError> {
+    let light_board = config.light.controller;
+    let wiring = config.plotter.wiring;
+    move || -> Result<RigPosition, HwError> {
+        if boards.is_empty() {
+            // Real boards: render where they last reported
+            // the carriages, lit as the LED was last commanded.
+            duty.set(observer.light_duty());
+            return observer.last_position().ok_or_else(|| {
+                HwError::new(
+                    ErrorKind::NotHomed,
+                    "the simulated camera has no reported carriage position yet",
+                )
+            });
+        }
+        let snaps: Vec<_> = boards
+            .iter()
+            .map(|b| {
+                // rig (work) coordinates: MPos minus the origin's offset
+                let mut s = b.snapshot();
+                for (m, w) in s.mpos_mm.iter_mut().zip(s.wco_mm) {
+                    *m -= w;
+                }
+                s
+            })
+            .collect();
+        if snaps.iter().any(|s| !s.connected) {
+            return Err(HwError::new(
+                ErrorKind::Disconnected,
+                "the simulated board is disconnected",
+            ));
+        }
+        duty.set(snaps[light_board.min(snaps.len() - 1)].led_duty);
+        Ok(match wiring {
+            Wiring::Single => RigPosition {
+                camera_xy_mm: [snaps[0].mpos_mm[0], snaps[0].mpos_mm[1]],
+                light_xy_mm: [snaps[0].mpos_mm[3], snaps[0].mpos_mm[4]],
+            },
+            Wiring::Two => RigPosition {
+                camera_xy_mm: [snaps[0].mpos_mm[0], snaps[0].mpos_mm[1]],
+                light_xy_mm: [snaps[1].mpos_mm[0], snaps[1].mpos_mm[1]],
+            },
+        })
     }
 }
 

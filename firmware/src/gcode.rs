@@ -118,6 +118,7 @@ fn read_float(s: &[u8]) -> Option<(f32, usize)> {
     Some((v as f32, i))
 }
 
+// long: one pass over the words in GRBL order (gc_execute_line step 1): one arm per G/M/value word, each checking its modal group
 /// Parse a cleaned G-code line. `jog` restricts the words to those a
 /// `$J=` line may hold (G20 G21 G90 G91 G53, axis words, F).
 pub fn parse_line(line: &[u8], jog: bool) -> Result<GcLine, u8> {

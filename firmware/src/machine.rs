@@ -1062,10 +1062,45 @@ where
         self.homing = Some(h);
     }
 
+    /// One tick of homing: the steps due by `now` in the current phase,
+    /// then, once the phase is complete, the next phase or the end.
     fn run_homing(&mut self, now: u64) {
         let Some(mut h) = self.homing else { return };
-        let dir = self.homing_dir;
         let towards = matches!(h.phase, HomingPhase::Seek | HomingPhase::Locate);
+        self.homing_steps(&mut h, now, towards);
+        self.homing = Some(h);
+        if !self.homing_phase_complete(&h, towards) {
+            return;
+        }
+        let next = match h.phase {
+            HomingPhase::Seek => Some(HomingPhase::PullOff),
+            HomingPhase::PullOff => Some(HomingPhase::Locate),
+            HomingPhase::Locate => Some(HomingPhase::FinalPullOff),
+            HomingPhase::FinalPullOff => None,
+        };
+        // The phase ended at the time of its last step, not at `now`.
+        let mut t_end = h.t0_us;
+        for i in 0..N_AXIS {
+            if h.rate_steps_per_s[i] > 0.0 {
+                let ti = (h.done[i] as f32 / h.rate_steps_per_s[i] * 1e6) as u64;
+                t_end = t_end.max(h.t0_us.saturating_add(ti));
+            }
+        }
+        // Then the switch debounce delay ($26) before the next phase.
+        let t_end = t_end.min(now) + self.settings.homing_debounce_ms as u64 * 1000;
+        match next {
+            Some(p) => {
+                self.start_homing_phase(p, t_end);
+                self.run_homing(now);
+            }
+            None => self.homing_done(&h),
+        }
+    }
+
+    /// Step each active axis of the phase up to the steps due by `now`; an
+    /// axis moving towards its switch stops when the switch closes.
+    fn homing_steps(&mut self, h: &mut Homing, now: u64, towards: bool) {
+        let dir = self.homing_dir;
         let t = now.saturating_sub(h.t0_us) as f32 * 1e-6;
         let mut due = [0u32; N_AXIS];
         for i in 0..N_AXIS {
@@ -1092,65 +1127,49 @@ where
                 break;
             }
         }
-        self.homing = Some(h);
-        // Phase complete?
+    }
+
+    /// Whether the phase is over: towards the switches, every axis found
+    /// its switch (`ALARM:9` if one ran its whole search distance); away
+    /// from them, every axis made its pull-off (`ALARM:8` if a switch is
+    /// still closed). An alarm ends homing and counts as not complete.
+    fn homing_phase_complete(&mut self, h: &Homing, towards: bool) -> bool {
         if towards {
             for i in 0..N_AXIS {
                 if h.active_mask & (1 << i) != 0 && h.done[i] >= h.max[i] {
                     self.homing_failed(alarm::HOMING_FAIL_APPROACH);
-                    return;
+                    return false;
                 }
             }
-            if h.active_mask != 0 {
-                return;
-            }
-        } else {
-            if (0..N_AXIS).any(|i| h.axes_mask & (1 << i) != 0 && h.done[i] < h.max[i]) {
-                return;
-            }
-            for i in 0..N_AXIS {
-                if h.axes_mask & (1 << i) != 0 && self.limit_pressed(i) {
-                    self.homing_failed(alarm::HOMING_FAIL_PULLOFF);
-                    return;
-                }
-            }
+            return h.active_mask == 0;
         }
-        let next = match h.phase {
-            HomingPhase::Seek => Some(HomingPhase::PullOff),
-            HomingPhase::PullOff => Some(HomingPhase::Locate),
-            HomingPhase::Locate => Some(HomingPhase::FinalPullOff),
-            HomingPhase::FinalPullOff => None,
-        };
-        // The phase ended at the time of its last step, not at `now`.
-        let mut t_end = h.t0_us;
+        if (0..N_AXIS).any(|i| h.axes_mask & (1 << i) != 0 && h.done[i] < h.max[i]) {
+            return false;
+        }
         for i in 0..N_AXIS {
-            if h.rate_steps_per_s[i] > 0.0 {
-                let ti = (h.done[i] as f32 / h.rate_steps_per_s[i] * 1e6) as u64;
-                t_end = t_end.max(h.t0_us.saturating_add(ti));
+            if h.axes_mask & (1 << i) != 0 && self.limit_pressed(i) {
+                self.homing_failed(alarm::HOMING_FAIL_PULLOFF);
+                return false;
             }
         }
-        // Then the switch debounce delay ($26) before the next phase.
-        let t_end = t_end.min(now) + self.settings.homing_debounce_ms as u64 * 1000;
-        match next {
-            Some(p) => {
-                self.start_homing_phase(p, t_end);
-                self.run_homing(now);
-            }
-            None => {
-                for i in 0..N_AXIS {
-                    if h.axes_mask & (1 << i) != 0 {
-                        self.sys_steps[i] = self.home_position_steps(i);
-                    }
-                }
-                self.homing = None;
-                self.homed = true;
-                self.state = State::Idle;
-                self.pending = None;
-                self.sync_positions();
-                self.limit_prev_mask = self.limit_mask();
-                self.reply(0);
+        true
+    }
+
+    /// Homing succeeded: the homed axes are at the home position, the
+    /// machine is Idle and `$H` gets its `ok`.
+    fn homing_done(&mut self, h: &Homing) {
+        for i in 0..N_AXIS {
+            if h.axes_mask & (1 << i) != 0 {
+                self.sys_steps[i] = self.home_position_steps(i);
             }
         }
+        self.homing = None;
+        self.homed = true;
+        self.state = State::Idle;
+        self.pending = None;
+        self.sync_positions();
+        self.limit_prev_mask = self.limit_mask();
+        self.reply(0);
     }
 
     fn homing_failed(&mut self, code: u8) {
@@ -1417,6 +1436,7 @@ where
         s
     }
 
+    // long: one stage machine (sync, dwell, queue) of a G-code line, a few lines per stage
     fn advance_pending(&mut self, now: u64) {
         let Some(Pending::Gcode {
             spindle,
@@ -1500,6 +1520,7 @@ where
         });
     }
 
+    // long: a table of the `$` commands (GRBL system_execute_line), one short arm each
     /// `$` commands. Returns the status to reply, or `None` when the reply
     /// comes later (homing).
     fn system_command(&mut self, line: &[u8], now: u64) -> Option<u8> {

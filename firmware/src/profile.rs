@@ -295,6 +295,7 @@ impl RigProfile {
             .filter(move |&(n, _)| n < 100 || ((n % 10) as usize) < n_axes)
     }
 
+    // long: a table of the settings ($0..$132), one arm with its range check each
     /// Set setting `number` to `value` with GRBL 1.1h's checks.
     pub fn set(&mut self, number: u16, value: f32) -> Result<(), SettingError> {
         if self.get(number).is_none() {

@@ -146,12 +146,68 @@ fn lose_a_board_mid_move(victim: usize, after_views: usize) {
         .spawn()
         .expect("start nbuv scan");
     let run = d.join("run");
-    let (journal, serial) = (run.join("journal.jsonl"), run.join("serial.log"));
-
-    // Wait for `after_views` views, then for a status report of the victim
-    // in Run at a feed above 0 (the host polls only while it waits on
-    // motion): mid-move.
+    let watch = ScanWatch {
+        err_path: &err_path,
+        journal: run.join("journal.jsonl"),
+        serial: run.join("serial.log"),
+    };
     let port = format!("port={}", boards[victim].link.display());
+    let run_line = wait_until_mid_move(&mut scan, &watch, &port, after_views);
+    let killed_at = Instant::now();
+    let killed_wall = SystemTime::now();
+    boards[victim].kill();
+    let code = wait_for_exit(&mut scan, killed_at);
+    let took = killed_at.elapsed();
+    let err = std::fs::read_to_string(&err_path).unwrap();
+    eprintln!(
+        "board {} killed mid-move ({run_line}) after {after_views} views: the scan exited {code:?} {:.3} s later",
+        ["A", "B"][victim],
+        took.as_secs_f64()
+    );
+    eprintln!("its error: {}", err.trim());
+    check_the_stop(code, took, &err);
+    let survivor = 1 - victim;
+    check_the_survivor_was_held_then_reset(
+        survivor,
+        &logs[survivor],
+        unix_s(killed_wall),
+        &lines(&watch.serial),
+        &format!("port={}", boards[survivor].link.display()),
+    );
+
+    // The board is back (a new process, the same path): resume.
+    boards[victim] = Board::start(&links[victim], &d.join("back.log"));
+    let o = ok(&nbuv(d, &["scan", "--resume", "run"]));
+    assert!(o.contains("total_uncertainty"), "{o}");
+    // Resumed, not started again: each (strategy, view) is in the journal
+    // once and each frame was captured once.
+    let j = lines(&watch.journal);
+    assert_eq!(j.len(), 6, "{j:?}");
+    assert_eq!(lines(&run.join("captures.log")).len(), 12);
+    assert!(
+        summary(&run) == *reference,
+        "the resumed scan's summary differs from an uninterrupted one: U {} vs {}",
+        summary(&run)["strategies"]["nbuv"]["total_uncertainty"],
+        reference["strategies"]["nbuv"]["total_uncertainty"]
+    );
+}
+
+/// The files a running scan writes that the test watches.
+struct ScanWatch<'a> {
+    err_path: &'a Path,
+    journal: PathBuf,
+    serial: PathBuf,
+}
+
+/// Wait for `after_views` views in the journal, then for a status report
+/// of the board on `port` in Run at a feed above 0 (the host polls only
+/// while it waits on motion): mid-move. Returns that report's log line.
+fn wait_until_mid_move(
+    scan: &mut Child,
+    watch: &ScanWatch,
+    port: &str,
+    after_views: usize,
+) -> String {
     let t0 = Instant::now();
     let from = loop {
         assert!(
@@ -161,52 +217,50 @@ fn lose_a_board_mid_move(victim: usize, after_views: usize) {
         assert!(
             scan.try_wait().unwrap().is_none(),
             "the scan ended before the board was killed: {}",
-            std::fs::read_to_string(&err_path).unwrap_or_default()
+            std::fs::read_to_string(watch.err_path).unwrap_or_default()
         );
-        if lines(&journal).len() >= after_views {
-            break lines(&serial).len();
+        if lines(&watch.journal).len() >= after_views {
+            break lines(&watch.serial).len();
         }
         std::thread::sleep(Duration::from_millis(5));
     };
     let moving = |l: &str| {
         l.contains("< <Run|")
-            && l.ends_with(&port)
+            && l.ends_with(port)
             && l.split("|FS:")
                 .nth(1)
                 .and_then(|f| f.split(',').next())
                 .and_then(|f| f.parse::<f64>().ok())
                 .is_some_and(|feed| feed > 0.0)
     };
-    let run_line = loop {
+    loop {
         assert!(t0.elapsed() < Duration::from_secs(240), "no move seen");
-        let l = lines(&serial);
+        let l = lines(&watch.serial);
         if let Some(i) = (from..l.len()).find(|&i| moving(&l[i])) {
-            break l[i].clone();
+            return l[i].clone();
         }
         assert!(scan.try_wait().unwrap().is_none(), "the scan ended");
         std::thread::sleep(Duration::from_millis(2));
-    };
-    let killed_at = Instant::now();
-    let killed_wall = SystemTime::now();
-    boards[victim].kill();
-    let code = loop {
+    }
+}
+
+/// The scan's exit code; it must end within 20 s of `killed_at`.
+fn wait_for_exit(scan: &mut Child, killed_at: Instant) -> Option<i32> {
+    loop {
         if let Some(s) = scan.try_wait().unwrap() {
-            break s.code();
+            return s.code();
         }
         assert!(
             killed_at.elapsed() < Duration::from_secs(20),
             "the scan did not end after the board was lost"
         );
         std::thread::sleep(Duration::from_millis(2));
-    };
-    let took = killed_at.elapsed();
-    let err = std::fs::read_to_string(&err_path).unwrap();
-    eprintln!(
-        "board {} killed mid-move ({run_line}) after {after_views} views: the scan exited {code:?} {:.3} s later",
-        ["A", "B"][victim],
-        took.as_secs_f64()
-    );
-    eprintln!("its error: {}", err.trim());
+    }
+}
+
+/// The scan stopped with exit 3 within a status period of the loss, said
+/// the board is gone and how to resume, and nothing that contradicts it.
+fn check_the_stop(code: Option<i32>, took: Duration, err: &str) {
     assert_eq!(code, Some(3), "{err}");
     assert!(
         took < STATUS_PERIOD + Duration::from_secs(1),
@@ -225,12 +279,19 @@ fn lose_a_board_mid_move(victim: usize, after_views: usize) {
     for hint in ["--home", "--origin", "motion is locked"] {
         assert!(!err.contains(hint), "{hint:?} in {err}");
     }
+}
 
-    // The survivor: `!`, `?` until Hold:0, then 0x18, each exactly once in
-    // the whole run, after the kill (the board's own transcript) ...
-    let survivor = 1 - victim;
-    let t = transcript(&logs[survivor]);
-    let kill_s = unix_s(killed_wall);
+/// The survivor got `!`, `?` until Hold:0, then 0x18, each exactly once in
+/// the whole run, after the kill: in its own transcript (`log`) and in the
+/// host's serial log (`serial`), where the lost board got none.
+fn check_the_survivor_was_held_then_reset(
+    survivor: usize,
+    log: &Path,
+    kill_s: f64,
+    serial: &[String],
+    survivor_port: &str,
+) {
+    let t = transcript(log);
     let find = |what: &str| -> Vec<usize> {
         (0..t.len())
             .filter(|&i| t[i].1 == "rx" && t[i].2 == what)
@@ -259,17 +320,16 @@ fn lose_a_board_mid_move(victim: usize, after_views: usize) {
         t[held.unwrap()].0 - kill_s,
         t[z].0 - kill_s
     );
-    // ... and the host's serial.log.
-    let s = lines(&serial);
     let sent = |what: &str| {
-        s.iter()
+        serial
+            .iter()
             .filter(|l| l.contains(&format!(" > {what} port=")))
             .count()
     };
-    let survivor_port = format!("port={}", boards[survivor].link.display());
     let to_survivor = |what: &str| {
-        s.iter()
-            .filter(|l| l.contains(&format!(" > {what} ")) && l.ends_with(&survivor_port))
+        serial
+            .iter()
+            .filter(|l| l.contains(&format!(" > {what} ")) && l.ends_with(survivor_port))
             .count()
     };
     assert_eq!((to_survivor("!"), to_survivor("<0x18>")), (1, 1));
@@ -277,22 +337,6 @@ fn lose_a_board_mid_move(victim: usize, after_views: usize) {
         (sent("!"), sent("<0x18>")),
         (1, 1),
         "the lost board got none"
-    );
-
-    // The board is back (a new process, the same path): resume.
-    boards[victim] = Board::start(&links[victim], &d.join("back.log"));
-    let o = ok(&nbuv(d, &["scan", "--resume", "run"]));
-    assert!(o.contains("total_uncertainty"), "{o}");
-    // Resumed, not started again: each (strategy, view) is in the journal
-    // once and each frame was captured once.
-    let j = lines(&journal);
-    assert_eq!(j.len(), 6, "{j:?}");
-    assert_eq!(lines(&run.join("captures.log")).len(), 12);
-    assert!(
-        summary(&run) == *reference,
-        "the resumed scan's summary differs from an uninterrupted one: U {} vs {}",
-        summary(&run)["strategies"]["nbuv"]["total_uncertainty"],
-        reference["strategies"]["nbuv"]["total_uncertainty"]
     );
 }
 

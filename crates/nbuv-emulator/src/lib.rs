@@ -272,15 +272,7 @@ impl Emulator {
         cfg: EmulatorConfig,
         n_axes: usize,
     ) -> Result<EmulatorHandle, EmulatorError> {
-        if !(3..=N_AXIS).contains(&n_axes) {
-            return Err(EmulatorError::AxisCount(n_axes));
-        }
-        if !(cfg.time_scale.is_finite() && cfg.time_scale > 0.0) {
-            return Err(EmulatorError::TimeScale(cfg.time_scale));
-        }
-        for f in &cfg.faults {
-            check_fault(f)?;
-        }
+        check_config(&cfg, n_axes)?;
         let mut transcript = match &cfg.transcript {
             None => None,
             Some(p) => Some(
@@ -300,18 +292,11 @@ impl Emulator {
         }
         let rig = SimRig::new(&cfg.profile);
         let mut fw = SimFirmware::with_axes(rig.pins(), cfg.profile, n_axes);
-        let mut tx_backlog = Vec::new();
-        if cfg.start_homed {
-            // A board that was homed before the host connected: its last
-            // power-up text is the banner alone.
-            place_at_home(&rig, &cfg.profile);
-            fw.assume_homed();
-            let mut sink = [0u8; 256];
-            while fw.drain_tx(&mut sink) > 0 {}
-            tx_backlog.extend_from_slice(b"\r\n");
-            tx_backlog.extend_from_slice(nbuv_firmware::machine::BANNER.as_bytes());
-            tx_backlog.extend_from_slice(b"\r\n");
-        }
+        let tx_backlog = if cfg.start_homed {
+            start_homed(&mut fw, &rig, &cfg.profile)
+        } else {
+            Vec::new()
+        };
         if let Some(t) = transcript.as_mut() {
             t.sent(&tx_backlog);
         }
@@ -354,6 +339,33 @@ impl Emulator {
             link: cfg.link,
         })
     }
+}
+
+/// Refuse an axis count outside 3..=5, a time scale that is not finite and
+/// positive, and faults on axes that do not exist.
+fn check_config(cfg: &EmulatorConfig, n_axes: usize) -> Result<(), EmulatorError> {
+    if !(3..=N_AXIS).contains(&n_axes) {
+        return Err(EmulatorError::AxisCount(n_axes));
+    }
+    if !(cfg.time_scale.is_finite() && cfg.time_scale > 0.0) {
+        return Err(EmulatorError::TimeScale(cfg.time_scale));
+    }
+    cfg.faults.iter().try_for_each(check_fault)
+}
+
+/// Put `fw` in the state of a board that was homed before the host
+/// connected; returns what it sends first: its last power-up text, the
+/// banner alone.
+fn start_homed(fw: &mut SimFirmware, rig: &SimRig, profile: &RigProfile) -> Vec<u8> {
+    place_at_home(rig, profile);
+    fw.assume_homed();
+    let mut sink = [0u8; 256];
+    while fw.drain_tx(&mut sink) > 0 {}
+    let mut tx = Vec::new();
+    tx.extend_from_slice(b"\r\n");
+    tx.extend_from_slice(nbuv_firmware::machine::BANNER.as_bytes());
+    tx.extend_from_slice(b"\r\n");
+    tx
 }
 
 fn check_fault(f: &Fault) -> Result<(), EmulatorError> {

@@ -321,6 +321,7 @@ impl FakeState {
         }
     }
 
+    // long: the scripted controller's command table: one arm per line a host sends
     fn execute(&mut self, l: &str) -> Option<String> {
         let alarm = self.state == "Alarm";
         match l {

@@ -144,85 +144,107 @@ fn io_err(path: &str, what: &str, e: std::io::Error) -> HwError {
     HwError::new(kind, format!("camera {path}: {what}")).with_source(e)
 }
 
+/// Refuse a device that cannot stream video capture.
+fn check_streaming(dev: &Device, path: &str) -> Result<(), HwError> {
+    let caps = dev
+        .query_caps()
+        .map_err(|e| io_err(path, "query capabilities", e))?;
+    use v4l::capability::Flags as C;
+    if !caps.capabilities.contains(C::VIDEO_CAPTURE | C::STREAMING) {
+        return Err(HwError::new(
+            ErrorKind::Unsupported,
+            format!("camera {path} ({}) cannot stream video capture", caps.card),
+        ));
+    }
+    Ok(())
+}
+
+/// Pick the first requested format the device offers, set it at the
+/// requested size, and read back the layout the driver chose.
+fn negotiate_format(
+    dev: &Device,
+    path: &str,
+    options: &V4l2Options,
+) -> Result<FrameLayout, HwError> {
+    let offered: Vec<[u8; 4]> = dev
+        .enum_formats()
+        .map_err(|e| io_err(path, "list formats", e))?
+        .iter()
+        .map(|d| d.fourcc.repr)
+        .collect();
+    let want = choose_format(&options.formats, &offered).ok_or_else(|| {
+        HwError::new(
+            ErrorKind::Unsupported,
+            format!(
+                "camera {path} offers {:?}, none of the requested {:?}",
+                offered
+                    .iter()
+                    .map(|c| String::from_utf8_lossy(c).into_owned())
+                    .collect::<Vec<_>>(),
+                options.formats
+            ),
+        )
+    })?;
+    let got = dev
+        .set_format(&Format::new(
+            options.width,
+            options.height,
+            FourCC::new(&want.fourcc()),
+        ))
+        .map_err(|e| io_err(path, "set format", e))?;
+    // Read back what the driver chose.
+    let got_format = PixelFormat::from_fourcc(got.fourcc.repr).ok_or_else(|| {
+        HwError::new(
+            ErrorKind::Unsupported,
+            format!(
+                "camera {path} switched to format {:?} instead of {want:?}",
+                String::from_utf8_lossy(&got.fourcc.repr)
+            ),
+        )
+    })?;
+    Ok(FrameLayout {
+        format: got_format,
+        width: got.width as usize,
+        height: got.height as usize,
+        stride_bytes: got.stride as usize,
+        transfer: options.transfer.unwrap_or(got_format.default_transfer()),
+        black_level_dn: options.black_level_dn,
+    })
+}
+
+/// Switch auto exposure and auto gain off where the device has them;
+/// returns the gain control's id (analogue gain first), if any.
+fn manual_exposure_and_gain(dev: &Device, path: &str) -> Result<Option<u32>, HwError> {
+    let controls = dev
+        .query_controls()
+        .map_err(|e| io_err(path, "list controls", e))?;
+    let has = |id: u32| controls.iter().any(|c| c.id == id);
+    if has(CID_EXPOSURE_AUTO) {
+        dev.set_control(Control {
+            id: CID_EXPOSURE_AUTO,
+            value: Value::Integer(1),
+        })
+        .map_err(|e| io_err(path, "switch exposure to manual", e))?;
+    }
+    if has(CID_AUTOGAIN) {
+        dev.set_control(Control {
+            id: CID_AUTOGAIN,
+            value: Value::Boolean(false),
+        })
+        .map_err(|e| io_err(path, "switch gain to manual", e))?;
+    }
+    Ok([CID_ANALOGUE_GAIN, CID_GAIN]
+        .into_iter()
+        .find(|id| has(*id)))
+}
+
 impl V4l2Camera {
     /// Open `path`, negotiate the format, set manual exposure and gain.
     pub fn open(path: &str, options: V4l2Options) -> Result<V4l2Camera, HwError> {
         let dev = Device::with_path(path).map_err(|e| io_err(path, "cannot open", e))?;
-        let caps = dev
-            .query_caps()
-            .map_err(|e| io_err(path, "query capabilities", e))?;
-        use v4l::capability::Flags as C;
-        if !caps.capabilities.contains(C::VIDEO_CAPTURE | C::STREAMING) {
-            return Err(HwError::new(
-                ErrorKind::Unsupported,
-                format!("camera {path} ({}) cannot stream video capture", caps.card),
-            ));
-        }
-        let offered: Vec<[u8; 4]> = dev
-            .enum_formats()
-            .map_err(|e| io_err(path, "list formats", e))?
-            .iter()
-            .map(|d| d.fourcc.repr)
-            .collect();
-        let want = choose_format(&options.formats, &offered).ok_or_else(|| {
-            HwError::new(
-                ErrorKind::Unsupported,
-                format!(
-                    "camera {path} offers {:?}, none of the requested {:?}",
-                    offered
-                        .iter()
-                        .map(|c| String::from_utf8_lossy(c).into_owned())
-                        .collect::<Vec<_>>(),
-                    options.formats
-                ),
-            )
-        })?;
-        let got = dev
-            .set_format(&Format::new(
-                options.width,
-                options.height,
-                FourCC::new(&want.fourcc()),
-            ))
-            .map_err(|e| io_err(path, "set format", e))?;
-        // Read back what the driver chose.
-        let got_format = PixelFormat::from_fourcc(got.fourcc.repr).ok_or_else(|| {
-            HwError::new(
-                ErrorKind::Unsupported,
-                format!(
-                    "camera {path} switched to format {:?} instead of {want:?}",
-                    String::from_utf8_lossy(&got.fourcc.repr)
-                ),
-            )
-        })?;
-        let layout = FrameLayout {
-            format: got_format,
-            width: got.width as usize,
-            height: got.height as usize,
-            stride_bytes: got.stride as usize,
-            transfer: options.transfer.unwrap_or(got_format.default_transfer()),
-            black_level_dn: options.black_level_dn,
-        };
-        let controls = dev
-            .query_controls()
-            .map_err(|e| io_err(path, "list controls", e))?;
-        let has = |id: u32| controls.iter().any(|c| c.id == id);
-        if has(CID_EXPOSURE_AUTO) {
-            dev.set_control(Control {
-                id: CID_EXPOSURE_AUTO,
-                value: Value::Integer(1),
-            })
-            .map_err(|e| io_err(path, "switch exposure to manual", e))?;
-        }
-        if has(CID_AUTOGAIN) {
-            dev.set_control(Control {
-                id: CID_AUTOGAIN,
-                value: Value::Boolean(false),
-            })
-            .map_err(|e| io_err(path, "switch gain to manual", e))?;
-        }
-        let gain_id = [CID_ANALOGUE_GAIN, CID_GAIN]
-            .into_iter()
-            .find(|id| has(*id));
+        check_streaming(&dev, path)?;
+        let layout = negotiate_format(&dev, path, &options)?;
+        let gain_id = manual_exposure_and_gain(&dev, path)?;
         let mut cam = V4l2Camera {
             path: path.to_string(),
             dev,
