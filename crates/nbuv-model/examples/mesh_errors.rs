@@ -53,6 +53,7 @@ fn bin_ply(body_cut: usize, nan: bool) -> Vec<u8> {
     b
 }
 
+// long: an example's table of broken PLY and STL files, each printed the same way
 fn main() {
     let ply: Vec<(&str, Vec<u8>)> = vec![
         (

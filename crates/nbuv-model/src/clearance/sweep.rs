@@ -51,6 +51,7 @@ impl ClearanceModel {
         self.check_move_with(from, to, timing, true)
     }
 
+    // long: one move's check in order (finite poses, each housing against mesh and walls, the housings against each other per timing), each step a few lines sharing the interpolation closures
     /// As [`ClearanceModel::check_move`]; with `pair_along = false` the
     /// two housings are checked at the end pose only (a move out of a
     /// parking pose where they already stand closer than the clearance);

@@ -410,6 +410,7 @@ fn accepted_moves_are_clear_at_every_fine_sample() {
     );
 }
 
+// long: one test scenario: a light beside the camera, the straight move through it, the routed one, the detour without room, the joint move
 #[test]
 fn a_light_beside_the_camera_is_refused_and_the_move_through_it_too() {
     let mesh = relief();

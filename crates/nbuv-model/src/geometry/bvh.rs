@@ -1261,6 +1261,7 @@ mod tests {
         assert!(bvh.occluded(&from_behind, 2.5) && !bvh.occluded(&from_behind, 1.5));
     }
 
+    // long: one test table of degenerate layouts (a single triangle, coplanar, shared centroids, duplicates), each checked the same way
     #[test]
     fn degenerate_layouts_never_panic_and_agree() {
         let mut rng = ChaCha8Rng::seed_from_u64(8);

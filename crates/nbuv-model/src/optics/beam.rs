@@ -249,6 +249,7 @@ pub fn inscattered_radiance(
     }
 }
 
+// long: the backscatter line integral and its shadow-probe walk, sharing the ray's closures; a hot loop of the renderer, a split waits for an A/B in benches/render.rs on an idle machine
 /// [`inscattered_radiance`] over the ray's part `(r0, r1)` inside the cone
 /// (as [`cone_interval`] gives it), for callers that already know it.
 pub(crate) fn inscattered_radiance_on(

@@ -230,6 +230,7 @@ pub const OCCLUDED_DOUBLINGS: usize = 3;
 /// many tolerances.
 pub const OCCLUDED_GATE: f64 = 1.0;
 
+// long: the ambient quadrature's inner loop: the per-azimuth closures share the frame and cone terms set up once at the top; a split waits for an A/B in benches/render.rs on an idle machine
 /// One evaluation of [`ambient_irradiance_and_gradient`] by the rule `q`:
 /// A's integrand and the vector irradiance's, and the light the occluder
 /// silhouettes found take from A (an estimate). `robust_arcs` integrates

@@ -193,6 +193,7 @@ mod tests {
     use crate::plan::model::View;
     use crate::plan::predict::predict_quality;
 
+    // long: one test scenario: three candidate lights, the best gain, the travel penalty, the lookahead, each against an independent sum
     #[test]
     fn greedy_picks_the_best_gain_and_the_penalty_trades_it_for_travel() {
         let mesh = crate::scenes::plane(Vec3::ZERO, 0.5, 0.5, 25, 25);

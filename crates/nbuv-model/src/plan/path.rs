@@ -144,6 +144,7 @@ pub fn rig_state(v: &View) -> RigState {
     }
 }
 
+// long: the pattern search: bounds and scaling, then the poll loop over shuffled batches, sharing the predict and objective closures; a split waits for an A/B in benches/plan.rs on an idle machine
 /// Optimise `trivial` (the views after the ones already fused) starting
 /// from the fused quality `q_start` (per face, prior included). With
 /// `clearance`, a polled state whose pose, or whose straight move from the
@@ -336,6 +337,7 @@ mod tests {
             })
     }
 
+    // long: one test scenario: the same search without and with the clearance model in a tight tank
     /// The search moves the cube's views out of a tank fitted tightly
     /// around the start path when nothing stops it; with the clearance
     /// model it keeps every pose and move inside (and so fails if the

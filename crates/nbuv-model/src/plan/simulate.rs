@@ -351,6 +351,7 @@ impl Accumulator {
     }
 }
 
+// long: the simulation as one experiment (the fixed baseline, greedy and lookahead, the path search, the report) sharing the timed shoot closure's counters
 /// Run the simulation of `cfg`.
 pub fn simulate(cfg: &SimConfig) -> Result<SimReport, PlanError> {
     let scene: BuiltinScene =

@@ -163,6 +163,7 @@ struct Ctx<'a, F, P, S, C> {
 }
 
 impl<F, P, S, C> Ctx<'_, F, P, S, C> {
+    // long: one recursive step of the adaptive fill (new nodes, the geometric and value checks, the sub-cells); the renderer's inner loop, a split waits for an A/B in benches/render.rs on an idle machine
     fn fill_cell<const K: usize>(
         &self,
         (i0, i1, j0, j1): (usize, usize, usize, usize),

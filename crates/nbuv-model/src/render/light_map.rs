@@ -67,6 +67,7 @@ impl LightMap {
         Self::build_with(light, mesh, size, size <= SERIAL_MAX_SIZE)
     }
 
+    // long: the light map's rasteriser: the serial and binned paths share the texel and plane closures and must give the same map; a split waits for an A/B in benches/render.rs on an idle machine
     /// [`LightMap::build`] by the serial one-pass rasteriser or by the
     /// parallel binned one (the same map).
     fn build_with(light: &SpotLight, mesh: &Mesh, size: usize, serial: bool) -> Self {

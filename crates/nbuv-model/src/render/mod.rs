@@ -275,6 +275,7 @@ pub fn render(
     render_with_primary(scene, camera, &primary, light, settings)
 }
 
+// long: the renderer's per-view pipeline (direct, backscatter, ambient, each with its closures for the adaptive fill); a split waits for an A/B in benches/render.rs on an idle machine
 /// Render one view from a precomputed geometry pass (the primary visibility
 /// depends only on the camera).
 pub fn render_with_primary(

@@ -45,6 +45,7 @@ fn pixel_dir(camera: &Camera, i: usize, j: usize) -> Option<Vec3> {
 }
 
 impl PrimaryVisibility {
+    // long: the camera's primary visibility: the pixel-span and distortion closures feed one rasteriser call; a hot loop of the renderer, a split waits for an A/B in benches/render.rs on an idle machine
     /// Cast one ray per pixel centre.
     /// Exact rasterisation of the mesh through the camera (see
     /// [`crate::render::raster`]): the same answer as one ray per pixel

@@ -752,6 +752,7 @@ fn ambient_in_shadow_agrees_with_independent_monte_carlo() {
     }
 }
 
+// long: one test scenario: a tall box, its floor pixels against the converged quadrature in shadow and Monte Carlo beside it
 /// Beside and in the shadow of a tall box (8 cm, 5 cm from the light's
 /// axis), the default renderer against an independent Monte-Carlo estimate
 /// of A with exact visibility rays: within 0.5% of the pixel (plus the

@@ -277,6 +277,7 @@ impl TexelFusion {
         Ok(())
     }
 
+    // long: the fusion's per-view pass over pixels then unsampled texels, sharing the usable-pixel and penalty closures; on the scan path, a split waits for an A/B on an idle machine
     /// [`TexelFusion::add_view`] with the view's primary visibility already
     /// computed (planners compute it once per camera position).
     pub fn add_view_with_primary(

@@ -450,6 +450,7 @@ impl Atlas {
         })
     }
 
+    // long: the chart layout: one pass over the faces pairing each with its best neighbour across a shared edge, then the pack
     /// Chart shapes and their packing at `density`.
     fn layout(mesh: &Mesh, density: f64, options: &AtlasOptions) -> (u64, u64, Layout) {
         let scale = density.sqrt(); // texels per metre
@@ -547,6 +548,7 @@ impl Atlas {
         a.is_finite() && b.is_finite() && a != 0.0 && b != 0.0
     }
 
+    // long: the atlas fill: one pass over the charts (own texels, breadth-first gutter) then the face-to-texel index; on the scan path, a split waits for an A/B on an idle machine
     #[allow(clippy::too_many_arguments)]
     fn finish(
         mesh: &Mesh,

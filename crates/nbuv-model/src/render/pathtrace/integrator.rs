@@ -228,6 +228,7 @@ impl<'a> Tracer<'a> {
         self.radiance_recorded(origin, dir, first, rng, &mut NoRecorder)
     }
 
+    // long: the path tracer's inner loop, one segment per turn (the last scattering, next-event connections, glow, the next direction); a split waits for an A/B in benches/pathtrace.rs on an idle machine
     /// [`Tracer::radiance_stratified`], handing every contribution of a
     /// light path with two or more scattering events to `rec` with what
     /// reweighting it to another medium needs ([`Recorder`]).

@@ -401,6 +401,7 @@ mod tests {
         }
     }
 
+    // long: one test scenario: the tables reweighted to another medium against independent tracing in it
     /// Reweighted to another medium, the tables agree with paths traced
     /// in that medium (independent samples) within their standard errors.
     #[test]

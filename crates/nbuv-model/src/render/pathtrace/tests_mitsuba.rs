@@ -138,6 +138,7 @@ fn inner_lit(lit: &[bool], w: usize, h: usize, k: usize) -> bool {
     })
 }
 
+// long: one comparison against Mitsuba's reference: tiles, single scatter on inner lit pixels, the whole frame, in that order
 fn compare(
     setup: &SheetSetup,
     refs: &SheetFrames,
