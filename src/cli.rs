@@ -163,3 +163,44 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Export(a) => export::export_cmd(a),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unknown_strategy_is_refused_with_the_valid_ones() {
+        for cmd in ["scan", "fuse"] {
+            let e = Cli::try_parse_from(["nbuv", cmd, "--strategy", "greedy"]).unwrap_err();
+            let s = e.to_string();
+            assert!(
+                s.contains("'greedy'")
+                    && s.contains("--strategy")
+                    && s.contains("nbuv, fixed, both"),
+                "{cmd}: {s}"
+            );
+        }
+        let Command::Scan(a) = Cli::try_parse_from(["nbuv", "scan", "--strategy", "fixed"])
+            .unwrap()
+            .command
+        else {
+            panic!("not a scan");
+        };
+        assert_eq!(a.strategy, Some(shared::StrategyChoice::Fixed));
+    }
+
+    #[test]
+    fn the_run_record_keeps_the_strategy_and_refuses_an_unknown_one() {
+        let r = shared::parse_run_record(
+            r#"{"rig": "rig.toml", "width": null, "views": 3, "strategy": "nbuv"}"#,
+        )
+        .unwrap();
+        assert_eq!(r.strategy, shared::StrategyChoice::Nbuv);
+        let e = shared::parse_run_record(
+            r#"{"rig": "rig.toml", "width": null, "views": 3, "strategy": "greedy"}"#,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("greedy") && e.contains("`both`"), "{e}");
+    }
+}

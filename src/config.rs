@@ -39,7 +39,9 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 pub use calibration::{CalibrationConfig, SheetConfig, SheetState};
-pub use camera::{load_intrinsics_any, CameraBackend, CameraConfig, LightConfig};
+pub use camera::{
+    load_intrinsics_any, CameraBackend, CameraConfig, IntrinsicsFileError, LightConfig,
+};
 pub use clearance::ClearanceConfig;
 pub use plotter::{
     Homing, PlotterBackend, PlotterConfig, Wiring, FEED_MAX_MM_PER_MIN, SETTLE_MAX_S,
@@ -148,7 +150,7 @@ impl FieldError {
 
 /// A name from a fixed list, read through its `FromStr` (whose message
 /// lists the valid names).
-fn named<'de, D, T>(d: D) -> Result<T, D::Error>
+pub(crate) fn named<'de, D, T>(d: D) -> Result<T, D::Error>
 where
     D: serde::Deserializer<'de>,
     T: std::str::FromStr<Err = String>,
@@ -519,6 +521,12 @@ mod tests {
                 "\nseed = 1\nphysics = \"fuul\"\n",
                 "sim.physics",
                 "\"model\" or \"full\"",
+            ),
+            (
+                "[clearance.camera_housing]\nshape = \"cylinder\"",
+                "[clearance.camera_housing]\nshape = \"sphere\"",
+                "clearance.camera_housing.shape",
+                "\"cylinder\" or \"box\"",
             ),
         ] {
             assert!(rig.contains(from), "{from}");

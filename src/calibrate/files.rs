@@ -65,11 +65,11 @@ fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T>, Calibr
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => {
-            return Err(CalibrationError::Input(format!(
-                "{}: cannot read: {e}",
-                path.display()
-            )))
+        Err(source) => {
+            return Err(CalibrationError::Read {
+                path: path.to_path_buf(),
+                source,
+            })
         }
     };
     parse_toml(&text, path).map(Some)
@@ -79,7 +79,10 @@ fn parse_toml<T: serde::de::DeserializeOwned>(
     text: &str,
     path: &Path,
 ) -> Result<T, CalibrationError> {
-    toml::from_str(text).map_err(|e| CalibrationError::Input(format!("{}: {e}", path.display())))
+    toml::from_str(text).map_err(|source| CalibrationError::Toml {
+        path: path.to_path_buf(),
+        source: Box::new(source),
+    })
 }
 
 /// `sensor.toml`, or `None` if there is no such file.
@@ -114,11 +117,12 @@ fn check_sensor(f: SensorFile, path: &Path) -> Result<SensorValues, CalibrationE
         ),
     ];
     for (name, r) in checks {
-        r.map_err(|m| {
-            CalibrationError::Input(format!(
-                "{}: sensor.{name} {m}; calibrate the sensor again (`nbuv calibrate sensor`) or correct the value",
-                path.display()
-            ))
+        r.map_err(|m| CalibrationError::Value {
+            path: path.to_path_buf(),
+            field: format!("sensor.{name}"),
+            message: format!(
+                "{m}; calibrate the sensor again (`nbuv calibrate sensor`) or correct the value"
+            ),
         })?;
     }
     Ok(s)
@@ -144,19 +148,20 @@ fn check_medium(f: MediumFile, path: &Path) -> Result<MediumValues, CalibrationE
         g: m.g,
         omega: m.omega,
     };
-    let unusable = |what: String| {
-        CalibrationError::Input(format!(
-            "{}: {what}: this medium file cannot be used; calibrate the medium again \
-             (`nbuv calibrate medium`, which keeps omega in [0, 1]) or correct the value",
-            path.display()
-        ))
+    let unusable = |field: &str, what: String| CalibrationError::Value {
+        path: path.to_path_buf(),
+        field: field.to_string(),
+        message: format!(
+            "{what}: this medium file cannot be used; calibrate the medium again \
+             (`nbuv calibrate medium`, which keeps omega in [0, 1]) or correct the value"
+        ),
     };
-    medium.validate().map_err(unusable)?;
+    medium.validate().map_err(|m| unusable("[medium]", m))?;
     crate::limits::positive(m.c0, crate::limits::C0_MAX)
-        .map_err(|e| unusable(format!("c0 {e} e- m^2/sr")))?;
+        .map_err(|e| unusable("medium.c0", format!("{e} e- m^2/sr")))?;
     if let Some(t) = m.exposure_s {
         crate::limits::positive(t, crate::limits::EXPOSURE_MAX_S)
-            .map_err(|e| unusable(format!("exposure_s {e}")))?;
+            .map_err(|e| unusable("medium.exposure_s", e))?;
     }
     let cone_half_angle_rad = match f.cone {
         None => None,
@@ -164,10 +169,10 @@ fn check_medium(f: MediumFile, path: &Path) -> Result<MediumValues, CalibrationE
             Some(c.half_angle_deg.to_radians())
         }
         Some(c) => {
-            return Err(unusable(format!(
-                "cone.half_angle_deg must be in (0, 90), got {}",
-                c.half_angle_deg
-            )))
+            return Err(unusable(
+                "cone.half_angle_deg",
+                format!("must be in (0, 90), got {}", c.half_angle_deg),
+            ))
         }
     };
     Ok(MediumValues {

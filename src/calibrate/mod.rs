@@ -38,9 +38,34 @@ impl std::fmt::Display for Estimate {
     }
 }
 
-/// Why a calibration could not be computed.
+/// Why a calibration could not be computed, or its file not read.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum CalibrationError {
+    /// A calibration file that exists but cannot be read.
+    #[error("{}: cannot read: {source}", .path.display())]
+    Read {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A calibration file that is not the TOML expected (the source gives
+    /// the line, the column and the key).
+    #[error("{}: {source}", .path.display())]
+    Toml {
+        path: std::path::PathBuf,
+        #[source]
+        source: Box<toml::de::Error>,
+    },
+    /// A value of a calibration file out of its range; the message says
+    /// why and what to do.
+    #[error("{}: {field} {message}", .path.display())]
+    Value {
+        path: std::path::PathBuf,
+        /// `sensor.gain_e_per_dn`, `medium.c0`, ...
+        field: String,
+        message: String,
+    },
     /// The inputs do not fit together (sizes, counts); the message says how.
     #[error("calibration input: {0}")]
     Input(String),

@@ -18,8 +18,8 @@ pub struct FuseArgs {
     #[arg(long, default_value = "rig.toml")]
     pub rig: PathBuf,
     /// Strategies to fuse: nbuv, fixed, or both [default: the scan's].
-    #[arg(long, value_parser = ["nbuv", "fixed", "both"])]
-    pub strategy: Option<String>,
+    #[arg(long, value_enum)]
+    pub strategy: Option<super::shared::StrategyChoice>,
     /// Views the scan took [default: the scan's, from its run.json].
     #[arg(long)]
     pub views: Option<usize>,

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use super::shared::{read_run_record, run_config, RunRecord};
-use crate::scan::{scan, ScanSettings, Strategy};
+use super::shared::{read_run_record, run_config, RunRecord, StrategyChoice};
+use crate::scan::{scan, ScanSettings};
 
 /// `runs/scan`, or the first of `runs/scan-2`, `-3`, ... that holds no scan.
 fn default_out() -> PathBuf {
@@ -27,8 +27,8 @@ pub struct ScanArgs {
     pub rig: Option<PathBuf>,
     /// Strategies to run: nbuv, fixed, or both (NBUV first) [default: both;
     /// with --resume, the scan's own].
-    #[arg(long, value_parser = ["nbuv", "fixed", "both"])]
-    pub strategy: Option<String>,
+    #[arg(long, value_enum)]
+    pub strategy: Option<StrategyChoice>,
     /// Run directory (refused if it already holds a scan, unless --resume)
     /// [default: runs/scan, or runs/scan-2, -3, ... if that holds one].
     #[arg(long)]
@@ -62,7 +62,7 @@ pub struct ScanArgs {
 pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
     let (out, resume) = run_dir(&mut a)?;
     let rig = a.rig.clone().unwrap_or_else(|| PathBuf::from("rig.toml"));
-    let strategy = a.strategy.clone().unwrap_or_else(|| "both".into());
+    let strategy = a.strategy.unwrap_or(StrategyChoice::Both);
     let mut config = run_config(&rig, a.width)?;
     if let (Some(m), Some(plan)) = (a.mask, config.scan.as_mut()) {
         plan.mask = m;
@@ -70,18 +70,14 @@ pub fn scan_cmd(mut a: ScanArgs) -> Result<()> {
     check_origin(&a, &rig, &config)?;
     let made_dir = !out.exists();
     if !resume && !out.join("journal.jsonl").exists() {
-        write_run_record(&a, &rig, &out, &strategy)?;
+        write_run_record(&a, &rig, &out, strategy)?;
     }
     if out.is_dir() {
         if let Err(e) = crate::logging::log_to(&out) {
             tracing::warn!("no run log in {}: {e}", out.display());
         }
     }
-    let strategies = match strategy.as_str() {
-        "nbuv" => vec![Strategy::Nbuv],
-        "fixed" => vec![Strategy::Fixed],
-        _ => vec![Strategy::Nbuv, Strategy::Fixed],
-    };
+    let strategies = strategy.strategies();
     let settings = ScanSettings {
         strategies,
         out: out.clone(),
@@ -190,13 +186,13 @@ fn check_origin(a: &ScanArgs, rig: &Path, config: &crate::config::RigConfig) -> 
 }
 
 /// `run.json` of a new run: what `--resume` continues it with.
-fn write_run_record(a: &ScanArgs, rig: &Path, out: &Path, strategy: &str) -> Result<()> {
+fn write_run_record(a: &ScanArgs, rig: &Path, out: &Path, strategy: StrategyChoice) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let r = RunRecord {
         rig: rig.to_path_buf(),
         width: a.width,
         views: a.views,
-        strategy: strategy.to_string(),
+        strategy,
     };
     let record_path = out.join("run.json");
     std::fs::write(&record_path, serde_json::to_string_pretty(&r)?)

@@ -28,6 +28,30 @@ pub fn interrupt_flag() -> Arc<AtomicBool> {
     .clone()
 }
 
+/// `--strategy`: which strategies a scan runs (or `nbuv fuse` fuses).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StrategyChoice {
+    /// The light with the largest predicted information gain at each stop.
+    Nbuv,
+    /// The fixed baseline light beside the camera.
+    Fixed,
+    /// NBUV, then the baseline.
+    Both,
+}
+
+impl StrategyChoice {
+    /// The strategies to run, in order.
+    pub(crate) fn strategies(self) -> Vec<crate::scan::Strategy> {
+        use crate::scan::Strategy;
+        match self {
+            StrategyChoice::Nbuv => vec![Strategy::Nbuv],
+            StrategyChoice::Fixed => vec![Strategy::Fixed],
+            StrategyChoice::Both => vec![Strategy::Nbuv, Strategy::Fixed],
+        }
+    }
+}
+
 /// `run.json`: how the scan was started, so that `--resume` and `nbuv
 /// fuse` go on with the same camera size, views and strategies.
 #[derive(Debug, Serialize, Deserialize)]
@@ -35,7 +59,7 @@ pub(crate) struct RunRecord {
     pub(crate) rig: PathBuf,
     pub(crate) width: Option<u32>,
     pub(crate) views: Option<usize>,
-    pub(crate) strategy: String,
+    pub(crate) strategy: StrategyChoice,
 }
 
 /// Parse the text of a `run.json`.

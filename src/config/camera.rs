@@ -152,7 +152,8 @@ fn intrinsics(c: &RawCamera, base: &Base) -> Result<Intrinsics, FieldError> {
     let k = match (&c.intrinsics, c.width, c.height, c.hfov_deg) {
         (Some(file), ..) => {
             let f = base.resolve(file);
-            let k = load_intrinsics_any(&f).map_err(|m| FieldError::new("camera.intrinsics", m))?;
+            let k = load_intrinsics_any(&f)
+                .map_err(|e| FieldError::new("camera.intrinsics", e.to_string()))?;
             k.validate().map_err(|m| {
                 FieldError::new("camera.intrinsics", format!("{}: {m}", f.display()))
             })?;
@@ -211,20 +212,49 @@ impl TryFrom<(&RawLight, Wiring)> for LightConfig {
     }
 }
 
+/// Why an intrinsics file could not be loaded.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum IntrinsicsFileError {
+    #[error("{}: cannot read: {source}", .path.display())]
+    Read {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not the `[intrinsics]` TOML `nbuv calibrate intrinsics` writes (the
+    /// source gives the line, the column and the key).
+    #[error("{}: {source}", .path.display())]
+    Toml {
+        path: std::path::PathBuf,
+        #[source]
+        source: toml::de::Error,
+    },
+    /// An OpenCV or ROS YAML file that cannot be used (the error names the
+    /// file and the field).
+    #[error(transparent)]
+    Camera(#[from] crate::geometry::CameraFileError),
+}
+
 /// Intrinsics from `calibration/intrinsics.toml` (written by `nbuv
 /// calibrate intrinsics`) or an OpenCV / ROS YAML file.
-pub fn load_intrinsics_any(path: &Path) -> Result<Intrinsics, String> {
+pub fn load_intrinsics_any(path: &Path) -> Result<Intrinsics, IntrinsicsFileError> {
     if path.extension().is_some_and(|e| e == "toml") {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|source| IntrinsicsFileError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
         #[derive(Deserialize)]
         struct File {
             intrinsics: Intrinsics,
         }
         toml::from_str::<File>(&text)
             .map(|f| f.intrinsics)
-            .map_err(|e| format!("{}: {e}", path.display()))
+            .map_err(|source| IntrinsicsFileError::Toml {
+                path: path.to_path_buf(),
+                source,
+            })
     } else {
-        crate::geometry::load_intrinsics(path).map_err(|e| e.to_string())
+        Ok(crate::geometry::load_intrinsics(path)?)
     }
 }

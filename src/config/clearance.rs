@@ -21,7 +21,8 @@ pub(super) struct RawClearance {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawHousing {
-    shape: String,
+    #[serde(deserialize_with = "super::named")]
+    shape: ShapeKind,
     radius_m: Option<f64>,
     length_m: Option<f64>,
     size_m: Option<[f64; 3]>,
@@ -50,10 +51,30 @@ impl ClearanceConfig {
     }
 }
 
+/// `clearance.*_housing.shape` as written: which [`HousingShape`] it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ShapeKind {
+    Cylinder,
+    Box,
+}
+
+impl std::str::FromStr for ShapeKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "cylinder" => Ok(ShapeKind::Cylinder),
+            "box" => Ok(ShapeKind::Box),
+            other => Err(format!(
+                "unknown shape {other:?}: use \"cylinder\" or \"box\""
+            )),
+        }
+    }
+}
+
 fn housing(field: &str, h: &RawHousing) -> Result<Housing, (String, String)> {
     let f = |s: &str| format!("clearance.{field}.{s}");
-    let shape = match h.shape.as_str() {
-        "cylinder" => match (h.radius_m, h.length_m, h.size_m) {
+    let shape = match h.shape {
+        ShapeKind::Cylinder => match (h.radius_m, h.length_m, h.size_m) {
             (Some(radius_m), Some(length_m), None) => HousingShape::Cylinder { radius_m, length_m },
             _ => {
                 return Err((
@@ -62,7 +83,7 @@ fn housing(field: &str, h: &RawHousing) -> Result<Housing, (String, String)> {
                 ))
             }
         },
-        "box" => match (h.radius_m, h.length_m, h.size_m) {
+        ShapeKind::Box => match (h.radius_m, h.length_m, h.size_m) {
             (None, None, Some(size_m)) => HousingShape::Box { size_m },
             _ => {
                 return Err((
@@ -71,12 +92,6 @@ fn housing(field: &str, h: &RawHousing) -> Result<Housing, (String, String)> {
                 ))
             }
         },
-        other => {
-            return Err((
-                f("shape"),
-                format!("unknown shape {other:?}: use \"cylinder\" or \"box\""),
-            ))
-        }
     };
     Ok(Housing {
         shape,

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::raw::{RawCamera, RawCameraPose, RawFrame, RawLight, RawManifest, RawSheet};
+use super::raw::{RawCamera, RawCameraPose, RawFrame, RawLight, RawManifest, RawSheet, UnitsKind};
 use super::{FrameSet, FrameSetError, FrameSpec, LightSpec, Place, Units};
 use crate::calibrate::files::{read_sensor_file, SensorValues};
 use crate::calibrate::medium::Sheet;
@@ -232,7 +232,7 @@ fn camera(c: &Checker, k: &RawCamera) -> Result<Intrinsics, FrameSetError> {
             }
             let p = c.existing(None, "camera.intrinsics", file)?;
             crate::config::load_intrinsics_any(&p)
-                .map_err(|m| c.bad(None, "camera.intrinsics", m))?
+                .map_err(|e| c.bad(None, "camera.intrinsics", e.to_string()))?
         }
         (Some(_), _) => {
             return Err(c.bad(
@@ -345,16 +345,16 @@ fn units(
     raw: &RawManifest,
     file: Option<&SensorValues>,
 ) -> Result<Units, FrameSetError> {
-    if raw.e_per_unit.is_some() && raw.units != "linear" {
+    if raw.e_per_unit.is_some() && raw.units != UnitsKind::Linear {
         return Err(c.bad(
             None,
             "e_per_unit",
-            format!("only with units = \"linear\" (units are {:?})", raw.units),
+            format!("only with units = \"linear\" (units are \"{}\")", raw.units),
         ));
     }
-    Ok(match raw.units.as_str() {
-        "e-" => Units::Linear { e_per_unit: 1.0 },
-        "linear" => Units::Linear {
+    Ok(match raw.units {
+        UnitsKind::Electrons => Units::Linear { e_per_unit: 1.0 },
+        UnitsKind::Linear => Units::Linear {
             e_per_unit: match raw.e_per_unit {
                 Some(e) => c.positive(None, "e_per_unit", e)?,
                 None => {
@@ -366,7 +366,7 @@ fn units(
                 }
             },
         },
-        "dn" => match file {
+        UnitsKind::Dn => match file {
             Some(v) => Units::Dn {
                 gain_e_per_dn: v.gain_e_per_dn,
                 black_level_dn: v.black_level_dn,
@@ -379,16 +379,6 @@ fn units(
                 ))
             }
         },
-        other => {
-            return Err(c.bad(
-                None,
-                "units",
-                format!(
-                    "unknown units {other:?}: use \"e-\" (photoelectrons), \"dn\" (raw counts, with a sensor file) \
-                     or \"linear\" (any linear unit, with e_per_unit)"
-                ),
-            ))
-        }
     })
 }
 

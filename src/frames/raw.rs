@@ -5,11 +5,48 @@ use serde::Deserialize;
 
 use crate::geometry::Distortion;
 
+/// `units` as written: which [`super::Units`] the pixel values are in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum UnitsKind {
+    /// "e-": photoelectrons.
+    Electrons,
+    /// "dn": raw counts, with a sensor file.
+    Dn,
+    /// "linear": any linear unit, with `e_per_unit`.
+    Linear,
+}
+
+impl std::str::FromStr for UnitsKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "e-" => Ok(UnitsKind::Electrons),
+            "dn" => Ok(UnitsKind::Dn),
+            "linear" => Ok(UnitsKind::Linear),
+            other => Err(format!(
+                "unknown units {other:?}: use \"e-\" (photoelectrons), \"dn\" (raw counts, with a sensor file) \
+                 or \"linear\" (any linear unit, with e_per_unit)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for UnitsKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            UnitsKind::Electrons => "e-",
+            UnitsKind::Dn => "dn",
+            UnitsKind::Linear => "linear",
+        })
+    }
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawManifest {
     /// "e-", "dn" or "linear".
-    pub units: String,
+    #[serde(deserialize_with = "crate::config::named")]
+    pub units: UnitsKind,
     /// "linear": e- per unit of the pixel values.
     pub e_per_unit: Option<f64>,
     /// Sensor calibration file (gain, read noise, full well, black level).

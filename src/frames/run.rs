@@ -45,6 +45,7 @@ pub struct FuseFramesOptions {
 
 /// Why a frame set could not be fused.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum FuseFramesError {
     #[error(transparent)]
     Manifest(#[from] FrameSetError),
@@ -58,9 +59,36 @@ pub enum FuseFramesError {
         #[source]
         source: CalibrationError,
     },
-    /// Something missing or inconsistent; the message says what to do.
-    #[error("{0}")]
-    Input(String),
+    /// `--out` is a scan's run directory.
+    #[error("{} holds a scan: choose another --out (`nbuv fuse {0}` re-fuses the scan itself)", .out.display())]
+    OutHoldsScan { out: PathBuf },
+    /// Neither `--mesh` nor the manifest's `mesh`.
+    #[error("{}: no mesh: give --mesh or `mesh` in the manifest", .manifest.display())]
+    NoMesh { manifest: PathBuf },
+    /// No frame's optical axis meets the mesh, so the texture resolution
+    /// cannot be chosen.
+    #[error("{}: no frame's optical axis meets the mesh: give fusion.r_min_px_per_m2", .manifest.display())]
+    NoResolution { manifest: PathBuf },
+    /// A truth texture for a mesh without texture coordinates on every face.
+    #[error(
+        "{}: the mesh has no texture coordinates on every face, so the truth texture {} cannot be mapped \
+         (an OBJ needs `vt` and `f v/t` references; a PLY `texcoord` or per-vertex u v)",
+        .mesh.display(),
+        .texture.display()
+    )]
+    NoTextureCoordinates { mesh: PathBuf, texture: PathBuf },
+    /// The truth texture cannot be averaged over the mesh's faces.
+    #[error("{}: {message}", .mesh.display())]
+    TextureMapping { mesh: PathBuf, message: String },
+    /// Neither `--medium` nor the manifest's `medium`.
+    #[error("{}: no medium calibration: give `medium` in the manifest or --medium (`nbuv calibrate medium --frames` writes one)", .manifest.display())]
+    NoMedium { manifest: PathBuf },
+    /// The medium file named does not exist.
+    #[error("{}: the medium file {} does not exist: calibrate the medium first (`nbuv calibrate medium --frames SHEET.toml`)", .manifest.display(), .medium.display())]
+    MediumMissing { manifest: PathBuf, medium: PathBuf },
+    /// The summary could not be serialised.
+    #[error("summary.json: {0}")]
+    Summary(#[source] serde_json::Error),
     #[error(transparent)]
     Fuse(#[from] FuseError),
     /// Nothing to report: no face seen, or a figure of merit not finite.
@@ -91,18 +119,16 @@ pub struct FramesSummary {
 pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesError> {
     let _warnings = crate::warnings::collect();
     let set = FrameSet::load(&o.manifest)?;
-    let input = |m: String| FuseFramesError::Input(format!("{}: {m}", set.path.display()));
     if o.out.join("journal.jsonl").exists() {
-        return Err(FuseFramesError::Input(format!(
-            "{} holds a scan: choose another --out (`nbuv fuse {0}` re-fuses the scan itself)",
-            o.out.display()
-        )));
+        return Err(FuseFramesError::OutHoldsScan { out: o.out.clone() });
     }
-    let mesh_path = o
-        .mesh
-        .clone()
-        .or_else(|| set.mesh.clone())
-        .ok_or_else(|| input("no mesh: give --mesh or `mesh` in the manifest".into()))?;
+    let mesh_path =
+        o.mesh
+            .clone()
+            .or_else(|| set.mesh.clone())
+            .ok_or_else(|| FuseFramesError::NoMesh {
+                manifest: set.path.clone(),
+            })?;
     let (mesh, uvs) = load_mesh_with_uvs(&mesh_path)?;
     let texture_path = o
         .truth_texture
@@ -123,8 +149,8 @@ pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesErr
     let bvh = Bvh::new(&surface.mesh);
     let r_min = match set.r_min_px_per_m2 {
         Some(r) => r,
-        None => default_r_min(&set, &bvh).ok_or_else(|| {
-            input("no frame's optical axis meets the mesh: give fusion.r_min_px_per_m2".into())
+        None => default_r_min(&set, &bvh).ok_or_else(|| FuseFramesError::NoResolution {
+            manifest: set.path.clone(),
         })?,
     };
     let sensor = Sensor {
@@ -204,17 +230,16 @@ fn truth_per_face(
     uvs: Option<&crate::geometry::FaceUvs>,
     mesh_path: &Path,
 ) -> Result<Vec<f64>, FuseFramesError> {
-    let uvs = uvs.ok_or_else(|| {
-        FuseFramesError::Input(format!(
-            "{}: the mesh has no texture coordinates on every face, so the truth texture {} cannot be mapped \
-             (an OBJ needs `vt` and `f v/t` references; a PLY `texcoord` or per-vertex u v)",
-            mesh_path.display(),
-            texture.display()
-        ))
+    let uvs = uvs.ok_or_else(|| FuseFramesError::NoTextureCoordinates {
+        mesh: mesh_path.to_path_buf(),
+        texture: texture.to_path_buf(),
     })?;
     let tex = AlbedoTexture::load(texture).map_err(FuseFramesError::Texture)?;
     tex.face_means(mesh, uvs)
-        .map_err(|m| FuseFramesError::Input(format!("{}: {m}", mesh_path.display())))
+        .map_err(|message| FuseFramesError::TextureMapping {
+            mesh: mesh_path.to_path_buf(),
+            message,
+        })
 }
 
 /// The medium calibration (`--medium`, or the manifest's), and its path.
@@ -222,20 +247,21 @@ fn medium(
     o: &FuseFramesOptions,
     set: &FrameSet,
 ) -> Result<(PathBuf, MediumValues), FuseFramesError> {
-    let input = |m: String| FuseFramesError::Input(format!("{}: {m}", set.path.display()));
-    let medium_path = o.medium.clone().or_else(|| set.medium_file.clone()).ok_or_else(|| {
-        input("no medium calibration: give `medium` in the manifest or --medium (`nbuv calibrate medium --frames` writes one)".into())
-    })?;
+    let medium_path = o
+        .medium
+        .clone()
+        .or_else(|| set.medium_file.clone())
+        .ok_or_else(|| FuseFramesError::NoMedium {
+            manifest: set.path.clone(),
+        })?;
     let medium = read_medium_file(&medium_path)
         .map_err(|source| FuseFramesError::Medium {
             path: set.path.clone(),
             source,
         })?
-        .ok_or_else(|| {
-            input(format!(
-                "the medium file {} does not exist: calibrate the medium first (`nbuv calibrate medium --frames SHEET.toml`)",
-                medium_path.display()
-            ))
+        .ok_or_else(|| FuseFramesError::MediumMissing {
+            manifest: set.path.clone(),
+            medium: medium_path.clone(),
         })?;
     Ok((medium_path, medium))
 }
@@ -347,8 +373,7 @@ fn write_summary_and_report(
     context: crate::report::run::RunContext,
 ) -> Result<(), FuseFramesError> {
     let io = |path: PathBuf| move |source| FuseFramesError::Io { path, source };
-    let text =
-        serde_json::to_string_pretty(summary).map_err(|e| FuseFramesError::Input(e.to_string()))?;
+    let text = serde_json::to_string_pretty(summary).map_err(FuseFramesError::Summary)?;
     std::fs::write(out.join("summary.json"), text).map_err(io(out.join("summary.json")))?;
     let (sigma, albedo) = (fusion.faces.sigma_ml(), fusion.faces.rho_ml());
     let strategies = [RunStrategy {

@@ -205,9 +205,21 @@ fn every_malformed_manifest_is_refused_by_file_frame_and_field() {
     assert_names(&e, Some((1, "v1.npy")), "light.position_m");
     assert!(e.contains("length"), "{e}");
     // unknown units
+    let good = Fixture::good();
+    let line = good[..good.find("units = \"dn\"").unwrap()]
+        .matches('\n')
+        .count()
+        + 1;
     let e = err_text(f.with("units = \"dn\"", "units = \"photons\""));
     assert_names(&e, None, "units");
-    assert!(e.contains("\"photons\""), "{e}");
+    assert!(
+        e.contains("\"photons\"")
+            && e.contains("\"e-\"")
+            && e.contains("\"dn\"")
+            && e.contains("\"linear\"")
+            && e.contains(&format!(":{line}:")),
+        "{e}"
+    );
     // an unknown field
     let e = err_text(f.with("exposure_s = 0.02", "exposure_s = 0.02\nexposure_ms = 20"));
     assert_names(&e, Some((0, "v0.tiff")), "exposure_ms");

@@ -36,12 +36,27 @@ fn ensure_font() {
 }
 
 /// Why a chart could not be drawn.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ChartError(pub String);
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ChartError {
+    /// plotters refused a drawing call. Its error is generic over the
+    /// drawing backend and need not be `'static`, so its text is kept.
+    #[error("drawing failed: {0}")]
+    Draw(String),
+    /// A raster image whose pixels do not fill its declared size.
+    #[error("raster image of {width} x {height} px: its buffer is too small")]
+    RasterBuffer { width: u32, height: u32 },
+    /// The SVG backend's output has no `<svg` element to embed images in.
+    #[error("the SVG output has no <svg> element")]
+    NoSvgElement,
+    /// Encoding an embedded raster as PNG.
+    #[error("PNG of an embedded raster: {0}")]
+    Png(#[source] ::png::EncodingError),
+}
 
 impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for ChartError {
     fn from(e: DrawingAreaErrorKind<E>) -> Self {
-        ChartError(e.to_string())
+        ChartError::Draw(e.to_string())
     }
 }
 
@@ -90,7 +105,7 @@ impl Rasters {
             (width, height),
             rgb,
         )
-        .ok_or_else(|| ChartError("raster buffer too small".into()))?;
+        .ok_or(ChartError::RasterBuffer { width, height })?;
         root.draw(&el)?;
         Ok(())
     }
@@ -116,9 +131,9 @@ pub fn write_chart(
     ensure_font();
     let png = dir.join(format!("{stem}.png"));
     let svg_path = dir.join(format!("{stem}.svg"));
-    let fail = |path: &Path, e: ChartError| ReportError::Chart {
+    let fail = |path: &Path, source: ChartError| ReportError::Chart {
         path: path.to_path_buf(),
-        message: e.0,
+        source,
     };
     let mut buf = vec![255u8; width as usize * height as usize * 3];
     {
@@ -171,7 +186,7 @@ fn embed_rasters(svg: String, placed: &[Placed]) -> Result<String, ChartError> {
     let open = svg
         .find("<svg")
         .and_then(|i| svg[i..].find('>').map(|j| i + j + 1))
-        .ok_or_else(|| ChartError("no <svg> element".into()))?;
+        .ok_or(ChartError::NoSvgElement)?;
     // after the background <rect .../> if it comes first
     let rest = &svg[open..];
     let at = match rest.trim_start().starts_with("<rect") {
@@ -201,12 +216,9 @@ fn png_bytes(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, ChartError>
     let mut enc = ::png::Encoder::new(&mut out, width, height);
     enc.set_color(::png::ColorType::Rgb);
     enc.set_depth(::png::BitDepth::Eight);
-    let mut w = enc
-        .write_header()
-        .map_err(|e| ChartError(format!("PNG: {e}")))?;
-    w.write_image_data(rgb)
-        .map_err(|e| ChartError(format!("PNG: {e}")))?;
-    w.finish().map_err(|e| ChartError(format!("PNG: {e}")))?;
+    let mut w = enc.write_header().map_err(ChartError::Png)?;
+    w.write_image_data(rgb).map_err(ChartError::Png)?;
+    w.finish().map_err(ChartError::Png)?;
     Ok(out)
 }
 

@@ -87,6 +87,7 @@ pub fn surface_texels(
 /// Why writing a report file failed. Every variant names the file or the
 /// input concerned.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ReportError {
     #[error(transparent)]
     Output(#[from] OutputError),
@@ -97,9 +98,13 @@ pub enum ReportError {
         #[source]
         source: std::io::Error,
     },
-    /// A chart that plotters could not draw.
-    #[error("{}: cannot draw the chart: {message}", .path.display())]
-    Chart { path: PathBuf, message: String },
+    /// A chart that could not be drawn.
+    #[error("{}: cannot draw the chart: {source}", .path.display())]
+    Chart {
+        path: PathBuf,
+        #[source]
+        source: crate::report::chart::ChartError,
+    },
     /// An input that cannot be written as asked (wrong length, a value that
     /// is not finite, a bad file stem).
     #[error("{what}: {message}")]
