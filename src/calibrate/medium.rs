@@ -307,6 +307,89 @@ fn select_samples(
     select_samples_split(sheet, frames, opts, false)
 }
 
+/// Frame `fi`'s image, mask and noise variance hold one value per pixel.
+fn check_frame_size(fi: usize, f: &SheetFrame) -> Result<(), CalibrationError> {
+    let k = &f.camera.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    if let Some(v) = f.noise_var_e2.as_ref().filter(|v| v.len() != w * h) {
+        return Err(CalibrationError::Input(format!(
+            "frame {fi}: the noise variance has {} values, the camera {w} x {h} = {} pixels",
+            v.len(),
+            w * h
+        )));
+    }
+    if f.image_e.len() != w * h || f.saturated.len() != w * h {
+        return Err(CalibrationError::Input(format!(
+            "frame {fi}: image has {} values and the mask {}, the camera {w} x {h} = {} pixels",
+            f.image_e.len(),
+            f.saturated.len(),
+            w * h
+        )));
+    }
+    Ok(())
+}
+
+/// Frame `fi`'s usable pixels: unsaturated, on the sheet, clear of the
+/// cone's edge and above the SNR floor; with `split_lit` those inside the
+/// cone in the second list, otherwise all in the first.
+fn usable_pixels(
+    sheet: &Sheet,
+    fi: usize,
+    f: &SheetFrame,
+    opts: &MediumFitOptions,
+    split_lit: bool,
+) -> [Vec<Sample>; 2] {
+    let k = &f.camera.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    let n_avg = f.frames_averaged.max(1) as f64;
+    let cos_lo = (f.light.half_angle_rad + opts.cone_margin_rad).cos();
+    let cos_hi = (f.light.half_angle_rad - opts.cone_margin_rad)
+        .max(0.0)
+        .cos();
+    let origin = f.camera.position();
+    // usable pixels inside the cone, and outside it
+    let mut usable = [Vec::new(), Vec::new()];
+    for j in 0..h {
+        for i in 0..w {
+            let idx = j * w + i;
+            let y = f.image_e[idx] as f64;
+            if f.saturated[idx] || !y.is_finite() {
+                continue;
+            }
+            let Some(dir) = f.camera.ray_dir(i as f64, j as f64) else {
+                continue;
+            };
+            let Some((t, p)) = sheet.intersect(origin, dir) else {
+                continue;
+            };
+            let cos_axis = (p - f.light.position).normalized().dot(f.light.direction);
+            if cos_axis > cos_lo && cos_axis < cos_hi {
+                continue;
+            }
+            let extra = f
+                .noise_var_e2
+                .as_ref()
+                .map_or(0.0, |v| f64::from(v[idx]).max(0.0));
+            let var = pixel_variance_e2(y, opts.read_noise_e) / n_avg + extra;
+            if y < opts.min_snr * var.sqrt() {
+                continue;
+            }
+            let lit = cos_axis >= cos_hi;
+            usable[usize::from(split_lit && lit)].push(Sample {
+                frame: fi,
+                pixel: (i as u32, j as u32),
+                lit,
+                point: p,
+                dir,
+                range_m: t,
+                y_e: y,
+                weight: 1.0 / var,
+            });
+        }
+    }
+    usable
+}
+
 /// [`select_samples`]; with `split_lit`, half of each frame's pixels come
 /// from inside the cone and half from outside it (where the light is all
 /// scattered), each half evenly spread.
@@ -318,69 +401,8 @@ fn select_samples_split(
 ) -> Result<Vec<Sample>, CalibrationError> {
     let mut out = Vec::new();
     for (fi, f) in frames.iter().enumerate() {
-        let k = &f.camera.intrinsics;
-        let (w, h) = (k.width as usize, k.height as usize);
-        if let Some(v) = f.noise_var_e2.as_ref().filter(|v| v.len() != w * h) {
-            return Err(CalibrationError::Input(format!(
-                "frame {fi}: the noise variance has {} values, the camera {w} x {h} = {} pixels",
-                v.len(),
-                w * h
-            )));
-        }
-        if f.image_e.len() != w * h || f.saturated.len() != w * h {
-            return Err(CalibrationError::Input(format!(
-                "frame {fi}: image has {} values and the mask {}, the camera {w} x {h} = {} pixels",
-                f.image_e.len(),
-                f.saturated.len(),
-                w * h
-            )));
-        }
-        let n_avg = f.frames_averaged.max(1) as f64;
-        let cos_lo = (f.light.half_angle_rad + opts.cone_margin_rad).cos();
-        let cos_hi = (f.light.half_angle_rad - opts.cone_margin_rad)
-            .max(0.0)
-            .cos();
-        let origin = f.camera.position();
-        // usable pixels inside the cone, and outside it
-        let mut usable = [Vec::new(), Vec::new()];
-        for j in 0..h {
-            for i in 0..w {
-                let idx = j * w + i;
-                let y = f.image_e[idx] as f64;
-                if f.saturated[idx] || !y.is_finite() {
-                    continue;
-                }
-                let Some(dir) = f.camera.ray_dir(i as f64, j as f64) else {
-                    continue;
-                };
-                let Some((t, p)) = sheet.intersect(origin, dir) else {
-                    continue;
-                };
-                let cos_axis = (p - f.light.position).normalized().dot(f.light.direction);
-                if cos_axis > cos_lo && cos_axis < cos_hi {
-                    continue;
-                }
-                let extra = f
-                    .noise_var_e2
-                    .as_ref()
-                    .map_or(0.0, |v| f64::from(v[idx]).max(0.0));
-                let var = pixel_variance_e2(y, opts.read_noise_e) / n_avg + extra;
-                if y < opts.min_snr * var.sqrt() {
-                    continue;
-                }
-                let lit = cos_axis >= cos_hi;
-                usable[usize::from(split_lit && lit)].push(Sample {
-                    frame: fi,
-                    pixel: (i as u32, j as u32),
-                    lit,
-                    point: p,
-                    dir,
-                    range_m: t,
-                    y_e: y,
-                    weight: 1.0 / var,
-                });
-            }
-        }
+        check_frame_size(fi, f)?;
+        let usable = usable_pixels(sheet, fi, f, opts, split_lit);
         if usable.iter().all(|u| u.is_empty()) {
             return Err(CalibrationError::NotEnoughData(format!(
                 "frame {fi}: no pixel sees the sheet with usable light"
@@ -675,6 +697,80 @@ pub fn fit_medium(
     Ok(fit)
 }
 
+/// The fitted parameters' names: beta, g, C0, and omega and the offset
+/// when they are free.
+fn parameter_names(free_omega: bool, fit_offset: bool) -> Vec<String> {
+    let mut names = vec!["beta_per_m".to_string(), "g".into(), "c0".into()];
+    if free_omega {
+        names.push("omega".into());
+    }
+    if fit_offset {
+        names.push("offset_e".into());
+    }
+    names
+}
+
+/// The standard errors (the covariance `cov` inflated by `inflate`) and
+/// the correlation matrix, row-major, of `n_par` parameters.
+fn errors_and_correlation(cov: &[f64], n_par: usize, inflate: f64) -> (Vec<f64>, Vec<f64>) {
+    let se: Vec<f64> = (0..n_par)
+        .map(|k| (cov[k * n_par + k] * inflate).sqrt())
+        .collect();
+    let correlation: Vec<f64> = (0..n_par * n_par)
+        .map(|k| {
+            let (a, b) = (k / n_par, k % n_par);
+            cov[k] / (cov[a * n_par + a] * cov[b * n_par + b]).sqrt()
+        })
+        .collect();
+    (se, correlation)
+}
+
+/// The residuals' figures at a solution.
+struct Residuals {
+    /// weighted sum of squares
+    chi2: f64,
+    /// RMS residual, e-
+    rms_e: f64,
+    /// RMS residual relative to the pixel
+    rms_relative: f64,
+    model_rel_error: f64,
+}
+
+impl Residuals {
+    /// At the linear parameters `lin` with the samples' parts `p0`.
+    fn at(samples: &[Sample], p0: &[(f64, f64)], lin: &Linear) -> Self {
+        let residuals: Vec<f64> = samples
+            .iter()
+            .zip(p0)
+            .map(|(s, &p)| s.y_e - lin.model(p))
+            .collect();
+        let chi2: f64 = residuals
+            .iter()
+            .zip(samples)
+            .map(|(r, s)| r * r * s.weight)
+            .sum();
+        let n = samples.len() as f64;
+        let rms_e = (residuals.iter().map(|r| r * r).sum::<f64>() / n).sqrt();
+        let rms_relative = (residuals
+            .iter()
+            .zip(samples)
+            .map(|(r, s)| (r / s.y_e).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        let model_rel_error = model_rel_error(samples.iter().zip(&residuals).map(|(s, &r)| {
+            let model = s.y_e - r;
+            (r, 1.0 / s.weight, model)
+        }));
+        Residuals {
+            chi2,
+            rms_e,
+            rms_relative,
+            model_rel_error,
+        }
+    }
+}
+
 /// The fit's figures at the solution `(beta, g)` with its linear
 /// parameters `lin`: standard errors from the full Jacobian in the natural
 /// parameters (beta, g, C0 [, omega] [, offset]; omega only when fitted
@@ -694,13 +790,7 @@ fn errors_at_solution(
     let hg = if g + 1e-4 > G_MAX { -1e-4 } else { 1e-4 };
     let pb = parts(sheet, frames, samples, &Medium::new(beta + hb, g), opts);
     let pg = parts(sheet, frames, samples, &Medium::new(beta, g + hg), opts);
-    let mut names = vec!["beta_per_m".to_string(), "g".into(), "c0".into()];
-    if free_omega {
-        names.push("omega".into());
-    }
-    if opts.fit_offset {
-        names.push("offset_e".into());
-    }
+    let names = parameter_names(free_omega, opts.fit_offset);
     let n_par = names.len();
     let mut jtwj = vec![0.0; n_par * n_par];
     for (i, s) in samples.iter().enumerate() {
@@ -722,17 +812,8 @@ fn errors_at_solution(
             }
         }
     }
-    let residuals: Vec<f64> = samples
-        .iter()
-        .zip(p0)
-        .map(|(s, &p)| s.y_e - lin.model(p))
-        .collect();
-    let chi2: f64 = residuals
-        .iter()
-        .zip(samples)
-        .map(|(r, s)| r * r * s.weight)
-        .sum();
-    let reduced_chi2 = chi2 / (samples.len() - n_par) as f64;
+    let res = Residuals::at(samples, p0, &lin);
+    let reduced_chi2 = res.chi2 / (samples.len() - n_par) as f64;
     let cov = inverse_spd(&jtwj, n_par).ok_or_else(|| {
         CalibrationError::Fit(
             "the parameters are not determined by these frames (singular normal matrix); \
@@ -741,36 +822,15 @@ fn errors_at_solution(
         )
     })?;
     let inflate = reduced_chi2.max(1.0);
-    let se: Vec<f64> = (0..n_par)
-        .map(|k| (cov[k * n_par + k] * inflate).sqrt())
-        .collect();
-    let correlation: Vec<f64> = (0..n_par * n_par)
-        .map(|k| {
-            let (a, b) = (k / n_par, k % n_par);
-            cov[k] / (cov[a * n_par + a] * cov[b * n_par + b]).sqrt()
-        })
-        .collect();
-    let n = samples.len() as f64;
-    let residual_rms_e = (residuals.iter().map(|r| r * r).sum::<f64>() / n).sqrt();
-    let residual_rms_relative = (residuals
-        .iter()
-        .zip(samples)
-        .map(|(r, s)| (r / s.y_e).powi(2))
-        .sum::<f64>()
-        / n)
-        .sqrt();
-    let model_rel_error = model_rel_error(samples.iter().zip(&residuals).map(|(s, &r)| {
-        let model = s.y_e - r;
-        (r, 1.0 / s.weight, model)
-    }));
+    let (se, correlation) = errors_and_correlation(&cov, n_par, inflate);
     let warnings = fit_warnings(
         opts,
         (beta, g),
         &se,
         &lin,
         reduced_chi2,
-        residual_rms_e,
-        residual_rms_relative,
+        res.rms_e,
+        res.rms_relative,
     );
     let idx = |name: &str| names.iter().position(|n| n == name);
     Ok(MediumFit {
@@ -786,10 +846,10 @@ fn errors_at_solution(
         offset_e: idx("offset_e").map(|k| Estimate::new(lin.offset_e, se[k])),
         parameters: names,
         correlation,
-        residual_rms_e,
-        residual_rms_relative,
+        residual_rms_e: res.rms_e,
+        residual_rms_relative: res.rms_relative,
         reduced_chi2,
-        model_rel_error,
+        model_rel_error: res.model_rel_error,
         pixels_used: samples.len(),
         iterations: 0,
         warnings,

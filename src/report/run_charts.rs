@@ -21,6 +21,7 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -154,70 +155,74 @@ impl Draw for PathChart<'_> {
                 display_name(s.name),
                 s.views.len()
             );
-            let mut chart = top_view_panel(area, mesh, &extra, &caption, &height, rasters)?;
-            let mm = |p: [f64; 2]| (p[0] * 1e3, p[1] * 1e3);
-            chart.draw_series(s.views.iter().map(|v| {
-                PathElement::new(
-                    vec![mm(v.camera_xy_m), mm(v.light_xy_m)],
-                    RGBColor(90, 90, 90).stroke_width(1),
-                )
-            }))?;
-            chart
-                .draw_series(LineSeries::new(
-                    s.views.iter().map(|v| mm(v.camera_xy_m)),
-                    RGBColor(200, 30, 30).mix(0.5).stroke_width(1),
-                ))?
-                .label("camera path")
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 16, y)], RGBColor(200, 30, 30))
-                });
-            chart
-                .draw_series(
-                    s.views
-                        .iter()
-                        .map(|v| Circle::new(mm(v.camera_xy_m), 5, RGBColor(200, 30, 30).filled())),
-                )?
-                .label("camera stop (number = view)")
-                .legend(|(x, y)| Circle::new((x + 8, y), 5, RGBColor(200, 30, 30).filled()));
-            let lights: Vec<_> = s.views.iter().skip(1).map(|v| mm(v.light_xy_m)).collect();
-            if !lights.is_empty() {
-                chart
-                    .draw_series(
-                        lights
-                            .iter()
-                            .map(|p| TriangleMarker::new(*p, 6, RGBColor(250, 200, 0).filled())),
-                    )?
-                    .label("light")
-                    .legend(|(x, y)| {
-                        TriangleMarker::new((x + 8, y), 6, RGBColor(250, 200, 0).filled())
-                    });
-            }
-            if let Some(v0) = s.views.first() {
-                chart
-                    .draw_series(std::iter::once(Cross::new(
-                        mm(v0.light_xy_m),
-                        6,
-                        RGBColor(0, 160, 200).stroke_width(3),
-                    )))?
-                    .label("light of view 0")
-                    .legend(|(x, y)| {
-                        Cross::new((x + 8, y), 6, RGBColor(0, 160, 200).stroke_width(3))
-                    });
-            }
-            chart.draw_series(s.views.iter().map(|v| {
-                EmptyElement::at(mm(v.camera_xy_m))
-                    + Text::new(v.view.to_string(), (6, -18), font(13).color(&BLACK))
-            }))?;
-            chart
-                .configure_series_labels()
-                .label_font(font(12))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()?;
+            let chart = top_view_panel(area, mesh, &extra, &caption, &height, rasters)?;
+            draw_views(chart, s.views)?;
         }
         colour_bar(&bar, "surface height z (mm)", &scale, rasters)
     }
+}
+
+/// One strategy's panel of the `path` chart: the camera path, its stops
+/// (numbered by view), the lights, view 0's light marked, and the legend.
+fn draw_views<'a, DB: DrawingBackend + 'a>(
+    mut chart: ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    views: &[RunView],
+) -> Result<(), ChartError> {
+    let mm = |p: [f64; 2]| (p[0] * 1e3, p[1] * 1e3);
+    chart.draw_series(views.iter().map(|v| {
+        PathElement::new(
+            vec![mm(v.camera_xy_m), mm(v.light_xy_m)],
+            RGBColor(90, 90, 90).stroke_width(1),
+        )
+    }))?;
+    chart
+        .draw_series(LineSeries::new(
+            views.iter().map(|v| mm(v.camera_xy_m)),
+            RGBColor(200, 30, 30).mix(0.5).stroke_width(1),
+        ))?
+        .label("camera path")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RGBColor(200, 30, 30)));
+    chart
+        .draw_series(
+            views
+                .iter()
+                .map(|v| Circle::new(mm(v.camera_xy_m), 5, RGBColor(200, 30, 30).filled())),
+        )?
+        .label("camera stop (number = view)")
+        .legend(|(x, y)| Circle::new((x + 8, y), 5, RGBColor(200, 30, 30).filled()));
+    let lights: Vec<_> = views.iter().skip(1).map(|v| mm(v.light_xy_m)).collect();
+    if !lights.is_empty() {
+        chart
+            .draw_series(
+                lights
+                    .iter()
+                    .map(|p| TriangleMarker::new(*p, 6, RGBColor(250, 200, 0).filled())),
+            )?
+            .label("light")
+            .legend(|(x, y)| TriangleMarker::new((x + 8, y), 6, RGBColor(250, 200, 0).filled()));
+    }
+    if let Some(v0) = views.first() {
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                mm(v0.light_xy_m),
+                6,
+                RGBColor(0, 160, 200).stroke_width(3),
+            )))?
+            .label("light of view 0")
+            .legend(|(x, y)| Cross::new((x + 8, y), 6, RGBColor(0, 160, 200).stroke_width(3)));
+    }
+    chart.draw_series(views.iter().map(|v| {
+        EmptyElement::at(mm(v.camera_xy_m))
+            + Text::new(v.view.to_string(), (6, -18), font(13).color(&BLACK))
+    }))?;
+    chart
+        .configure_series_labels()
+        .label_font(font(12))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()?;
+    Ok(())
 }
 
 /// `gain`: predicted gain of the chosen light per view.

@@ -33,6 +33,30 @@ pub fn write_frame(
         action: "create the output folder",
         source,
     })?;
+    let mut out = Written::default();
+    write_components(dir, frame, exposure, npy, &mut out)?;
+    write_integer_buffers(dir, frame, exposure, npy, &mut out)?;
+    write_preview(dir, frame, exposure, &mut out)?;
+    let p = write_description(dir, frame, out.files, metadata)?;
+    out.written.push(p);
+    Ok(out.written)
+}
+
+/// The files written so far, and their descriptions for `render.json`.
+#[derive(Default)]
+struct Written {
+    written: Vec<PathBuf>,
+    files: serde_json::Map<String, serde_json::Value>,
+}
+
+/// The float components as EXR (and npy).
+fn write_components(
+    dir: &Path,
+    frame: &Frame,
+    exposure: &Exposure,
+    npy: bool,
+    out: &mut Written,
+) -> Result<(), OutputError> {
     let (w, h) = (frame.width, frame.height);
     let comps = [
         Component { stem: "D", what: "direct irradiance D at the seen point (light units, before 1/pi and camera-path attenuation)", data: f32s(&frame.direct).into() },
@@ -44,38 +68,47 @@ pub fn write_frame(
         Component { stem: "albedo", what: "ground-truth albedo of the seen point (0 where nothing is seen)", data: f32s(&frame.albedo).into() },
         Component { stem: "depth", what: "camera-frame z of the seen point, m (NaN where nothing is seen)", data: frame.depth_m.as_slice().into() },
     ];
-    let mut written = Vec::new();
-    let mut files = serde_json::Map::new();
     for c in &comps {
         let p = dir.join(format!("{}.exr", c.stem));
         write_exr_f32(&p, w, h, &c.data)?;
-        files.insert(format!("{}.exr", c.stem), c.what.into());
-        written.push(p);
+        out.files.insert(format!("{}.exr", c.stem), c.what.into());
+        out.written.push(p);
         if npy {
             let p = dir.join(format!("{}.npy", c.stem));
             write_npy(&p, w, h, &c.data)?;
-            files.insert(format!("{}.npy", c.stem), c.what.into());
-            written.push(p);
+            out.files.insert(format!("{}.npy", c.stem), c.what.into());
+            out.written.push(p);
         }
     }
-    // integer buffers
+    Ok(())
+}
+
+/// The face index and saturation masks as EXR (and, with the raw counts, npy).
+fn write_integer_buffers(
+    dir: &Path,
+    frame: &Frame,
+    exposure: &Exposure,
+    npy: bool,
+    out: &mut Written,
+) -> Result<(), OutputError> {
+    let (w, h) = (frame.width, frame.height);
     let face_f: Vec<f32> = frame.face_id.iter().map(|&f| f as f32).collect();
     let p = dir.join("face_id.exr");
     write_exr_f32(&p, w, h, &face_f)?;
-    files.insert(
+    out.files.insert(
         "face_id.exr".into(),
         "face index seen by each pixel, -1 for none (exact below 2^24 faces)".into(),
     );
-    written.push(p);
+    out.written.push(p);
     let sat: Vec<u8> = exposure.saturated.iter().map(|&s| s as u8).collect();
     let sat_f: Vec<f32> = sat.iter().map(|&s| s as f32).collect();
     let p = dir.join("saturated.exr");
     write_exr_f32(&p, w, h, &sat_f)?;
-    files.insert(
+    out.files.insert(
         "saturated.exr".into(),
         "1 where the pixel reached the full well (no information)".into(),
     );
-    written.push(p);
+    out.written.push(p);
     if npy {
         for (name, res) in [
             (
@@ -89,13 +122,24 @@ pub fn write_frame(
             ("dn.npy", write_npy(dir.join("dn.npy"), w, h, &exposure.dn)),
         ] {
             res?;
-            files.insert(
+            out.files.insert(
                 name.into(),
                 "see the EXR of the same name; dn.npy: raw counts, DN".into(),
             );
-            written.push(dir.join(name));
+            out.written.push(dir.join(name));
         }
     }
+    Ok(())
+}
+
+/// The tone-mapped PNG preview of the noisy image.
+fn write_preview(
+    dir: &Path,
+    frame: &Frame,
+    exposure: &Exposure,
+    out: &mut Written,
+) -> Result<(), OutputError> {
+    let (w, h) = (frame.width, frame.height);
     let p = dir.join("preview.png");
     write_png_gray8(
         &p,
@@ -103,12 +147,22 @@ pub fn write_frame(
         h,
         &crate::io::preview_gray8(&exposure.electrons, w, h),
     )?;
-    files.insert(
+    out.files.insert(
         "preview.png".into(),
         "tone-mapped preview of I_noisy (99.5th percentile to white, sRGB)".into(),
     );
-    written.push(p);
+    out.written.push(p);
+    Ok(())
+}
 
+/// `render.json`: the size, the layout, every file's description and the metadata.
+fn write_description(
+    dir: &Path,
+    frame: &Frame,
+    files: serde_json::Map<String, serde_json::Value>,
+    metadata: serde_json::Value,
+) -> Result<PathBuf, OutputError> {
+    let (w, h) = (frame.width, frame.height);
     let json = serde_json::json!({
         "width": w,
         "height": h,
@@ -126,6 +180,5 @@ pub fn write_frame(
             source,
         }
     })?;
-    written.push(p);
-    Ok(written)
+    Ok(p)
 }

@@ -233,21 +233,27 @@ fn fmt_tick(v: f64) -> String {
     }
 }
 
-/// Draw the series on labelled axes (ranges from the data; log axes drop
-/// non-positive values) and write a PNG.
-pub fn xy_plot(
-    path: impl AsRef<Path>,
-    spec: &PlotSpec,
-    series: &[Series],
-) -> Result<(), OutputError> {
-    let tx = |v: f64| if spec.log_x { v.log10() } else { v };
-    let ty = |v: f64| if spec.log_y { v.log10() } else { v };
-    let ok = |p: &(f64, f64)| {
-        p.0.is_finite()
-            && p.1.is_finite()
-            && (!spec.log_x || p.0 > 0.0)
-            && (!spec.log_y || p.1 > 0.0)
-    };
+/// `v` on an axis' own scale: its log10 on a log axis.
+fn scaled(log: bool, v: f64) -> f64 {
+    if log {
+        v.log10()
+    } else {
+        v
+    }
+}
+
+/// Whether a point can be drawn: finite, and positive on a log axis.
+fn plottable(spec: &PlotSpec, p: &(f64, f64)) -> bool {
+    p.0.is_finite() && p.1.is_finite() && (!spec.log_x || p.0 > 0.0) && (!spec.log_y || p.1 > 0.0)
+}
+
+/// The axes' ranges on their own scales (x0, x1, y0, y1): the drawable
+/// points' extent (the unit square without any), widened to at least 1
+/// where it is flat, plus a margin of 4% in x and 6% in y.
+fn axis_ranges(spec: &PlotSpec, series: &[Series]) -> (f64, f64, f64, f64) {
+    let tx = |v: f64| scaled(spec.log_x, v);
+    let ty = |v: f64| scaled(spec.log_y, v);
+    let ok = |p: &(f64, f64)| plottable(spec, p);
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -274,7 +280,47 @@ pub fn xy_plot(
         y1 += 0.5;
     }
     let (mx, my) = (0.04 * (x1 - x0), 0.06 * (y1 - y0));
-    let (x0, x1, y0, y1) = (x0 - mx, x1 + mx, y0 - my, y1 + my);
+    (x0 - mx, x1 + mx, y0 - my, y1 + my)
+}
+
+/// The axis lines, the title and the axis labels around the plot area
+/// (`left`, `top`, width `pw`, height `ph`, in pixels).
+fn draw_frame(
+    c: &mut Canvas,
+    spec: &PlotSpec,
+    (left, top, pw, ph): (f64, f64, f64, f64),
+    ink: [u8; 3],
+) {
+    let h = c.height;
+    c.line((left, top), (left, top + ph), ink);
+    c.line((left, top + ph), (left + pw, top + ph), ink);
+    c.text(left as i64, 8, spec.title, ink);
+    let xl = spec.x_label;
+    c.text(
+        (left + pw / 2.0) as i64 - 3 * xl.len() as i64,
+        h as i64 - 16,
+        xl,
+        ink,
+    );
+    c.text_up(
+        6,
+        (top + ph / 2.0) as i64 + 3 * spec.y_label.len() as i64,
+        spec.y_label,
+        ink,
+    );
+}
+
+/// Draw the series on labelled axes (ranges from the data; log axes drop
+/// non-positive values) and write a PNG.
+pub fn xy_plot(
+    path: impl AsRef<Path>,
+    spec: &PlotSpec,
+    series: &[Series],
+) -> Result<(), OutputError> {
+    let tx = |v: f64| scaled(spec.log_x, v);
+    let ty = |v: f64| scaled(spec.log_y, v);
+    let ok = |p: &(f64, f64)| plottable(spec, p);
+    let (x0, x1, y0, y1) = axis_ranges(spec, series);
     let (w, h) = (spec.width.max(200), spec.height.max(150));
     let (left, right, top, bottom) = (70.0, 20.0, 30.0, 45.0);
     let pw = w as f64 - left - right;
@@ -308,22 +354,7 @@ pub fn xy_plot(
             ink,
         );
     }
-    c.line((left, top), (left, top + ph), ink);
-    c.line((left, top + ph), (left + pw, top + ph), ink);
-    c.text(left as i64, 8, spec.title, ink);
-    let xl = spec.x_label;
-    c.text(
-        (left + pw / 2.0) as i64 - 3 * xl.len() as i64,
-        h as i64 - 16,
-        xl,
-        ink,
-    );
-    c.text_up(
-        6,
-        (top + ph / 2.0) as i64 + 3 * spec.y_label.len() as i64,
-        spec.y_label,
-        ink,
-    );
+    draw_frame(&mut c, spec, (left, top, pw, ph), ink);
     for (n, s) in series.iter().enumerate() {
         let pts: Vec<(f64, f64)> = s
             .points
