@@ -200,54 +200,65 @@ pub fn load_setups(dir: &Path) -> Result<Vec<SheetSetup>, ReferenceError> {
     raw.frames
         .iter()
         .enumerate()
-        .map(|(k, f)| {
-            let r = f.rotation;
-            let rot = Mat3::from_rows(
-                Vec3::from_array(r[0]),
-                Vec3::from_array(r[1]),
-                Vec3::from_array(r[2]),
-            );
-            if (rot.determinant() - 1.0).abs() > 1e-9 {
-                return Err(field(
-                    &format!("frames[{k}].R_world_from_cam"),
-                    "is not a rotation".into(),
-                ));
-            }
-            let camera = Camera::new(
-                intrinsics,
-                Pose::new(rot, Vec3::from_array(f.camera_position)),
-            );
-            let light = SpotLight::new(
-                Vec3::from_array(f.light_position),
-                Vec3::from_array(f.light_direction),
-                raw.light.cutoff_half_angle_deg.to_radians(),
-                raw.light.intensity_w_per_sr,
-            );
-            light
-                .validate()
-                .map_err(|m| field(&format!("frames[{k}].light"), m))?;
-            let stem =
-                f.ms.file
-                    .strip_suffix("_ms.npy")
-                    .ok_or_else(|| {
-                        field(
-                            &format!("frames[{k}].ms.file"),
-                            format!("{:?} does not end in _ms.npy", f.ms.file),
-                        )
-                    })?
-                    .to_string();
-            Ok(SheetSetup {
-                stem,
-                camera,
-                light,
-                medium,
-                surface: sheet.clone(),
-                ms_spp: f.ms.spp,
-                ms_passes: f.ms.passes,
-                ms_seconds: f.ms.seconds,
-            })
-        })
+        .map(|(k, f)| frame_setup(&raw.light, k, f, (intrinsics, medium), &sheet, &field))
         .collect()
+}
+
+/// Frame `k`'s set-up: its camera pose (a rotation), its light, and the
+/// stem of its Mitsuba files.
+fn frame_setup(
+    light_spec: &RawLight,
+    k: usize,
+    f: &RawFrame,
+    (intrinsics, medium): (Intrinsics, Medium),
+    sheet: &Surface,
+    field: &dyn Fn(&str, String) -> ReferenceError,
+) -> Result<SheetSetup, ReferenceError> {
+    let r = f.rotation;
+    let rot = Mat3::from_rows(
+        Vec3::from_array(r[0]),
+        Vec3::from_array(r[1]),
+        Vec3::from_array(r[2]),
+    );
+    if (rot.determinant() - 1.0).abs() > 1e-9 {
+        return Err(field(
+            &format!("frames[{k}].R_world_from_cam"),
+            "is not a rotation".into(),
+        ));
+    }
+    let camera = Camera::new(
+        intrinsics,
+        Pose::new(rot, Vec3::from_array(f.camera_position)),
+    );
+    let light = SpotLight::new(
+        Vec3::from_array(f.light_position),
+        Vec3::from_array(f.light_direction),
+        light_spec.cutoff_half_angle_deg.to_radians(),
+        light_spec.intensity_w_per_sr,
+    );
+    light
+        .validate()
+        .map_err(|m| field(&format!("frames[{k}].light"), m))?;
+    let stem =
+        f.ms.file
+            .strip_suffix("_ms.npy")
+            .ok_or_else(|| {
+                field(
+                    &format!("frames[{k}].ms.file"),
+                    format!("{:?} does not end in _ms.npy", f.ms.file),
+                )
+            })?
+            .to_string();
+    Ok(SheetSetup {
+        stem,
+        camera,
+        light,
+        medium,
+        surface: sheet.clone(),
+        ms_spp: f.ms.spp,
+        ms_passes: f.ms.passes,
+        ms_seconds: f.ms.seconds,
+    })
 }
 
 /// numpy's float16, as stored in `_ms_std.npy`.
