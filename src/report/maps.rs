@@ -140,48 +140,7 @@ pub fn write_texture_maps(
     write_exr_f32(&p, w, h, maps.sigma)?;
     written.push(p);
 
-    let scale = sigma_scale(maps.sigma);
-    let samples: Vec<u16> = maps
-        .sigma
-        .iter()
-        .map(|&s| {
-            if s.is_finite() {
-                ((s as f64 / scale).clamp(0.0, 1.0) * 65535.0).round() as u16
-            } else {
-                u16::MAX
-            }
-        })
-        .collect();
-    let p = file("_sigma.png");
-    write_png16_linear(
-        &p,
-        atlas.width(),
-        atlas.height(),
-        &samples,
-        &[
-            (SIGMA_SCALE_KEY, format!("{scale:e}")),
-            (
-                "Description",
-                format!("nbuv fused albedo sigma: sigma = sample / 65535 * {scale:e}"),
-            ),
-            ("Software", "nbuv".to_string()),
-        ],
-    )?;
-    written.push(p.clone());
-    let json = serde_json::json!({
-        "file": format!("{stem}_sigma.png"),
-        "quantity": "standard deviation of the fused albedo (linear albedo units)",
-        "encoding": "sigma = sample / 65535 * scale",
-        "scale": scale,
-        "width": atlas.width(),
-        "height": atlas.height(),
-        "texels_per_m2": atlas.texels_per_m2(),
-        "exr": format!("{stem}_sigma.exr"),
-    });
-    let p = file("_sigma.json");
-    let text = serde_json::to_string_pretty(&json).expect("a JSON value serialises");
-    std::fs::write(&p, text + "\n").map_err(|e| ReportError::io(&p, "write the file", e))?;
-    written.push(p);
+    written.extend(write_sigma_png(dir, stem, atlas, maps.sigma)?);
 
     let p = file("_albedo.npy");
     write_npy(&p, w, h, maps.albedo)?;
@@ -211,4 +170,56 @@ pub fn write_texture_maps(
     write_npy(&p, 6, atlas.face_count(), &uv)?;
     written.push(p);
     Ok(written)
+}
+
+/// The sigma texture as a 16-bit PNG scaled to its maximum, and its
+/// `_sigma.json` (the scale and encoding).
+fn write_sigma_png(
+    dir: &Path,
+    stem: &str,
+    atlas: &Atlas,
+    sigma: &[f32],
+) -> Result<[PathBuf; 2], ReportError> {
+    let file = |suffix: &str| dir.join(format!("{stem}{suffix}"));
+    let scale = sigma_scale(sigma);
+    let samples: Vec<u16> = sigma
+        .iter()
+        .map(|&s| {
+            if s.is_finite() {
+                ((s as f64 / scale).clamp(0.0, 1.0) * 65535.0).round() as u16
+            } else {
+                u16::MAX
+            }
+        })
+        .collect();
+    let p = file("_sigma.png");
+    write_png16_linear(
+        &p,
+        atlas.width(),
+        atlas.height(),
+        &samples,
+        &[
+            (SIGMA_SCALE_KEY, format!("{scale:e}")),
+            (
+                "Description",
+                format!("nbuv fused albedo sigma: sigma = sample / 65535 * {scale:e}"),
+            ),
+            ("Software", "nbuv".to_string()),
+        ],
+    )?;
+    let png = p.clone();
+    let json = serde_json::json!({
+        "file": format!("{stem}_sigma.png"),
+        "quantity": "standard deviation of the fused albedo (linear albedo units)",
+        "encoding": "sigma = sample / 65535 * scale",
+        "scale": scale,
+        "width": atlas.width(),
+        "height": atlas.height(),
+        "texels_per_m2": atlas.texels_per_m2(),
+        "exr": format!("{stem}_sigma.exr"),
+    });
+    let p = file("_sigma.json");
+    let text = serde_json::to_string_pretty(&json).expect("a JSON value serialises");
+    std::fs::write(&p, text + "\n").map_err(|e| ReportError::io(&p, "write the file", e))?;
+    Ok([png, p])
 }
