@@ -7,7 +7,8 @@
 //! A name from a fixed list (`plotter.backend` `sim` | `grbl`,
 //! `plotter.wiring` `single` | `two`, `plotter.homing` `switches` | `none`,
 //! `camera.backend` `sim` | `v4l2`, `sim.physics` `model` | `full`,
-//! `scan.mask` `none` | `ambient-only`) is an enum in the raw struct, read
+//! `scan.mask` `none` | `ambient-only`, `medium.model` `single` |
+//! `multiple`) is an enum in the raw struct, read
 //! through its `FromStr` ([`named`]): an unknown one is refused while the
 //! file is read, with the valid ones listed, the field's dotted key and its
 //! line. The validated enums carry what each choice needs
@@ -22,14 +23,15 @@
 //! (backend, intrinsics, exposure), the LED, the calibration files and the
 //! white-sheet states, the scan, the housings' clearance, and the simulated
 //! rig's true medium and sensor (`[sim]`). See the commented `rig.toml`.
-//! A new section (say `[medium]`, the model of the water) is a module with
-//! its raw struct, its checked struct and the `TryFrom` between them, and
-//! one line in [`RigConfig::parse`].
+//! A new section is a module with its raw struct, its checked struct and
+//! the `TryFrom` between them (as `[medium]`, the image model, in
+//! `medium.rs`), and one line in [`RigConfig::check`].
 
 mod calibration;
 mod camera;
 mod clearance;
 mod geometry;
+mod medium;
 mod plotter;
 mod scan;
 mod sim;
@@ -43,6 +45,7 @@ pub use camera::{
     load_intrinsics_any, CameraBackend, CameraConfig, IntrinsicsFileError, LightConfig,
 };
 pub use clearance::ClearanceConfig;
+pub use medium::{MediumConfig, DEFAULT_MODEL_SPP, DEFAULT_STRIDE_PX};
 pub use plotter::{
     Homing, PlotterBackend, PlotterConfig, Wiring, FEED_MAX_MM_PER_MIN, SETTLE_MAX_S,
 };
@@ -115,6 +118,8 @@ struct RawRig {
     scan: Option<scan::RawScan>,
     sim: Option<sim::RawSim>,
     clearance: Option<clearance::RawClearance>,
+    #[serde(default)]
+    medium: medium::RawMedium,
 }
 
 #[derive(Debug, Deserialize)]
@@ -193,6 +198,8 @@ pub struct RigConfig {
     /// The housings and the clearance their moves keep; `None` if the
     /// file has no `[clearance]` section (nothing is checked).
     pub clearance: Option<ClearanceConfig>,
+    /// The image model that descatters the frames (`[medium]`).
+    pub medium: MediumConfig,
 }
 
 impl RigConfig {
@@ -244,6 +251,7 @@ impl RigConfig {
             .as_ref()
             .map(|c| clearance::check(c).map_err(|(f, m)| FieldError::new(f, m)))
             .transpose()?;
+        let medium = MediumConfig::try_from(&raw.medium)?;
         Ok(RigConfig {
             path: path.to_path_buf(),
             name: raw.rig.name,
@@ -255,6 +263,7 @@ impl RigConfig {
             scan,
             sim,
             clearance,
+            medium,
         })
     }
 }
@@ -528,6 +537,12 @@ mod tests {
                 "clearance.camera_housing.shape",
                 "\"cylinder\" or \"box\"",
             ),
+            (
+                "[medium]\nmodel = \"single\"",
+                "[medium]\nmodel = \"double\"",
+                "medium.model",
+                "\"single\" or \"multiple\"",
+            ),
         ] {
             assert!(rig.contains(from), "{from}");
             let text = rig.replacen(from, to, 1);
@@ -549,6 +564,68 @@ mod tests {
             // the binary prints the TOML error's text once
             let printed = crate::cli::exit::message(&anyhow::Error::from(e));
             assert_eq!(printed.matches(valid).count(), 1, "{printed}");
+        }
+    }
+
+    #[test]
+    fn the_image_model_is_multiple_unless_the_file_says_single() {
+        use crate::render::multiple::ImageModel;
+        let rig = repo_rig();
+        let c = RigConfig::parse(&rig, Path::new("rig.toml")).unwrap();
+        assert_eq!(
+            c.medium.model,
+            ImageModel::Single,
+            "rig.toml's water scatters once"
+        );
+        // without the section: the multiple model at the default settings
+        let start = rig.find("[medium]").unwrap();
+        let end = start + rig[start..].find("\n\n").unwrap();
+        let without = format!("{}{}", &rig[..start], &rig[end..]);
+        let c = RigConfig::parse(&without, Path::new("rig.toml")).unwrap();
+        match c.medium.model {
+            ImageModel::Multiple(m) => {
+                assert_eq!((m.stride_px, m.spp), (DEFAULT_STRIDE_PX, DEFAULT_MODEL_SPP));
+                assert!(m.spp % m.passes == 0 && m.passes >= 2);
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(c.medium, MediumConfig::default());
+        let multiple = rig.replacen(
+            "model = \"single\"",
+            "model = \"multiple\"\nstride_px = 8\nspp = 64\nmodel_rel_error = 0.02",
+            1,
+        );
+        let c = RigConfig::parse(&multiple, Path::new("rig.toml")).unwrap();
+        assert_eq!(c.medium.model_rel_error, Some(0.02));
+        assert!(
+            matches!(c.medium.model, ImageModel::Multiple(m) if m.stride_px == 8 && m.spp == 64)
+        );
+        for (from, to, field) in [
+            (
+                "model = \"single\"",
+                "model = \"single\"\nspp = 64",
+                "medium.spp",
+            ),
+            (
+                "model = \"single\"",
+                "model = \"multiple\"\nstride_px = 1",
+                "medium.stride_px",
+            ),
+            (
+                "model = \"single\"",
+                "model = \"multiple\"\nspp = 97",
+                "medium.spp",
+            ),
+            (
+                "model = \"single\"",
+                "model_rel_error = 1.5",
+                "medium.model_rel_error",
+            ),
+        ] {
+            let e = RigConfig::parse(&rig.replacen(from, to, 1), Path::new("rig.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(&format!("field `{field}`")), "{to}: {e}");
         }
     }
 

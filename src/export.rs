@@ -86,6 +86,7 @@ pub fn export_run(config: &RigConfig, run: &Path, out: &Path) -> Result<Vec<Path
             }
             .into(),
         );
+        fusion.insert("model".into(), config.medium.model.name().into());
         doc.insert("fusion".into(), fusion.into());
         doc.insert("frame".into(), toml::Value::Array(frames));
         let text = format!(

@@ -15,11 +15,14 @@ use serde::Serialize;
 
 use crate::estimate::atlas::{Atlas, AtlasError, FrameView, FusionError, TexelFusion};
 use crate::estimate::{
-    descatter, entropy_sum, total_uncertainty, DescatterOptions, EstimateError, FaceFusion,
-    ViewQuality,
+    descatter, descatter_multiple, entropy_sum, total_uncertainty, DescatterOptions, Descattered,
+    EstimateError, FaceFusion, MultipleDescatterOptions, ViewQuality,
 };
 use crate::geometry::{Camera, Mesh, SpotLight};
+use crate::plan::model::ScatteringGains;
 use crate::plan::ScanModel;
+use crate::render::multiple::{multiple_view, GainSums, ImageModel};
+use crate::render::pathtrace::PathTraceError;
 use crate::render::{render, Frame, RenderSettings, Scene};
 use crate::report::ReportError;
 
@@ -90,6 +93,13 @@ pub enum FuseError {
     },
     #[error("{0}")]
     Estimate(#[from] EstimateError),
+    /// The multiple-scattering model's trace of the view failed.
+    #[error("{frame}: the multiple-scattering model: {source}")]
+    Model {
+        frame: String,
+        #[source]
+        source: PathTraceError,
+    },
     #[error("{0}")]
     Fusion(#[from] FusionError),
     #[error("texture atlas: {0}")]
@@ -102,18 +112,24 @@ pub enum FuseError {
 
 /// What the fusion of every view shares: the model (mesh, medium, sensor,
 /// camera intrinsics, rho_bar, R_min), the texture atlas, the descattering
-/// options, the renderer's settings and the pixel mask.
+/// options, the renderer's settings, the pixel mask and the image model.
 pub struct FuseSetup<'a> {
     pub model: ScanModel<'a>,
     pub atlas: Arc<Atlas>,
     pub descatter: DescatterOptions,
     pub render: RenderSettings,
     pub mask: PixelMask,
+    /// The image model the frames are descattered with.
+    pub image_model: ImageModel,
+    /// The multiple model's relative error (from the medium's calibration),
+    /// a term of every pixel's variance.
+    pub model_rel_error: f64,
 }
 
 impl<'a> FuseSetup<'a> {
     /// The setup for `model`: its atlas at R_min, descattering at its
-    /// rho_bar and read noise.
+    /// rho_bar and read noise, with the single-scattering image model (see
+    /// [`FuseSetup::with_image_model`]).
     pub fn new(
         model: ScanModel<'a>,
         render: RenderSettings,
@@ -130,7 +146,18 @@ impl<'a> FuseSetup<'a> {
             descatter,
             render,
             mask,
+            image_model: ImageModel::Single,
+            model_rel_error: 0.0,
         })
+    }
+
+    /// The same with frames descattered by `image_model`, whose image has
+    /// the relative error `model_rel_error` (ignored by the single model,
+    /// whose variance is the paper's: photon and read noise).
+    pub fn with_image_model(mut self, image_model: ImageModel, model_rel_error: f64) -> Self {
+        self.image_model = image_model;
+        self.model_rel_error = model_rel_error;
+        self
     }
 }
 
@@ -153,18 +180,59 @@ pub struct ViewFrame<'a> {
     pub stem: &'a str,
 }
 
-/// The fusion of one strategy's views: per face and per texel.
+/// The fusion of one strategy's views: per face and per texel, and what
+/// the fused views said of the multiple-scattering model's light (for the
+/// view predictor, [`Fusion::scattering`]).
 pub struct Fusion {
     pub faces: FaceFusion,
     pub texels: TexelFusion,
+    /// The multiple model's scattered light against the single model's, on
+    /// the views fused so far.
+    pub gain_sums: GainSums,
+    /// The predictor's gains with no view fused yet, and its model error.
+    base_scattering: ScatteringGains,
 }
 
 impl Fusion {
     /// Nothing fused yet.
     pub fn new(setup: &FuseSetup) -> Self {
+        let base_scattering = match setup.image_model {
+            ImageModel::Single => ScatteringGains::SINGLE,
+            ImageModel::Multiple(_) => ScatteringGains {
+                model_rel_error: setup.model_rel_error,
+                max_model_sigma: MultipleDescatterOptions::new(setup.descatter).max_model_sigma,
+                ..ScatteringGains::SINGLE
+            },
+        };
         Fusion {
             faces: FaceFusion::new(setup.model.lambda.clone()),
             texels: TexelFusion::new(setup.atlas.clone()),
+            gain_sums: GainSums::default(),
+            base_scattering,
+        }
+    }
+
+    /// How the view predictor stands in for the image model: the single
+    /// model as it is; the multiple one with the gains of the views fused
+    /// so far (none before the first) and its model error.
+    pub fn scattering(&self) -> ScatteringGains {
+        if self.base_scattering == ScatteringGains::SINGLE {
+            return ScatteringGains::SINGLE;
+        }
+        match self.gain_sums.gains() {
+            Some((ambient, backscatter, blur)) => ScatteringGains {
+                ambient,
+                backscatter,
+                blur,
+                // the traced parts' noise is an error of the model's image
+                // the descattering counts too
+                model_rel_error: self
+                    .base_scattering
+                    .model_rel_error
+                    .hypot(self.gain_sums.mc_rel_error()),
+                ..self.base_scattering
+            },
+            None => self.base_scattering,
         }
     }
 
@@ -200,14 +268,13 @@ impl Fusion {
         };
         let predicted = render(&scene, &view.camera, &view.light, &setup.render);
         let excluded = setup.mask.excluded(&predicted, view.saturated);
-        let mut d = descatter(
-            w,
-            h,
-            view.image_e,
-            &predicted.backscatter,
-            &predicted.signal,
+        let mut d = descatter_view(
+            setup,
+            &scene,
+            view,
+            &predicted,
             &excluded,
-            &setup.descatter,
+            &mut self.gain_sums,
         )?;
         if view.frames_averaged > 1 {
             let n = view.frames_averaged as f32;
@@ -252,6 +319,50 @@ impl Fusion {
         crate::io::write_npy(&npy, 2, rho.len(), &table)?;
         files.push(npy);
         Ok(files)
+    }
+}
+
+/// Descatter `view`'s frame with the setup's image model; `predicted` is
+/// the single-scatter render of its camera and light, `excluded` the
+/// pixels to leave out. The multiple model's view is added to `gains`.
+fn descatter_view(
+    setup: &FuseSetup,
+    scene: &Scene,
+    view: &ViewFrame,
+    predicted: &Frame,
+    excluded: &[bool],
+    gains: &mut GainSums,
+) -> Result<Descattered, FuseError> {
+    match setup.image_model {
+        ImageModel::Single => Ok(descatter(
+            view.width,
+            view.height,
+            view.image_e,
+            &predicted.backscatter,
+            &predicted.signal,
+            excluded,
+            &setup.descatter,
+        )?),
+        ImageModel::Multiple(settings) => {
+            // each view its own random streams: with one seed for all, the
+            // model's Monte Carlo errors would repeat from view to view and
+            // not average out in the fusion
+            let settings = crate::render::multiple::MultipleSettings {
+                seed: settings.seed ^ u64::from(crc32fast::hash(view.stem.as_bytes())) << 16,
+                ..settings
+            };
+            let model = multiple_view(scene, &view.camera, &view.light, predicted, &settings)
+                .map_err(|source| FuseError::Model {
+                    frame: view.name.to_string(),
+                    source,
+                })?;
+            let opts = MultipleDescatterOptions {
+                model_rel_error: setup.model_rel_error,
+                ..MultipleDescatterOptions::new(setup.descatter)
+            };
+            gains.add(predicted, &model, setup.model.rho_bar);
+            Ok(descatter_multiple(view.image_e, &model, excluded, &opts)?)
+        }
     }
 }
 

@@ -236,6 +236,9 @@ pub(crate) struct Inputs {
     pub(crate) sensor: Sensor,
     /// e- per DN of the recorded frames.
     pub(crate) e_per_dn: f64,
+    /// The image model's relative error: the medium file's, else
+    /// `[medium] model_rel_error`, else 0.
+    pub(crate) model_rel_error: f64,
 }
 
 /// The model's surface (`[scan]`: a built-in scene or a mesh file) and
@@ -257,7 +260,19 @@ pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, Sc
         }
     };
     let bad = |e: crate::calibrate::CalibrationError| ScanError::config_from("calibration", e);
-    let (medium, c0) = match (read_medium_file(&config.calibration.medium).map_err(bad)?, sim) {
+    if let (Some(sim), crate::render::multiple::ImageModel::Multiple(_)) =
+        (sim, config.medium.model)
+    {
+        if sim.physics == crate::hw::sim::SimPhysics::Model {
+            crate::warnings::warn(format!(
+                "{}: the simulated water ([sim] physics = \"model\") scatters once, but [medium] model = \"multiple\" descatters for every order: the albedo will come out low; set physics = \"full\" or model = \"single\"",
+                config.path.display()
+            ));
+        }
+    }
+    let medium_file = read_medium_file(&config.calibration.medium).map_err(bad)?;
+    let model_rel_error = medium_rel_error(config, medium_file.as_ref());
+    let (medium, c0) = match (medium_file, sim) {
         (Some(m), _) => (m.medium, m.c0),
         (None, Some(sim)) => {
             crate::warnings::warn(format!(
@@ -302,7 +317,32 @@ pub(crate) fn inputs(config: &RigConfig, scan: &ScanConfig) -> Result<Inputs, Sc
         c0,
         sensor,
         e_per_dn: sensor.gain_e_per_dn / config.camera.gain,
+        model_rel_error,
     })
+}
+
+/// The image model's relative error for the scan: the medium file's
+/// (`[fit] model_rel_error`), else the rig's `[medium] model_rel_error`,
+/// else 0. Warns when the file's medium was fitted with another image
+/// model than the one that will descatter.
+fn medium_rel_error(
+    config: &RigConfig,
+    file: Option<&crate::calibrate::files::MediumValues>,
+) -> f64 {
+    let model = config.medium.model.name();
+    if let Some(fitted) = file.and_then(|m| m.fitted_with) {
+        if fitted != config.medium.model.kind() {
+            let fitted = fitted.name();
+            crate::warnings::warn(format!(
+                "{}: the medium was fitted with the {fitted} image model, the frames are descattered with the {model} one ([medium] model in {}); calibrate again with `nbuv calibrate medium --model {model}`",
+                config.calibration.medium.display(),
+                config.path.display()
+            ));
+        }
+    }
+    file.and_then(|m| m.model_rel_error)
+        .or(config.medium.model_rel_error)
+        .unwrap_or(0.0)
 }
 
 /// Margin around the travel envelope within which a journalled position
@@ -511,8 +551,9 @@ fn fuse_setup<'a>(
         0.5,
         QualityParams::new(r_min),
     );
-    FuseSetup::new(model, settings.render, plan.mask)
-        .map_err(|e| ScanError::compute_from("texture atlas", e))
+    Ok(FuseSetup::new(model, settings.render, plan.mask)
+        .map_err(|e| ScanError::compute_from("texture atlas", e))?
+        .with_image_model(config.medium.model, inp.model_rel_error))
 }
 
 /// The housings' clearance model with the scan's mesh, if configured.
@@ -872,6 +913,22 @@ impl Capture<'_, '_> {
             light: lights[0],
         }
         .camera(model.intrinsics);
+        // the predictor stands in for the frames' image model
+        let scattering = fusion.scattering();
+        tracing::info!(
+            "view {t}: predictor's scattering gains: ambient {:.3}, backscatter {:.3}, blur {:.3}, model error {:.4}",
+            scattering.ambient,
+            scattering.backscatter,
+            scattering.blur,
+            scattering.model_rel_error
+        );
+        let scoped;
+        let model = if scattering == model.scattering {
+            model
+        } else {
+            scoped = model.with_scattering(scattering);
+            &scoped
+        };
         let predictor = PredictorSettings::default();
         let geom = CameraGeometry::compute(model, &cam, &predictor);
         let choice = choose_light(model, &geom, &lights, &fusion.faces.q_ml(), &predictor)

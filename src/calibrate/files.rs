@@ -34,6 +34,12 @@ pub struct MediumValues {
     pub exposure_s: Option<f64>,
     /// The LED cone's fitted half-angle, rad, if the calibration fitted it.
     pub cone_half_angle_rad: Option<f64>,
+    /// The fit's relative model error (`[fit] model_rel_error`), if the
+    /// file has one.
+    pub model_rel_error: Option<f64>,
+    /// The image model the medium was fitted with (`[inputs] model`:
+    /// `single` or `multiple`), if the file says.
+    pub fitted_with: Option<crate::render::multiple::ImageModelKind>,
 }
 
 #[derive(Deserialize)]
@@ -45,6 +51,18 @@ struct SensorFile {
 struct MediumFile {
     medium: MediumBody,
     cone: Option<ConeBody>,
+    fit: Option<FitBody>,
+    inputs: Option<InputsBody>,
+}
+
+#[derive(Deserialize)]
+struct FitBody {
+    model_rel_error: Option<f64>,
+}
+
+#[derive(Deserialize)]
+struct InputsBody {
+    model: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -175,11 +193,28 @@ fn check_medium(f: MediumFile, path: &Path) -> Result<MediumValues, CalibrationE
             ))
         }
     };
+    let model_rel_error = f.fit.and_then(|f| f.model_rel_error);
+    let fitted_with = match f.inputs.and_then(|i| i.model) {
+        None => None,
+        Some(name) => Some(
+            name.parse()
+                .map_err(|e| unusable(format!("inputs.model: {e}")))?,
+        ),
+    };
+    if let Some(e) = model_rel_error {
+        if !(e.is_finite() && (0.0..1.0).contains(&e)) {
+            return Err(unusable(format!(
+                "fit.model_rel_error must be in [0, 1), got {e}"
+            )));
+        }
+    }
     Ok(MediumValues {
         medium,
         c0: m.c0,
         exposure_s: m.exposure_s,
         cone_half_angle_rad,
+        model_rel_error,
+        fitted_with,
     })
 }
 

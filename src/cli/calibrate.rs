@@ -64,6 +64,16 @@ pub enum MediumModel {
     Multiple,
 }
 
+impl MediumModel {
+    /// The model's name in files.
+    pub fn kind(self) -> crate::render::multiple::ImageModelKind {
+        match self {
+            MediumModel::Single => crate::render::multiple::ImageModelKind::Single,
+            MediumModel::Multiple => crate::render::multiple::ImageModelKind::Multiple,
+        }
+    }
+}
+
 #[derive(Debug, clap::Args)]
 pub struct IntrinsicsArgs {
     /// The rig file (its camera size is checked against the import).

@@ -55,6 +55,11 @@ pub struct FuseArgs {
     /// fusion.mask].
     #[arg(long, value_parser = super::shared::parse_mask)]
     pub mask: Option<crate::fuse::PixelMask>,
+    /// With --frames: the image model that descatters the frames
+    /// [default: the manifest's fusion.model, else the one the medium file
+    /// was fitted with, else multiple].
+    #[arg(long, value_enum, requires = "frames")]
+    pub model: Option<super::calibrate::MediumModel>,
 }
 
 pub fn fuse_frames_cmd(a: FuseArgs) -> Result<()> {
@@ -70,6 +75,7 @@ pub fn fuse_frames_cmd(a: FuseArgs) -> Result<()> {
         name: a.name,
         mask: a.mask,
         render: crate::render::RenderSettings::fast(),
+        model: a.model.map(|m| m.kind()),
     };
     if let Err(e) = crate::logging::log_to(&out) {
         tracing::warn!("no run log in {}: {e}", out.display());

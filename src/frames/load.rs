@@ -145,6 +145,13 @@ impl FrameSet {
                 .parse()
                 .map_err(|e: String| c.bad(None, "fusion.mask", e))?,
         };
+        let model = match f.model.as_deref() {
+            None => None,
+            Some(m) => Some(
+                m.parse()
+                    .map_err(|e: String| c.bad(None, "fusion.model", e))?,
+            ),
+        };
         Ok(FrameSet {
             path: path.to_path_buf(),
             intrinsics,
@@ -162,6 +169,7 @@ impl FrameSet {
             rho_bar,
             r_min_px_per_m2: r_min,
             mask,
+            model,
             frames,
         })
     }

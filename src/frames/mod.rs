@@ -112,6 +112,9 @@ pub struct FrameSet {
     pub r_min_px_per_m2: Option<f64>,
     /// Pixels left out of the fusion.
     pub mask: PixelMask,
+    /// The image model that descatters the frames (`fusion.model`), if the
+    /// manifest says.
+    pub model: Option<crate::render::multiple::ImageModelKind>,
     pub frames: Vec<FrameSpec>,
 }
 

@@ -107,6 +107,8 @@ pub(super) struct RawFusion {
     pub r_min_px_per_m2: Option<f64>,
     /// "none" or "ambient-only".
     pub mask: Option<String>,
+    /// "single" or "multiple".
+    pub model: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]

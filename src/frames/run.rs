@@ -41,6 +41,9 @@ pub struct FuseFramesOptions {
     /// Pixel mask (default: the manifest's `fusion.mask`).
     pub mask: Option<PixelMask>,
     pub render: RenderSettings,
+    /// The image model (default: the manifest's `fusion.model`, else the
+    /// one the medium file was fitted with, else `multiple`).
+    pub model: Option<crate::render::multiple::ImageModelKind>,
 }
 
 /// Why a frame set could not be fused.
@@ -167,8 +170,22 @@ pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesErr
         set.rho_bar,
         QualityParams::new(r_min),
     );
-    let setup =
-        FuseSetup::new(model, o.render, o.mask.unwrap_or(set.mask)).map_err(FuseError::from)?;
+    let image_model = match o
+        .model
+        .or(set.model)
+        .or(medium.fitted_with)
+        .unwrap_or_default()
+    {
+        crate::render::multiple::ImageModelKind::Single => {
+            crate::render::multiple::ImageModel::Single
+        }
+        crate::render::multiple::ImageModelKind::Multiple => {
+            crate::config::MediumConfig::default().model
+        }
+    };
+    let setup = FuseSetup::new(model, o.render, o.mask.unwrap_or(set.mask))
+        .map_err(FuseError::from)?
+        .with_image_model(image_model, medium.model_rel_error.unwrap_or(0.0));
     let name = match &o.name {
         Some(n) => n.clone(),
         None => o.manifest.file_stem().map_or_else(

@@ -181,6 +181,8 @@ fn the_light_comes_from_the_calibration_when_the_manifest_leaves_it_out() {
         c0: 8000.0,
         exposure_s: Some(0.04),
         cone_half_angle_rad: Some(28f64.to_radians()),
+        model_rel_error: None,
+        fitted_with: None,
     };
     let l0 = set.light(0, Some(&m)).unwrap();
     assert_eq!(l0.c0, 8000.0 * (0.02 / 0.04));

@@ -239,6 +239,12 @@ fn tiff_frames_in_dn_fuse_like_npy_frames_in_electrons() {
             vec3(light.position)
         );
     }
+    // nbuv's own frames scatter once: the single model descatters them
+    let single = "\n[fusion]\nmodel = \"single\"\n";
+    let (tiff, npy) = (
+        tiff.replacen("\n[[frame]]", &format!("{single}\n[[frame]]"), 1),
+        npy.replacen("\n[[frame]]", &format!("{single}\n[[frame]]"), 1),
+    );
     std::fs::write(d.join("tiff.toml"), tiff).unwrap();
     std::fs::write(d.join("npy.toml"), npy).unwrap();
     for m in ["tiff", "npy"] {

@@ -16,6 +16,7 @@ mod mixed_rig_cli;
 mod report;
 mod scan;
 mod scan_cli;
+mod scan_multiple;
 mod simulate;
 mod texture_cli;
 mod two_boards;

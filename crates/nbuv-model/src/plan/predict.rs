@@ -30,7 +30,6 @@ use std::f64::consts::PI;
 
 use rayon::prelude::*;
 
-use crate::estimate::descatter::pixel_variance;
 use crate::estimate::patch_variance;
 use crate::geometry::{Camera, Ray, SpotLight};
 use crate::math::{floor_f64, Vec3};
@@ -582,10 +581,14 @@ fn predict_faces_impl(
             let offset = geom.sample_offset[fi] as usize;
             // the pixel variance at sample `s` given its direct irradiance
             // `d` (None: no information there)
-            let variance_at = |s: &Sample, d: f64| -> Option<f64> {
-                let e = (d + ambient_at(&s.ambient_nodes, normal)) * s.attenuation;
-                (!(e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full))
-                    .then(|| pixel_variance(rho_bar, rn, e, b))
+            let sc = &model.scattering;
+            let variance_at = |s: &Sample, d: f64| -> Option<(f64, f64)> {
+                let e = sc.signal(d, ambient_at(&s.ambient_nodes, normal), s.attenuation);
+                let b = sc.veil(b, rho_bar, e);
+                if e.is_nan() || e <= 1e-3 || rho_bar * e + b >= full {
+                    return None;
+                }
+                sc.pixel_variance(rho_bar, rn, e, b)
             };
             // the face's light-side terms once, at its first sample, if they
             // hold for all its samples (see `shared_face_terms`)
@@ -609,10 +612,11 @@ fn predict_faces_impl(
                     })
                 })
                 .flatten();
-            let (sum_var, good) = match shared {
+            let ((sum_var, sum_model), good) = match shared {
                 Some(d) => {
                     let n = fv.samples.len();
-                    (n as f64 * variance_at(&first, d)?, n)
+                    let (v, m) = variance_at(&first, d)?;
+                    ((n as f64 * v, n as f64 * m), n)
                 }
                 None => fv
                     .samples
@@ -630,7 +634,9 @@ fn predict_faces_impl(
                         };
                         variance_at(s, d)
                     })
-                    .fold((0.0, 0usize), |(sum, n), v| (sum + v, n + 1)),
+                    .fold(((0.0, 0.0), 0usize), |((sv, sm), n), (v, m)| {
+                        ((sv + v, sm + m), n + 1)
+                    }),
             };
             if good == 0 {
                 return None;
@@ -638,7 +644,8 @@ fn predict_faces_impl(
             let pixels = fv.area_px * good as f64 / SAMPLES as f64;
             let gamma = pixels / areas[f] / r_min;
             let m = sum_var / good as f64;
-            let v = patch_variance(m, gamma, eta);
+            // the model's error is one error for the whole face
+            let v = patch_variance(m, gamma, eta) + sum_model / good as f64;
             (v.is_finite() && v > 0.0).then(|| FacePrediction {
                 face: fv.face,
                 pixels,

@@ -58,6 +58,93 @@ impl Default for MultipleSettings {
     }
 }
 
+/// The image model that descatters frames (`[medium] model` in rig and
+/// scene files).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ImageModel {
+    /// Single scattering, the paper's model (fast; right in clear water).
+    Single,
+    /// Every order of scattering: the single render and the traced smooth
+    /// parts of [`multiple_view`], made with these settings.
+    Multiple(MultipleSettings),
+}
+
+impl ImageModel {
+    /// Its name in files: `single` or `multiple`.
+    pub fn name(&self) -> &'static str {
+        self.kind().name()
+    }
+
+    /// Which of the two it is.
+    pub fn kind(&self) -> ImageModelKind {
+        match self {
+            ImageModel::Single => ImageModelKind::Single,
+            ImageModel::Multiple(_) => ImageModelKind::Multiple,
+        }
+    }
+}
+
+impl ImageModelKind {
+    /// Its name in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ImageModelKind::Single => "single",
+            ImageModelKind::Multiple => "multiple",
+        }
+    }
+}
+
+/// The name of an image model, as files write it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ImageModelKind {
+    /// `single`.
+    Single,
+    /// `multiple` (the default: real water scatters many times).
+    #[default]
+    Multiple,
+}
+
+impl std::str::FromStr for ImageModelKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "single" => Ok(ImageModelKind::Single),
+            "multiple" => Ok(ImageModelKind::Multiple),
+            other => Err(format!(
+                "unknown model {other:?}: use \"single\" or \"multiple\""
+            )),
+        }
+    }
+}
+
+impl MultipleSettings {
+    /// Check the settings; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(2..=256).contains(&self.stride_px) {
+            return Err(format!(
+                "stride_px must be in 2..=256, got {}",
+                self.stride_px
+            ));
+        }
+        if !(2..=65_536).contains(&self.spp) {
+            return Err(format!("spp must be in 2..=65536, got {}", self.spp));
+        }
+        if self.passes < 2 || self.spp % self.passes != 0 {
+            return Err(format!(
+                "spp {} must split into at least 2 equal passes, got {} passes",
+                self.spp, self.passes
+            ));
+        }
+        if !(self.reference_albedo > 0.0 && self.reference_albedo <= 1.0) {
+            return Err(format!(
+                "reference_albedo must be in (0, 1], got {}",
+                self.reference_albedo
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The multiple-scattering model of one view, per pixel (row-major, the
 /// frame's size; e- like the frame).
 #[derive(Debug, Clone, PartialEq)]
@@ -145,6 +232,89 @@ impl MultipleView {
                     + ty * ((1.0 - tx) * v(a0, b1) + tx * v(a1, b1))
             })
             .collect()
+    }
+}
+
+/// Sums over fused views of the multiple model's scattered light against
+/// the single model's, for the view predictor's gains
+/// ([`crate::plan::model::ScatteringGains`]): over the pixels that see the
+/// surface, `sum(E_total - E_direct) / sum(E - E_direct)` (the surface's
+/// scattered light of every order against the single model's ambient
+/// part), `sum(B_total) / sum(B)` and `sum(blur) / sum(E)` (the blur is
+/// the surface's own light scattered forward, so it goes with the signal,
+/// not with the water's light), and the relative Monte
+/// Carlo error of the traced parts (an error of the model's image like any
+/// other, for the predictor).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GainSums {
+    ambient_num: f64,
+    ambient_den: f64,
+    backscatter_num: f64,
+    backscatter_den: f64,
+    blur_num: f64,
+    signal_den: f64,
+    mc_variance: f64,
+    image_squared: f64,
+}
+
+impl GainSums {
+    /// Add a view: its single-scatter `frame` and multiple model `view`,
+    /// the blur counted at albedo `rho_bar`.
+    pub fn add(&mut self, frame: &Frame, view: &MultipleView, rho_bar: f64) {
+        for k in 0..frame.face_id.len().min(view.signal.len()) {
+            if frame.face_id[k] < 0 {
+                continue;
+            }
+            let (d, a) = (frame.direct[k], frame.ambient[k]);
+            let e = frame.signal[k];
+            let e_direct = if d + a > 0.0 { e * d / (d + a) } else { 0.0 };
+            let (an, ad) = (view.signal[k] - e_direct, e - e_direct);
+            let (bn, bd) = (view.backscatter[k], frame.backscatter[k]);
+            let un = view.blur[k];
+            let r2 = rho_bar * rho_bar;
+            let mc = view.backscatter_var[k] + r2 * (view.signal_var[k] + view.blur_var[k]);
+            let image = bn + rho_bar * (view.signal[k] + un);
+            if [an, ad, bn, bd, un, mc, image]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                self.ambient_num += an;
+                self.ambient_den += ad;
+                self.backscatter_num += bn;
+                self.backscatter_den += bd;
+                self.blur_num += un;
+                self.signal_den += e;
+                self.mc_variance += mc;
+                self.image_squared += image * image;
+            }
+        }
+    }
+
+    /// The relative Monte Carlo error of the model's traced parts, RMS over
+    /// the pixels, at the operating albedo (0 before any view).
+    pub fn mc_rel_error(&self) -> f64 {
+        if self.image_squared > 0.0 {
+            (self.mc_variance / self.image_squared).sqrt()
+        } else {
+            0.0
+        }
+    }
+
+    /// The gains on A and on B, and the blur per unit of the single
+    /// model's signal; `None` before any view with scattered light was
+    /// added.
+    pub fn gains(&self) -> Option<(f64, f64, f64)> {
+        (self.ambient_den > 0.0 && self.backscatter_den > 0.0).then(|| {
+            (
+                (self.ambient_num / self.ambient_den).max(0.0),
+                (self.backscatter_num / self.backscatter_den).max(0.0),
+                (self.blur_num / self.ambient_e_den()).max(0.0),
+            )
+        })
+    }
+
+    fn ambient_e_den(&self) -> f64 {
+        self.signal_den.max(f64::MIN_POSITIVE)
     }
 }
 
