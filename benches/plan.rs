@@ -27,7 +27,7 @@ use nbuv::math::Vec3;
 use nbuv::optics::{Medium, Sensor};
 use nbuv::plan::candidates::{paper_288, rig_40, LightTemplate, TravelEnvelope};
 use nbuv::plan::frames::{frame_quality, render_view};
-use nbuv::plan::model::r_min_from_nadir;
+use nbuv::plan::model::{r_min_from_nadir, ScatteringGains};
 use nbuv::plan::path::optimise_path;
 use nbuv::plan::simulate::CandidateSet;
 use nbuv::plan::{choose_light, CameraGeometry, ScanModel, SimConfig, View};
@@ -110,9 +110,26 @@ impl Setup {
     }
 }
 
-fn greedy(c: &mut Criterion, bench: &str, scene: &str, width: u32, height: u32, n: usize) {
+/// The gains the predictor takes for the multiple-scattering model, as
+/// measured on the tank's path-traced scan (docs/physics.md).
+const TANK_MULTIPLE: ScatteringGains = ScatteringGains {
+    ambient: 1.7,
+    backscatter: 3.5,
+    blur: 1.15,
+    model_rel_error: 0.08,
+    max_model_sigma: 0.25,
+};
+
+fn greedy(
+    c: &mut Criterion,
+    bench: &str,
+    scene: &str,
+    (width, height): (u32, u32),
+    n: usize,
+    scattering: ScatteringGains,
+) {
     let setup = Setup::new(scene, width, height);
-    let model = setup.model();
+    let model = setup.model().with_scattering(scattering);
     let q_ml = setup.q_after_v0(&model);
     let cam_pos = setup.scene.setup.camera_positions_m[1];
     let lights = setup.candidates(cam_pos);
@@ -140,11 +157,15 @@ fn greedy(c: &mut Criterion, bench: &str, scene: &str, width: u32, height: u32, 
 }
 
 fn greedy_tank_40(c: &mut Criterion) {
-    greedy(c, "greedy_tank_40_640x480", "tank", 640, 480, 40);
+    let single = ScatteringGains::SINGLE;
+    greedy(c, "greedy_tank_40_640x480", "tank", (640, 480), 40, single);
+    let name = "greedy_tank_40_640x480_multiple";
+    greedy(c, name, "tank", (640, 480), 40, TANK_MULTIPLE);
 }
 
 fn greedy_hills_288(c: &mut Criterion) {
-    greedy(c, "greedy_hills_288", "hills", 160, 120, 288);
+    let single = ScatteringGains::SINGLE;
+    greedy(c, "greedy_hills_288", "hills", (160, 120), 288, single);
 }
 
 fn path_cube(c: &mut Criterion) {

@@ -585,7 +585,7 @@ mod tests {
         match c.medium.model {
             ImageModel::Multiple(m) => {
                 assert_eq!((m.stride_px, m.spp), (DEFAULT_STRIDE_PX, DEFAULT_MODEL_SPP));
-                assert!(m.spp % m.passes == 0 && m.passes >= 2);
+                assert!(m.spp.is_multiple_of(m.passes) && m.passes >= 2);
             }
             other => panic!("{other:?}"),
         }

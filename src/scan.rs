@@ -848,6 +848,7 @@ impl Capture<'_, '_> {
     /// its position (mm), the candidates (mm), their gains and the chosen
     /// gain.
     #[allow(clippy::type_complexity)]
+    // long: one view's light in order: v(0) and the fixed baseline at once, else the candidates, their clearance, the predictor's model and the choice
     fn choose(
         &self,
         model: &ScanModel,

@@ -198,14 +198,15 @@ fn check_medium(f: MediumFile, path: &Path) -> Result<MediumValues, CalibrationE
         None => None,
         Some(name) => Some(
             name.parse()
-                .map_err(|e| unusable(format!("inputs.model: {e}")))?,
+                .map_err(|e: String| unusable("inputs.model", e))?,
         ),
     };
     if let Some(e) = model_rel_error {
         if !(e.is_finite() && (0.0..1.0).contains(&e)) {
-            return Err(unusable(format!(
-                "fit.model_rel_error must be in [0, 1), got {e}"
-            )));
+            return Err(unusable(
+                "fit.model_rel_error",
+                format!("must be in [0, 1), got {e}"),
+            ));
         }
     }
     Ok(MediumValues {

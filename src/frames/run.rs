@@ -119,6 +119,7 @@ pub struct FramesSummary {
 }
 
 /// Fuse the frame set of `o.manifest` into `o.out`.
+// long: the command's steps in order (manifest, mesh, medium, model, setup, views, summary), each a few lines sharing the run's paths and names
 pub fn fuse_frames(o: &FuseFramesOptions) -> Result<FramesSummary, FuseFramesError> {
     let _warnings = crate::warnings::collect();
     let set = FrameSet::load(&o.manifest)?;

@@ -197,6 +197,7 @@ fn the_light_comes_from_the_calibration_when_the_manifest_leaves_it_out() {
 }
 
 #[test]
+// long: one table of broken manifests, each checked the same way
 fn every_malformed_manifest_is_refused_by_file_frame_and_field() {
     let f = Fixture::new();
     // a missing field

@@ -363,6 +363,7 @@ impl Problem<'_> {
 /// Fit beta, g, omega and C0 to the sheet frames with the
 /// multiple-scattering model. `opts` gives the starting beta and g, how
 /// omega enters (held or fitted), the noise and the pixel selection.
+// long: the fit's loop in order (pixel selection, then per round: trace the tables at the current medium, reweight and solve twice, retrace if the medium moved), sharing the tables and weights
 pub fn fit_medium_multiple(
     sheet: &Sheet,
     frames: &[SheetFrame],
@@ -488,6 +489,7 @@ struct Fitted<'a> {
 }
 
 /// Standard errors, residuals and warnings at the solution.
+// long: the solution's figures in order (standard errors, residual image, chi-square, model error, warnings), sharing the residuals
 fn finish(
     opts: &MediumFitOptions,
     fitted: &Fitted,

@@ -77,6 +77,7 @@ impl MultipleDescatterOptions {
 /// Descatter one frame with the multiple-scattering model `view` of its
 /// view. `image_e`: measured image, e-; `saturated`: pixels at the full
 /// well.
+// long: one solve in order (usable pixels, the fixed-point iteration, the variance at the operating point) over the view's arrays; the steps are a few lines each
 pub fn descatter_multiple(
     image_e: &[f32],
     view: &MultipleView,

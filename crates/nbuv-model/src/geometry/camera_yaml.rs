@@ -320,6 +320,7 @@ const COEFFICIENT_NAMES: [&str; 14] = [
 ];
 
 /// Read the intrinsics; `model` is the ROS distortion model, if any.
+// long: the camera file's fields in order (image size, camera matrix, distortion coefficients by model), each a checked read with its own located error
 fn build(f: &Fields, model: Option<&str>) -> Result<Intrinsics, CameraFileError> {
     let width = f.image_size("image_width")?;
     let height = f.image_size("image_height")?;

@@ -251,6 +251,7 @@ pub struct CameraGeometry {
 
 impl CameraGeometry {
     /// Sample every face for `camera`.
+    // long: the predictor's camera side, one pass over faces and their samples (projection, visibility, grids) on the planning decision's hot path; a split waits for an A/B in benches/plan.rs on an idle machine
     pub fn compute(model: &ScanModel, camera: &Camera, settings: &PredictorSettings) -> Self {
         let mesh = &model.surface.mesh;
         let bvh = model.bvh;
@@ -478,6 +479,7 @@ pub fn predict_faces_sharing(
 /// The predictor for one light; `direct`: per sample (flat, see
 /// `CameraGeometry::sample_offset`) the lit direct term without its cone
 /// from [`predict_faces_sharing`], else computed here.
+// long: the predictor's light side, one pass (A and B at the grid nodes, then each face's samples) on the planning decision's hot path; a split waits for an A/B in benches/plan.rs on an idle machine
 fn predict_faces_impl(
     model: &ScanModel,
     geom: &CameraGeometry,

@@ -129,7 +129,7 @@ impl MultipleSettings {
         if !(2..=65_536).contains(&self.spp) {
             return Err(format!("spp must be in 2..=65536, got {}", self.spp));
         }
-        if self.passes < 2 || self.spp % self.passes != 0 {
+        if self.passes < 2 || !self.spp.is_multiple_of(self.passes) {
             return Err(format!(
                 "spp {} must split into at least 2 equal passes, got {} passes",
                 self.spp, self.passes
@@ -323,6 +323,7 @@ impl GainSums {
 /// trace of the smooth parts. The trace uses `scene`'s mesh and medium with
 /// a uniform albedo `settings.reference_albedo` (not the scene's albedo,
 /// which the model does not know).
+// long: the trace, then one per-pixel pass assembling B_total, E_total and the blur from the render and the grid
 pub fn multiple_view(
     scene: &Scene,
     camera: &Camera,

@@ -77,6 +77,7 @@ fn scores(fusion: &FaceFusion, truth: &[f64], lit_uniform: &[bool]) -> Scores {
     }
 }
 
+// long: one experiment (ignored): the views rendered, the truth path traced, descattered, fused and scored against the truth
 fn run(
     medium: Medium,
     width: u32,
@@ -253,6 +254,7 @@ fn experiment_relief_true_medium() {
 
 #[test]
 #[ignore = "experiment: prints figures"]
+// long: one experiment (ignored): one view traced and descattered, its errors by distance to the border
 fn experiment_one_view() {
     let (surface, _) = relief(false);
     let bvh = Bvh::new(&surface.mesh);

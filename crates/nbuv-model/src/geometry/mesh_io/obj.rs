@@ -21,6 +21,7 @@ pub fn parse_obj(text: &str, source_name: &str) -> Result<Mesh, MeshError> {
 /// statements and the `t` of `i/t` and `i/t/n` face references. The UVs
 /// come back per triangle corner ([`FaceUvs`]) when every face corner has
 /// one, `None` when none or only some do.
+// long: one pass over the OBJ's lines, one short arm per statement (v, vt, f, the ignored ones), sharing the line-numbered error
 pub fn parse_obj_with_uvs(
     text: &str,
     source_name: &str,

@@ -129,6 +129,7 @@ struct PassSums {
 /// uniform albedo `reference_albedo` (the surface and blur parts are per
 /// unit albedo around it: light that meets the surface twice is counted at
 /// this albedo for the second point).
+// long: the parts tracer's pass over blocks and passes sharing one recorder and the per-block sums; a split waits for an A/B in benches/render.rs (multiple_model) on an idle machine
 pub fn trace_parts(
     bvh: &Bvh,
     medium: Medium,
