@@ -114,10 +114,62 @@ pub enum DecodeError {
     /// The layout itself is impossible.
     #[error("invalid frame layout: {0}")]
     Layout(String),
-    /// The JPEG data is invalid or of another size than negotiated.
+    /// The JPEG data is invalid (the decoder's error is the source).
     #[error("MJPG frame: {0}")]
-    Jpeg(String),
+    Jpeg(#[source] JpegError),
+    /// The JPEG data decoded but told no frame size.
+    #[error("MJPG frame: no frame header")]
+    JpegNoHeader,
+    /// The JPEG image is of another size than negotiated.
+    #[error(
+        "MJPG frame: image is {got_width}x{got_height}, the negotiated size is {width}x{height}"
+    )]
+    JpegSize {
+        /// The image's size, px.
+        got_width: usize,
+        got_height: usize,
+        /// The negotiated size, px.
+        width: usize,
+        height: usize,
+    },
+    /// The JPEG's pixel format is neither grey nor RGB of the frame's size.
+    #[error(
+        "MJPG frame: unsupported JPEG pixel format {format} ({bytes} bytes for {pixels} pixels)"
+    )]
+    JpegPixelFormat {
+        /// The decoder's name of the format.
+        format: String,
+        /// Decoded bytes.
+        bytes: usize,
+        /// Pixels of the frame.
+        pixels: usize,
+    },
 }
+
+/// The JPEG decoder's error, shared so that [`DecodeError`] stays `Clone`
+/// (errors compare by their message).
+#[derive(Debug, Clone)]
+pub struct JpegError(std::sync::Arc<jpeg_decoder::Error>);
+
+impl std::fmt::Display for JpegError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for JpegError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(self.0.as_ref())
+    }
+}
+
+impl PartialEq for JpegError {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.to_string() == other.0.to_string()
+    }
+}
+
+impl Eq for JpegError {}
 
 impl From<DecodeError> for crate::HwError {
     fn from(e: DecodeError) -> Self {
@@ -235,15 +287,17 @@ fn decode_mjpg(
     let mut d = jpeg_decoder::Decoder::new(bytes);
     // Never allocate more than the negotiated frame needs (plus RGB).
     d.set_max_decoding_buffer_size(layout.width * layout.height * 4 + 1024);
-    let pixels = d.decode().map_err(|e| DecodeError::Jpeg(e.to_string()))?;
-    let info = d
-        .info()
-        .ok_or_else(|| DecodeError::Jpeg("no frame header".into()))?;
+    let pixels = d
+        .decode()
+        .map_err(|e| DecodeError::Jpeg(JpegError(std::sync::Arc::new(e))))?;
+    let info = d.info().ok_or(DecodeError::JpegNoHeader)?;
     if info.width as usize != layout.width || info.height as usize != layout.height {
-        return Err(DecodeError::Jpeg(format!(
-            "image is {}x{}, the negotiated size is {}x{}",
-            info.width, info.height, layout.width, layout.height
-        )));
+        return Err(DecodeError::JpegSize {
+            got_width: info.width as usize,
+            got_height: info.height as usize,
+            width: layout.width,
+            height: layout.height,
+        });
     }
     let n = layout.width * layout.height;
     let lin = |v: u8| match lut {
@@ -263,10 +317,11 @@ fn decode_mjpg(
             })
             .collect(),
         f => {
-            return Err(DecodeError::Jpeg(format!(
-                "unsupported JPEG pixel format {f:?} ({} bytes for {n} pixels)",
-                pixels.len()
-            )))
+            return Err(DecodeError::JpegPixelFormat {
+                format: format!("{f:?}"),
+                bytes: pixels.len(),
+                pixels: n,
+            })
         }
     };
     Ok(out)
@@ -460,6 +515,35 @@ mod tests {
         }
         assert!(decode_frame(&[0xff, 0xd8], &l).is_err());
         assert!(decode_frame(&[], &l).is_err());
+    }
+
+    #[test]
+    fn jpeg_errors_are_typed_and_keep_the_decoders_cause() {
+        let grey = vec![77u8; 16 * 16];
+        let good = encode_jpeg(&grey, 16, 16, jpeg_encoder::ColorType::Luma);
+        let e = decode_frame(&good, &layout(PixelFormat::Mjpg, 32, 16)).unwrap_err();
+        assert_eq!(
+            e,
+            DecodeError::JpegSize {
+                got_width: 16,
+                got_height: 16,
+                width: 32,
+                height: 16
+            }
+        );
+        assert!(
+            e.to_string()
+                .contains("16x16, the negotiated size is 32x16"),
+            "{e}"
+        );
+        let e =
+            decode_frame(&good[..good.len() / 2], &layout(PixelFormat::Mjpg, 16, 16)).unwrap_err();
+        assert!(matches!(e, DecodeError::Jpeg(_)), "{e:?}");
+        let source = std::error::Error::source(&e).expect("the decoder's error is kept");
+        assert!(
+            std::error::Error::source(source).is_some(),
+            "down to jpeg_decoder's"
+        );
     }
 
     #[test]
